@@ -1,0 +1,58 @@
+"""scalesync: scale-free synchronization of linear agents with input saturation.
+
+Design and verification of the scale-free linear observer-based protocols of Liu,
+Nojavanzadeh, Saberi and Stoorvogel for homogeneous networks of non-introspective agents
+``x_i' = A x_i + B sat(u_i)``, ``y_i = C x_i`` tracking an exosystem ``x_r' = A x_r``.
+
+Public API
+----------
+Agents
+    :class:`Agent`, :func:`classify`, :class:`ClassificationReport`, :class:`Check`,
+    :class:`Tolerances`, :data:`KINDS`
+Networks
+    :class:`Network` and the generators in :mod:`scalesync.networks`
+Design
+    :func:`design`, :class:`Design`, :class:`Gains`, :class:`Controller`,
+    :data:`PROTOCOLS`, :class:`ProtocolSpec`
+The paper
+    :func:`example`, :class:`PaperExample`
+Errors
+    :class:`ScalesyncError`, :class:`DimensionError`, :class:`AssumptionError`,
+    :class:`NetworkError`, :class:`GainError`
+"""
+
+from . import _network as networks
+from ._agent import Agent
+from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
+from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design
+from ._errors import AssumptionError, DimensionError, GainError, NetworkError, ScalesyncError
+from ._examples import PaperExample, example
+from ._network import Network
+from ._saturation import saturate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "KINDS",
+    "PROTOCOLS",
+    "Agent",
+    "AssumptionError",
+    "Check",
+    "ClassificationReport",
+    "Controller",
+    "Design",
+    "DimensionError",
+    "GainError",
+    "Gains",
+    "Network",
+    "NetworkError",
+    "PaperExample",
+    "ProtocolSpec",
+    "ScalesyncError",
+    "Tolerances",
+    "classify",
+    "design",
+    "example",
+    "networks",
+    "saturate",
+]

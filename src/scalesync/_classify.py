@@ -1,0 +1,448 @@
+"""Which of the paper's agent classes a model ``(A, B, C)`` belongs to, and why.
+
+Three classes, tried in this order (the first that holds is the agent's ``kind``):
+
+``"neutrally_stable"`` (Assumption 1)
+    ``(A, B, C)`` controllable and observable, every eigenvalue of ``A`` in the closed left
+    half plane, and those on the imaginary axis semisimple.
+``"double_integrator"`` (Protocols 3 and 4)
+    ``(A, B)`` similar to ``([[0, I_m], [0, 0]], [[0], [I_m]])``: ``n = 2m``, ``A² = 0`` and
+    ``[AB, B]`` invertible; ``(A, C)`` observable.
+``"mixed"`` (Assumption 2)
+    ``(A, B, C)`` controllable and observable; the zero eigenvalue has geometric multiplicity
+    ``m`` (the number of inputs) and no Jordan block larger than 2; every other eigenvalue is
+    simple and purely imaginary.
+
+All tests are invariant under similarity transforms and never use eigenvectors of a
+defective eigenvalue: controllability and observability by PBH tests at each eigenvalue
+cluster, semisimplicity by ``rank(A - λI) = rank((A - λI)²)``, and the zero-eigenvalue
+structure by SVD ranks of ``A``, ``A²`` and ``A³``. Every rank decision carries its
+singular-value gap; a decision with a singular value within a factor 100 of the threshold
+is reported as ambiguous and makes the check fail.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._errors import AssumptionError, DimensionError
+from ._linalg import RankDecision, cluster_eigenvalues, rank_decision
+from ._validation import as_matrix
+
+__all__ = [
+    "KINDS",
+    "Check",
+    "ClassificationReport",
+    "Tolerances",
+    "check_shapes",
+    "classify",
+]
+
+#: Agent classes in the order they are tried.
+KINDS: tuple[str, ...] = ("neutrally_stable", "double_integrator", "mixed")
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Tolerances of the classification, all relative to ``max(1, ||A||)``.
+
+    Attributes
+    ----------
+    rank : float
+        Relative threshold of every SVD rank decision (default ``1e-8``).
+    cluster : float
+        Eigenvalues closer than this are one cluster (default ``1e-5``); a defective
+        eigenvalue is split by ``eig`` into such a cluster.
+    imaginary : float
+        A cluster whose mean has ``|Re| <= imaginary`` lies on the imaginary axis
+        (default ``1e-7``).
+    """
+
+    rank: float = 1e-8
+    cluster: float = 1e-5
+    imaginary: float = 1e-7
+
+    def __post_init__(self) -> None:
+        for name in ("rank", "cluster", "imaginary"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0 < value < 1):
+                raise ValueError(f"tolerance `{name}` must lie in (0, 1); got {value!r}")
+
+
+@dataclass(frozen=True)
+class Check:
+    """One condition of one assumption, evaluated.
+
+    Attributes
+    ----------
+    name : str
+        Short identifier, e.g. ``"controllable"`` or ``"zero_geometric_multiplicity"``.
+    passed : bool
+        Whether the condition holds.
+    detail : str
+        What was measured, with the numbers behind the decision.
+    eigenvalues : tuple of complex
+        The offending eigenvalue(s) when the check failed because of them.
+    """
+
+    name: str
+    passed: bool
+    detail: str
+    eigenvalues: tuple[complex, ...] = ()
+
+    def __str__(self) -> str:
+        mark = "pass" if self.passed else "FAIL"
+        return f"[{mark}] {self.name}: {self.detail}"
+
+
+@dataclass(frozen=True)
+class ClassificationReport:
+    """The outcome of :func:`classify`: each assumption, passed or failed, and why.
+
+    Attributes
+    ----------
+    kind : str or None
+        The first class in :data:`KINDS` whose checks all pass, or ``None``.
+    classes : tuple of str
+        Every class whose checks all pass (a double integrator is also ``"mixed"``).
+    checks : dict
+        For each class name, its tuple of :class:`Check`.
+    eigenvalues : ndarray
+        Eigenvalues of ``A`` (for information; decisions use clusters and ranks).
+    n_states, n_inputs, n_outputs : int
+        Dimensions ``n``, ``m`` and ``p`` of the model.
+    tolerances : Tolerances
+        The tolerances the decisions used.
+    """
+
+    kind: str | None
+    classes: tuple[str, ...]
+    checks: dict[str, tuple[Check, ...]]
+    eigenvalues: NDArray[np.complex128] = field(repr=False)
+    n_states: int
+    n_inputs: int
+    n_outputs: int
+    tolerances: Tolerances
+
+    def failures(self, kind: str) -> tuple[Check, ...]:
+        """The failed checks of class ``kind``."""
+        return tuple(c for c in self.checks[kind] if not c.passed)
+
+    def summary(self) -> str:
+        """A readable multi-line account of every check."""
+        lines = [
+            f"model: n={self.n_states} states, m={self.n_inputs} inputs, "
+            f"p={self.n_outputs} outputs; class: {self.kind or 'none'}"
+        ]
+        for kind in KINDS:
+            verdict = "holds" if kind in self.classes else "fails"
+            lines.append(f"{kind} {verdict}:")
+            lines.extend(f"  {c}" for c in self.checks[kind])
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    def require(self, kind: str | None = None) -> str:
+        """Return the class to use, or raise :class:`AssumptionError` saying why none fits.
+
+        Parameters
+        ----------
+        kind : str, optional
+            Insist on this class (it must hold); default: :attr:`kind`.
+        """
+        if kind is not None:
+            if kind not in KINDS:
+                raise ValueError(f"unknown agent class {kind!r}; choose one of {KINDS}")
+            if kind not in self.classes:
+                reasons = "; ".join(str(c) for c in self.failures(kind))
+                raise AssumptionError(
+                    f"the model is not in class {kind!r}: {reasons}", report=self
+                )
+            return kind
+        if self.kind is None:
+            parts = []
+            for k in KINDS:
+                parts.append(f"{k}: " + "; ".join(str(c) for c in self.failures(k)))
+            raise AssumptionError(
+                "the model satisfies none of the paper's assumptions.\n  "
+                + "\n  ".join(parts),
+                report=self,
+            )
+        return self.kind
+
+
+def check_shapes(
+    A: Any, B: Any, C: Any | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Validate and return ``(A, B, C)`` as float arrays; ``C=None`` means ``I_n``."""
+    A = as_matrix(A, "A")
+    if A.shape[0] != A.shape[1]:
+        raise DimensionError(f"`A` must be square; got shape {A.shape}")
+    n = A.shape[0]
+    B = as_matrix(B, "B")
+    if B.shape[0] != n:
+        raise DimensionError(
+            f"`B` must have n={n} rows to match `A` {A.shape}; got shape {B.shape}"
+        )
+    if C is None:
+        C = np.eye(n)
+    else:
+        C = as_matrix(C, "C")
+        if C.shape[1] != n:
+            raise DimensionError(
+                f"`C` must have n={n} columns to match `A` {A.shape}; got shape {C.shape}"
+            )
+    return A, B, C
+
+
+def _fmt(z: complex) -> str:
+    z = complex(z)
+    if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
+        return f"{z.real:.6g}"
+    return f"{z.real:.6g}{z.imag:+.6g}j"
+
+
+def _pbh(
+    A: NDArray[np.float64],
+    M: NDArray[np.float64],
+    clusters: list[tuple[complex, int]],
+    *,
+    rtol: float,
+    name: str,
+    what: str,
+    dual: bool,
+) -> Check:
+    """PBH test: ``[A - λI, M]`` (or ``[A - λI; M]`` when ``dual``) has rank n at each cluster."""
+    n = A.shape[0]
+    scale_base = max(1.0, float(np.linalg.norm(np.vstack([A, M]) if dual else np.hstack([A, M]), 2)))
+    bad: list[complex] = []
+    deficient = False
+    worst = np.inf
+    details: list[str] = []
+    for mu, _ in clusters:
+        shifted = A - mu * np.eye(n)
+        pencil = np.vstack([shifted, M]) if dual else np.hstack([shifted, M])
+        d = rank_decision(pencil, rtol=rtol, scale=scale_base + abs(mu))
+        worst = min(worst, d.smallest_kept)
+        if d.rank < n or d.ambiguous:
+            deficient = deficient or d.rank < n
+            bad.append(mu)
+            details.append(f"at eigenvalue {_fmt(mu)}: {d.describe()}")
+    if bad:
+        verdict = "fails" if deficient else "is numerically ambiguous"
+        return Check(
+            name, False, f"{what} {verdict} (PBH test) " + "; ".join(details), tuple(bad)
+        )
+    return Check(name, True, f"{what} (PBH margin: smallest singular value {worst:.2e})")
+
+
+def _clusters(
+    A: NDArray[np.float64], tol: Tolerances
+) -> tuple[NDArray[np.complex128], list[tuple[complex, int]]]:
+    eigs = np.linalg.eigvals(A).astype(np.complex128)
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    groups = cluster_eigenvalues(eigs, tol=tol.cluster * scale)
+    return eigs, [(complex(eigs[g].mean()), int(g.size)) for g in groups]
+
+
+def _neutral_checks(
+    A: NDArray[np.float64], clusters: list[tuple[complex, int]], tol: Tolerances
+) -> list[Check]:
+    n = A.shape[0]
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    unstable = [mu for mu, _ in clusters if mu.real > tol.imaginary * scale]
+    if unstable:
+        lhp = Check(
+            "closed_left_half_plane",
+            False,
+            "eigenvalue(s) with positive real part: " + ", ".join(_fmt(z) for z in unstable),
+            tuple(unstable),
+        )
+    else:
+        lhp = Check("closed_left_half_plane", True, "every eigenvalue has Re <= 0")
+    axis = [(mu, k) for mu, k in clusters if abs(mu.real) <= tol.imaginary * scale]
+    defective: list[complex] = []
+    notes: list[str] = []
+    for mu, k in axis:
+        mu_axis = complex(0.0, mu.imag)
+        shifted = A - mu_axis * np.eye(n)
+        s = scale + abs(mu_axis)
+        r1 = rank_decision(shifted, rtol=tol.rank, scale=s)
+        r2 = rank_decision(shifted @ shifted, rtol=tol.rank, scale=s * s)
+        geometric = n - r1.rank
+        if r1.rank != r2.rank or r1.ambiguous or r2.ambiguous or geometric != k:
+            defective.append(mu_axis)
+            notes.append(
+                f"{_fmt(mu_axis)} (algebraic multiplicity {k}, geometric {geometric}; "
+                f"A-λI {r1.describe()}; (A-λI)² {r2.describe()})"
+            )
+    if defective:
+        semi = Check(
+            "imaginary_axis_semisimple",
+            False,
+            "imaginary-axis eigenvalue(s) with a Jordan block: " + "; ".join(notes),
+            tuple(defective),
+        )
+    elif axis:
+        semi = Check(
+            "imaginary_axis_semisimple",
+            True,
+            "imaginary-axis eigenvalues " + ", ".join(_fmt(complex(0, mu.imag)) for mu, _ in axis)
+            + " are semisimple",
+        )
+    else:
+        semi = Check("imaginary_axis_semisimple", True, "no eigenvalue on the imaginary axis")
+    return [lhp, semi]
+
+
+def _double_integrator_checks(
+    A: NDArray[np.float64], B: NDArray[np.float64], tol: Tolerances
+) -> list[Check]:
+    n, m = B.shape
+    out = [
+        Check(
+            "n_equals_2m",
+            n == 2 * m,
+            f"n = {n}, m = {m}" + ("" if n == 2 * m else f": a double integrator has n = 2m = {2 * m}"),
+        )
+    ]
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    r2 = rank_decision(A @ A, rtol=tol.rank, scale=scale * scale)
+    ok = r2.rank == 0 and not r2.ambiguous
+    out.append(
+        Check(
+            "A_squared_zero",
+            ok,
+            f"A² has {r2.describe()}" + ("" if ok else "; a double integrator has A² = 0"),
+            () if ok else tuple(complex(z) for z in np.linalg.eigvals(A) if abs(z) > tol.cluster * scale),
+        )
+    )
+    return out
+
+
+def _mixed_checks(
+    A: NDArray[np.float64],
+    m: int,
+    clusters: list[tuple[complex, int]],
+    tol: Tolerances,
+) -> list[Check]:
+    n = A.shape[0]
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    ranks: list[RankDecision] = []
+    power = np.eye(n)
+    for k in (1, 2, 3):
+        power = power @ A
+        ranks.append(rank_decision(power, rtol=tol.rank, scale=scale**k))
+    r1, r2, r3 = ranks
+    out: list[Check] = []
+    geometric = n - r1.rank
+    out.append(
+        Check(
+            "zero_geometric_multiplicity",
+            geometric == m and not r1.ambiguous,
+            f"dim ker A = {geometric} (A has {r1.describe()}); Assumption 2 needs m = {m}",
+            () if geometric == m else (0j,),
+        )
+    )
+    ok3 = r2.rank == r3.rank and not (r2.ambiguous or r3.ambiguous)
+    out.append(
+        Check(
+            "zero_jordan_blocks_at_most_2",
+            ok3,
+            f"rank A² = {r2.rank}, rank A³ = {r3.rank} (A²: {r2.describe()}; A³: {r3.describe()})"
+            + ("" if ok3 else ": the zero eigenvalue has a Jordan block of size 3 or more"),
+            () if ok3 else (0j,),
+        )
+    )
+    q = r1.rank - r2.rank
+    algebraic = n - r2.rank if ok3 else n - r3.rank
+    out.append(
+        Check(
+            "zero_algebraic_multiplicity",
+            ok3 and algebraic == m + q,
+            f"algebraic multiplicity {algebraic} = m + q with q = {q} Jordan block(s) of size 2",
+        )
+    )
+    others = [(mu, k) for mu, k in clusters if abs(mu) > tol.cluster * scale]
+    off_axis = [mu for mu, _ in others if abs(mu.real) > tol.imaginary * scale]
+    repeated = [mu for mu, k in others if k > 1]
+    ok_other = not off_axis and not repeated
+    detail = "non-zero eigenvalues " + (
+        ", ".join(_fmt(complex(0, mu.imag)) for mu, _ in others) if others else "none"
+    )
+    if off_axis:
+        detail = "eigenvalue(s) off the imaginary axis: " + ", ".join(_fmt(z) for z in off_axis)
+    elif repeated:
+        detail = "repeated non-zero eigenvalue(s): " + ", ".join(_fmt(z) for z in repeated)
+    else:
+        detail += " are simple and purely imaginary"
+    out.append(
+        Check("other_eigenvalues_simple_imaginary", ok_other, detail, tuple(off_axis + repeated))
+    )
+    return out
+
+
+def classify(
+    A: Any, B: Any, C: Any | None = None, *, tolerances: Tolerances | None = None
+) -> ClassificationReport:
+    """Classify the agent model ``x' = A x + B sat(u)``, ``y = C x``.
+
+    Parameters
+    ----------
+    A, B : array_like
+        System and input matrices, shapes ``(n, n)`` and ``(n, m)``.
+    C : array_like, optional
+        Output matrix, shape ``(p, n)``; omitted means full-state coupling (``C = I``).
+    tolerances : Tolerances, optional
+        Thresholds of the numerical decisions; see :class:`Tolerances`.
+
+    Returns
+    -------
+    ClassificationReport
+        Every check of every class, passed or failed, with its numbers.
+
+    Raises
+    ------
+    DimensionError
+        If the shapes are inconsistent.
+    ValueError
+        If an entry is complex, NaN or infinite.
+
+    Examples
+    --------
+    >>> import scalesync as ss
+    >>> report = ss.classify([[0, 1], [0, 0]], [[0], [1]], [[1, 0]])
+    >>> report.kind
+    'double_integrator'
+    >>> report.classes
+    ('double_integrator', 'mixed')
+    """
+    A, B, C = check_shapes(A, B, C)
+    tol = tolerances or Tolerances()
+    n, m = B.shape
+    eigs, clusters = _clusters(A, tol)
+    ctrb = _pbh(A, B, clusters, rtol=tol.rank, name="controllable", what="(A, B) controllable",
+                dual=False)
+    obsv = _pbh(A, C, clusters, rtol=tol.rank, name="observable", what="(C, A) observable",
+                dual=True)
+    checks = {
+        "neutrally_stable": (ctrb, obsv, *_neutral_checks(A, clusters, tol)),
+        "double_integrator": (*_double_integrator_checks(A, B, tol), ctrb, obsv),
+        "mixed": (ctrb, obsv, *_mixed_checks(A, m, clusters, tol)),
+    }
+    classes = tuple(k for k in KINDS if all(c.passed for c in checks[k]))
+    return ClassificationReport(
+        kind=classes[0] if classes else None,
+        classes=classes,
+        checks=checks,
+        eigenvalues=eigs,
+        n_states=n,
+        n_inputs=m,
+        n_outputs=C.shape[0],
+        tolerances=tol,
+    )

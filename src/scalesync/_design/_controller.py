@@ -1,0 +1,173 @@
+"""The per-agent controller in the general form of Problem 1.
+
+    x_c' = A_c x_c + B_c σ(u) + C_c ζ̄ + D_c ζ̂,     u = F_c x_c,
+    ξ    = H_c x_c + E_c σ(u),                      ζ̂ = Σ_j a_ij (ξ_i - ξ_j),
+
+where ``ζ̄ = Σ_j ℓ̄_ij (y_j - y_r)`` is what the network measures. The paper's ξ of the
+partial-state protocols contains the agent's own saturated input ``σ(u)``; ``E_c`` carries
+that part (it is zero for full-state coupling). Root agents (``ι_i = 1``) get different
+``A_c``/``B_c``: every protocol contains ``ι_i`` terms.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._saturation import saturate
+from ._checks import Matrix
+from ._protocol import ProtocolSpec
+
+__all__ = ["Controller", "build_controller"]
+
+_MATRICES = ("A_c", "B_c", "C_c", "D_c", "F_c", "H_c", "E_c")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """One agent's protocol as matrices, implementable without scalesync.
+
+    Attributes
+    ----------
+    protocol : ProtocolSpec
+        Which of the six protocols.
+    root : bool
+        Whether this is the controller of a root agent (``ι_i = 1``).
+    A_c, B_c, C_c, D_c, F_c, H_c, E_c : ndarray
+        The general form above.
+    state : tuple of str
+        The blocks of ``x_c`` in order, with sizes (``("χ[n]",)`` or ``("x̂[n]", "χ[n]")``).
+    exchanged : tuple of str
+        The blocks of ξ sent to neighbours.
+    saturation : float
+        Saturation level of ``σ`` (1 in the paper).
+    """
+
+    protocol: ProtocolSpec
+    root: bool
+    A_c: Matrix
+    B_c: Matrix
+    C_c: Matrix
+    D_c: Matrix
+    F_c: Matrix
+    H_c: Matrix
+    E_c: Matrix
+    state: tuple[str, ...]
+    exchanged: tuple[str, ...]
+    saturation: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in _MATRICES:
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n_c(self) -> int:
+        """Dimension of the controller state ``x_c``."""
+        return int(self.A_c.shape[0])
+
+    def input(self, x_c: ArrayLike) -> NDArray[np.float64]:
+        """The control input ``u = F_c x_c`` (before saturation)."""
+        return self.F_c @ np.asarray(x_c, dtype=np.float64)
+
+    def message(self, x_c: ArrayLike) -> NDArray[np.float64]:
+        """What the agent sends to its neighbours: ``ξ = H_c x_c + E_c σ(u)``."""
+        x_c = np.asarray(x_c, dtype=np.float64)
+        return self.H_c @ x_c + self.E_c @ saturate(self.input(x_c), self.saturation)
+
+    def derivative(
+        self, x_c: ArrayLike, zeta_bar: ArrayLike, zeta_hat: ArrayLike
+    ) -> NDArray[np.float64]:
+        """``x_c'`` given the measured ``ζ̄`` and the exchanged ``ζ̂``."""
+        x_c = np.asarray(x_c, dtype=np.float64)
+        sat_u = saturate(self.input(x_c), self.saturation)
+        return (
+            self.A_c @ x_c
+            + self.B_c @ sat_u
+            + self.C_c @ np.asarray(zeta_bar, dtype=np.float64)
+            + self.D_c @ np.asarray(zeta_hat, dtype=np.float64)
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable description (matrices as nested lists)."""
+        out: dict[str, Any] = {
+            "form": "x_c' = A_c x_c + B_c sat(u) + C_c zeta_bar + D_c zeta_hat; u = F_c x_c; "
+            "xi = H_c x_c + E_c sat(u); zeta_hat_i = sum_j a_ij (xi_i - xi_j); "
+            "zeta_bar_i = sum_j lbar_ij (y_j - y_r)",
+            "protocol": self.protocol.number,
+            "kind": self.protocol.kind,
+            "coupling": self.protocol.coupling,
+            "root": self.root,
+            "state": list(self.state),
+            "exchanged": list(self.exchanged),
+            "saturation": self.saturation,
+        }
+        out.update({name: getattr(self, name).tolist() for name in _MATRICES})
+        return out
+
+    def save(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` as JSON to ``path`` (atomically) and return the path."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=2))
+        tmp.replace(path)
+        return path
+
+
+def build_controller(
+    protocol: ProtocolSpec,
+    *,
+    A: Matrix,
+    B: Matrix,
+    C: Matrix,
+    F: Matrix | None,
+    feedback: Matrix,
+    root: bool,
+) -> Controller:
+    """Assemble the general form of ``protocol`` for one agent (``feedback`` includes ρ)."""
+    n, m = B.shape
+    iota = 1.0 if root else 0.0
+    I, Z = np.eye(n), np.zeros((n, n))
+    if protocol.coupling == "full":
+        # χ' = Aχ + Bσ(u) + ζ̄ - ζ̂ - ιχ,  ξ = χ
+        return Controller(
+            protocol=protocol,
+            root=root,
+            A_c=A - iota * I,
+            B_c=B,
+            C_c=I,
+            D_c=-I,
+            F_c=feedback,
+            H_c=I,
+            E_c=np.zeros((n, m)),
+            state=(f"chi[{n}]",),
+            exchanged=(f"chi[{n}]",),
+        )
+    assert F is not None
+    p = C.shape[0]
+    # x̂' = A x̂ + B ζ̂2 + F(ζ̄ - C x̂) + ι B σ(u);  χ' = Aχ + Bσ(u) + x̂ - ζ̂1 - ιχ
+    A_c = np.block([[A - F @ C, Z], [I, A - iota * I]])
+    B_c = np.vstack([iota * B, B])
+    C_c = np.vstack([F, np.zeros((n, p))])
+    D_c = np.block([[np.zeros((n, n)), B], [-I, np.zeros((n, m))]])
+    H_c = np.block([[Z, I], [np.zeros((m, n)), np.zeros((m, n))]])
+    E_c = np.vstack([np.zeros((n, m)), np.eye(m)])
+    return Controller(
+        protocol=protocol,
+        root=root,
+        A_c=A_c,
+        B_c=B_c,
+        C_c=C_c,
+        D_c=D_c,
+        F_c=np.hstack([np.zeros((m, n)), feedback]),
+        H_c=H_c,
+        E_c=E_c,
+        state=(f"x_hat[{n}]", f"chi[{n}]"),
+        exchanged=(f"chi[{n}]", f"sat(u)[{m}]"),
+    )

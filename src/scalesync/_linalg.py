@@ -1,0 +1,130 @@
+"""Numerically careful linear algebra used by classification and design.
+
+Every rank decision is made from singular values with a relative tolerance, and returns
+the singular-value gap behind it so that callers can report it and refuse ambiguous cases.
+Eigenvectors of defective eigenvalues are never used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "RankDecision",
+    "cluster_eigenvalues",
+    "null_space",
+    "rank_decision",
+]
+
+#: A singular value within this factor of the threshold makes a rank decision ambiguous.
+AMBIGUITY_FACTOR = 100.0
+
+
+@dataclass(frozen=True)
+class RankDecision:
+    """The numerical rank of a matrix and the evidence for it.
+
+    Attributes
+    ----------
+    rank : int
+        Number of singular values above ``threshold``.
+    threshold : float
+        Absolute threshold used: ``rtol * scale``.
+    smallest_kept : float
+        Smallest singular value counted in the rank (``inf`` if the rank is 0).
+    largest_dropped : float
+        Largest singular value below the threshold (``0.0`` if the rank is full).
+    """
+
+    rank: int
+    threshold: float
+    smallest_kept: float
+    largest_dropped: float
+
+    @property
+    def gap(self) -> float:
+        """Ratio ``smallest_kept / largest_dropped`` (``inf`` when either side is empty)."""
+        if self.largest_dropped == 0.0 or not np.isfinite(self.smallest_kept):
+            return float("inf")
+        return self.smallest_kept / self.largest_dropped
+
+    @property
+    def ambiguous(self) -> bool:
+        """True when a singular value lies within a factor ``AMBIGUITY_FACTOR`` of the threshold."""
+        lo = self.threshold / AMBIGUITY_FACTOR
+        hi = self.threshold * AMBIGUITY_FACTOR
+        return bool(lo < self.smallest_kept < hi or lo < self.largest_dropped < hi)
+
+    def describe(self) -> str:
+        """One line: rank, threshold and the singular values on either side of it."""
+        return (
+            f"rank {self.rank} (threshold {self.threshold:.2e}; smallest kept singular value "
+            f"{self.smallest_kept:.2e}, largest dropped {self.largest_dropped:.2e})"
+        )
+
+
+def rank_decision(
+    matrix: NDArray[np.complexfloating] | NDArray[np.floating],
+    *,
+    rtol: float,
+    scale: float | None = None,
+) -> RankDecision:
+    """Numerical rank of ``matrix`` with threshold ``rtol * scale``.
+
+    ``scale`` defaults to the largest singular value (and to 1 for a zero matrix). Pass the
+    norm of the matrix the quantity was computed from (for example ``||A||**k`` for ``A**k``)
+    so that a matrix that should be zero is not measured against its own rounding errors.
+    """
+    s = np.linalg.svd(matrix, compute_uv=False)
+    if scale is None:
+        scale = float(s[0]) if s.size and s[0] > 0 else 1.0
+    threshold = rtol * max(scale, np.finfo(float).tiny)
+    kept = s[s > threshold]
+    dropped = s[s <= threshold]
+    return RankDecision(
+        rank=int(kept.size),
+        threshold=float(threshold),
+        smallest_kept=float(kept[-1]) if kept.size else float("inf"),
+        largest_dropped=float(dropped[0]) if dropped.size else 0.0,
+    )
+
+
+def null_space(
+    matrix: NDArray[np.floating], *, rtol: float, scale: float | None = None
+) -> tuple[NDArray[np.float64], RankDecision]:
+    """Orthonormal basis of the numerical null space of ``matrix`` and the rank decision."""
+    decision = rank_decision(matrix, rtol=rtol, scale=scale)
+    _, _, vh = np.linalg.svd(matrix)
+    basis = vh[decision.rank :].conj().T
+    return basis, decision
+
+
+def cluster_eigenvalues(
+    eigenvalues: NDArray[np.complexfloating], *, tol: float
+) -> list[NDArray[np.intp]]:
+    """Group eigenvalues closer than ``tol`` (single linkage); return index arrays.
+
+    A defective eigenvalue of multiplicity k is returned by ``eig`` as a cluster of radius
+    about ``eps**(1/k)``; clustering gathers it back so callers work with the cluster mean.
+    """
+    n = eigenvalues.size
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        close = np.nonzero(np.abs(eigenvalues[i + 1 :] - eigenvalues[i]) <= tol)[0] + i + 1
+        for j in close:
+            parent[find(int(j))] = find(i)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    order = sorted(groups.values(), key=lambda g: (eigenvalues[g].real.mean(), eigenvalues[g].imag.mean()))
+    return [np.array(g, dtype=np.intp) for g in order]
