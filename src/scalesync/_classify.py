@@ -17,8 +17,10 @@ All tests are invariant under similarity transforms and never use eigenvectors o
 defective eigenvalue: controllability and observability by PBH tests at each eigenvalue
 cluster, semisimplicity by ``rank(A - λI) = rank((A - λI)²)``, and the zero-eigenvalue
 structure by SVD ranks of ``A``, ``A²`` and ``A³``. Every rank decision carries its
-singular-value gap; a decision with a singular value within a factor 100 of the threshold
-is reported as ambiguous and makes the check fail.
+singular-value gap; a decision with a singular value within a factor 10 of the threshold
+is reported as ambiguous and makes the check fail. Ranks of powers are computed without
+forming them (``rank M² = rank(M U)`` with ``U`` a basis of ``range M``), so every decision
+is made at the scale of ``||A||``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._errors import AssumptionError, DimensionError
-from ._linalg import RankDecision, cluster_eigenvalues, rank_decision
+from ._linalg import cluster_eigenvalues, power_ranks, rank_decision
 from ._validation import as_matrix
 
 __all__ = [
@@ -53,7 +55,8 @@ class Tolerances:
     Attributes
     ----------
     rank : float
-        Relative threshold of every SVD rank decision (default ``1e-8``).
+        Relative threshold of every SVD rank decision (default ``1e-9``); a singular value
+        within a factor 10 of the threshold makes the decision ambiguous.
     cluster : float
         Eigenvalues closer than this are one cluster (default ``1e-5``); a defective
         eigenvalue is split by ``eig`` into such a cluster.
@@ -62,7 +65,7 @@ class Tolerances:
         (default ``1e-7``).
     """
 
-    rank: float = 1e-8
+    rank: float = 1e-9
     cluster: float = 1e-5
     imaginary: float = 1e-7
 
@@ -272,8 +275,7 @@ def _neutral_checks(
         mu_axis = complex(0.0, mu.imag)
         shifted = A - mu_axis * np.eye(n)
         s = scale + abs(mu_axis)
-        r1 = rank_decision(shifted, rtol=tol.rank, scale=s)
-        r2 = rank_decision(shifted @ shifted, rtol=tol.rank, scale=s * s)
+        r1, r2 = power_ranks(shifted, 2, rtol=tol.rank, scale=s)
         geometric = n - r1.rank
         if r1.rank != r2.rank or r1.ambiguous or r2.ambiguous or geometric != k:
             defective.append(mu_axis)
@@ -312,7 +314,7 @@ def _double_integrator_checks(
         )
     ]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    r2 = rank_decision(A @ A, rtol=tol.rank, scale=scale * scale)
+    r2 = power_ranks(A, 2, rtol=tol.rank, scale=scale)[1]
     ok = r2.rank == 0 and not r2.ambiguous
     out.append(
         Check(
@@ -333,12 +335,7 @@ def _mixed_checks(
 ) -> list[Check]:
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    ranks: list[RankDecision] = []
-    power = np.eye(n)
-    for k in (1, 2, 3):
-        power = power @ A
-        ranks.append(rank_decision(power, rtol=tol.rank, scale=scale**k))
-    r1, r2, r3 = ranks
+    r1, r2, r3 = power_ranks(A, 3, rtol=tol.rank, scale=scale)
     out: list[Check] = []
     geometric = n - r1.rank
     out.append(

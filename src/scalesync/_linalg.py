@@ -16,11 +16,13 @@ __all__ = [
     "RankDecision",
     "cluster_eigenvalues",
     "null_space",
+    "power_ranks",
     "rank_decision",
+    "range_basis",
 ]
 
 #: A singular value within this factor of the threshold makes a rank decision ambiguous.
-AMBIGUITY_FACTOR = 100.0
+AMBIGUITY_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,42 @@ def null_space(
     _, _, vh = np.linalg.svd(matrix)
     basis = vh[decision.rank :].conj().T
     return basis, decision
+
+
+def range_basis(
+    matrix: NDArray[np.floating], *, rtol: float, scale: float | None = None
+) -> tuple[NDArray[np.float64], RankDecision]:
+    """Orthonormal basis of the numerical range (column space) of ``matrix``."""
+    decision = rank_decision(matrix, rtol=rtol, scale=scale)
+    u, _, _ = np.linalg.svd(matrix, full_matrices=False)
+    return u[:, : decision.rank], decision
+
+
+def power_ranks(
+    matrix: NDArray[np.floating] | NDArray[np.complexfloating],
+    k: int,
+    *,
+    rtol: float,
+    scale: float,
+) -> list[RankDecision]:
+    """Rank decisions for ``M, M², ..., M^k``, each made at the scale of ``M``.
+
+    ``rank M^j = rank(M U)`` where ``U`` is an orthonormal basis of ``range M^(j-1)``, so no
+    power is formed: forming ``M^j`` would measure its singular values against
+    ``||M||^j``, far too coarse for a non-normal ``M``.
+    """
+    out: list[RankDecision] = []
+    basis = np.eye(matrix.shape[0], dtype=matrix.dtype)
+    for _ in range(k):
+        image = matrix @ basis
+        if image.shape[1] == 0:
+            out.append(RankDecision(0, rtol * scale, float("inf"), 0.0))
+            continue
+        decision = rank_decision(image, rtol=rtol, scale=scale)
+        u, _, _ = np.linalg.svd(image, full_matrices=False)
+        basis = u[:, : decision.rank]
+        out.append(decision)
+    return out
 
 
 def cluster_eigenvalues(

@@ -33,7 +33,7 @@ from scipy import optimize
 from .._agent import Agent
 from .._classify import Check
 from .._errors import GainError
-from .._linalg import rank_decision
+from .._linalg import power_ranks
 from ._checks import (
     Matrix,
     check_negative_definite,
@@ -48,6 +48,8 @@ __all__ = ["MixedDesigner", "MixedGains", "check_K_mixed", "design_K_mixed", "in
 
 #: Penalty per unit of decay rate below the target, in units of log(fastest eigenvalue).
 _DECAY_PENALTY = 50.0
+#: Relative floor on R, so that the margin of (cond2) never vanishes.
+_R_FLOOR = 1e-2
 #: Number of deterministic starting points of the search.
 _STARTS = 2
 
@@ -109,6 +111,8 @@ def _unpack(theta: Matrix, q: int, m: int, pairs: int) -> tuple[Matrix, Matrix, 
 
     P_d = chol(q)
     R = chol(m)
+    # Keep a margin in (cond2): sym(K B̃) = -R with R >= _R_FLOOR·(1 + ||R||)·I.
+    R = R + _R_FLOOR * (1.0 + float(np.linalg.norm(R, 2))) * np.eye(m)
     S = np.zeros((m, m))
     idx = np.triu_indices(m, 1)
     S[idx] = theta[i : i + idx[0].size]
@@ -203,9 +207,8 @@ def check_K_mixed(A: Matrix, form: MixedForm, K: Matrix, P_d: Matrix) -> list[Ch
 def zero_block_count(A: Matrix, *, rtol: float) -> int:
     """``q``: the number of size-2 Jordan blocks at zero, ``rank A - rank A²``."""
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    r1 = rank_decision(A, rtol=rtol, scale=scale).rank
-    r2 = rank_decision(A @ A, rtol=rtol, scale=scale * scale).rank
-    return r1 - r2
+    r1, r2 = power_ranks(A, 2, rtol=rtol, scale=scale)
+    return r1.rank - r2.rank
 
 
 class MixedDesigner(Designer):

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import AssumptionError
-from .._linalg import null_space, rank_decision
+from .._linalg import null_space, range_basis
 
 __all__ = ["MixedForm", "double_integrator_form", "mixed_form"]
 
@@ -128,21 +128,24 @@ def mixed_form(A: Matrix, B: Matrix, *, rtol: float) -> MixedForm:
     """
     n, m = B.shape
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    A2 = A @ A
-    ker1, d1 = null_space(A, rtol=rtol, scale=scale)
-    ker2, d2 = null_space(A2, rtol=rtol, scale=scale * scale)
-    q = ker2.shape[1] - ker1.shape[1]
-    if ker1.shape[1] != m or q < 0 or q > m:
+    ker1, _ = null_space(A, rtol=rtol, scale=scale)
+    # ker A² = ker A ⊕ {x ⟂ ker A : A x ∈ ker A}; found without forming A².
+    comp = null_space(ker1.T, rtol=rtol, scale=1.0)[0] if ker1.size else np.eye(n)
+    leaves = A @ comp - ker1 @ (ker1.T @ (A @ comp)) if ker1.size else A @ comp
+    S2 = comp @ null_space(leaves, rtol=rtol, scale=scale)[0]
+    q = S2.shape[1]
+    if ker1.shape[1] != m or q > m:
         raise AssumptionError(
             f"A does not have the zero-eigenvalue structure of Assumption 2: dim ker A = "
-            f"{ker1.shape[1]} (needs m = {m}), dim ker A² = {ker2.shape[1]}"
+            f"{ker1.shape[1]} (needs m = {m}), dim ker A² = {ker1.shape[1] + q}"
         )
-    S2 = _orth_complement_in(ker2, ker1, q)
+    if q:
+        S2 = np.linalg.qr(S2)[0]
     S1 = A @ S2
     F = _orth_complement_in(ker1, np.linalg.qr(S1)[0] if q else S1, m - q)
-    r2 = rank_decision(A2, rtol=rtol, scale=scale * scale)
-    u, _, _ = np.linalg.svd(A2)
-    W = u[:, : r2.rank]
+    # range A² = A·range A, the invariant complement of ker A² (blocks are at most 2).
+    range1, _ = range_basis(A, rtol=rtol, scale=scale)
+    W, _ = range_basis(A @ range1, rtol=rtol, scale=scale)
     Om = _oscillator_basis(A, W)
     inv = np.hstack([S1, S2, F, Om])
     Gamma = np.linalg.inv(inv)

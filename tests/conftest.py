@@ -1,0 +1,60 @@
+"""Shared helpers: the paper's examples, representative agents of every class, disguises."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import scalesync as ss
+
+
+def hide(A, B, C, *, cond: float, seed: int):
+    """Disguise ``(A, B, C)`` by a random similarity transform of condition number ``cond``."""
+    rng = np.random.default_rng(seed)
+    n = np.asarray(A).shape[0]
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    T = U @ np.diag(np.logspace(0, np.log10(cond), n)) @ V.T
+    Ti = np.linalg.inv(T)
+    return T @ np.asarray(A) @ Ti, T @ np.asarray(B), np.asarray(C) @ Ti
+
+
+def neutral_model():
+    """An oscillator plus a defective asymptotically stable pair (Assumption 1)."""
+    A = np.array([[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, -1, 1], [0, 0, 0, -1.0]])
+    B = np.array([[0.0], [1.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 1.0, 0.0]])
+    return A, B, C
+
+
+def double_integrator_model(m: int = 1):
+    Z, I = np.zeros((m, m)), np.eye(m)
+    A = np.block([[Z, I], [Z, Z]])
+    B = np.vstack([Z, I])
+    C = np.hstack([I, Z])
+    return A, B, C
+
+
+#: One agent model of each class, partial-state outputs.
+MODELS = {
+    "neutrally_stable": neutral_model(),
+    "double_integrator": double_integrator_model(1),
+    "mixed": (ss.example(2).agent.A, ss.example(2).agent.B, ss.example(2).agent.C),
+}
+
+#: (protocol number, kind, coupling) for all six protocols.
+ALL_PROTOCOLS = [(s.number, s.kind, s.coupling) for s in ss.PROTOCOLS.values()]
+
+
+def agent_for(kind: str, coupling: str) -> ss.Agent:
+    A, B, C = MODELS[kind]
+    return ss.Agent(A, B, None if coupling == "full" else C)
+
+
+@pytest.fixture(scope="session")
+def designs() -> dict[int, ss.Design]:
+    """A default design of every protocol (designed once per session)."""
+    return {
+        number: ss.design(agent_for(kind, coupling), coupling=coupling)
+        for number, kind, coupling in ALL_PROTOCOLS
+    }
