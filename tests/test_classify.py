@@ -57,7 +57,9 @@ def test_defective_imaginary_eigenvalue_is_not_neutral():
 def test_uncontrollable_pair():
     A = np.diag([0.0, -1.0])
     B = [[1.0], [0.0]]
-    with pytest.raises(ss.AssumptionError, match=r"controllable fails \(PBH test\) at eigenvalue -1"):
+    with pytest.raises(
+        ss.AssumptionError, match=r"controllable fails \(PBH test\) at eigenvalue -1"
+    ):
         ss.Agent(A, B)
 
 
@@ -92,7 +94,7 @@ def test_repeated_oscillator_fails_assumption_2_not_1():
 
 
 def test_geometric_multiplicity_must_equal_inputs():
-    # Double integrator with two inputs but one chain: dim ker A = 1 != m = 2... use A=0 (3x3), m=1.
+    # A = 0 (2x2) with one input: dim ker A = 2 but m = 1.
     report = ss.classify(np.zeros((2, 2)), [[1.0], [1.0]])
     assert not _failure(report, "mixed", "zero_geometric_multiplicity").passed
 

@@ -46,7 +46,9 @@ def test_neutral_design_of_a_disguised_model(seed):
     agent = ss.Agent(*hide(A, B, C, cond=100.0, seed=seed))
     d = ss.design(agent)
     lyap = d.gains.P @ agent.A + agent.A.T @ d.gains.P
-    assert np.linalg.eigvalsh(lyap).max() <= 1e-8 * np.linalg.norm(d.gains.P, 2) * np.linalg.norm(agent.A, 2)
+    assert np.linalg.eigvalsh(lyap).max() <= 1e-8 * np.linalg.norm(d.gains.P, 2) * np.linalg.norm(
+        agent.A, 2
+    )
     assert d.linear_decay_rate > 0
 
 
@@ -111,10 +113,12 @@ def test_paper_example_2_gains_reproduce():
     ex = ss.example(2)
     d = ex.design()
     assert d.protocol.number == 6 and all(c.passed for c in d.checks)
-    res1, top2, _, q = _mixed_conditions(d)
+    res1, _, _, q = _mixed_conditions(d)
     assert q == 2 and res1 < 1e-14
     KB = d.gains.K @ ex.agent.B
-    np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(KB + KB.T)), [-286.7, -17.8, -5.4], atol=0.1)
+    np.testing.assert_allclose(
+        np.sort(np.linalg.eigvalsh(KB + KB.T)), [-286.7, -17.8, -5.4], atol=0.1
+    )
     assert d.linear_decay_rate == pytest.approx(0.187, abs=1e-3)
     assert np.abs(d.linear_loop_eigenvalues).max() == pytest.approx(143, abs=1)
     obs = np.sort(d.observer_eigenvalues.real)
@@ -188,7 +192,10 @@ def test_full_state_needs_identity_C():
 
 def test_supplied_gains_are_checked():
     agent = ss.example(1).agent
-    with pytest.raises(ss.GainError, match=r"K2_negative_definite: largest eigenvalue of \(K2 \+ K2ᵀ\)/2 is 1\.000e\+00"):
+    with pytest.raises(
+        ss.GainError,
+        match=r"K2_negative_definite: largest eigenvalue of \(K2 \+ K2ᵀ\)/2 is 1\.000e\+00",
+    ):
         ss.design(agent, K=[[-1.0, 1.0]])
     with pytest.raises(ss.GainError, match=r"K1_negative_definite"):
         ss.design(agent, K=[[2.0, -1.0]])
@@ -206,7 +213,9 @@ def test_supplied_P_is_checked():
     agent = agent_for("neutrally_stable", "full")
     with pytest.raises(ss.GainError, match=r"P_positive_definite: smallest eigenvalue of P is -1"):
         ss.design(agent, P=-np.eye(4))
-    with pytest.raises(ss.GainError, match=r"lyapunov_inequality: .* \(must be <= 0; exceeds by 1\.000e\+00\)"):
+    with pytest.raises(
+        ss.GainError, match=r"lyapunov_inequality: .* \(must be <= 0; exceeds by 1\.000e\+00\)"
+    ):
         ss.design(agent, P=np.diag([1.0, 2.0, 1.0, 1.0]))
     with pytest.raises(ss.GainError, match=r"P_symmetric"):
         ss.design(agent, P=np.eye(4) + np.triu(np.ones((4, 4)), 1))
@@ -247,7 +256,7 @@ def test_kind_override():
 
 
 def test_design_rejects_non_agents():
-    with pytest.raises(TypeError, match="must be a scalesync.Agent"):
+    with pytest.raises(TypeError, match=r"must be a scalesync\.Agent"):
         ss.design(np.eye(2))  # type: ignore[arg-type]
 
 

@@ -65,7 +65,9 @@ def test_several_roots_without_spanning_tree_are_valid():
 
 
 def test_unreachable_nodes_are_listed_with_a_fix():
-    with pytest.raises(ss.NetworkError, match=r"2 node\(s\) are not reachable .* 2, 3.*add an edge") as info:
+    with pytest.raises(
+        ss.NetworkError, match=r"2 node\(s\) are not reachable .* 2, 3.*add an edge"
+    ) as info:
         ss.Network.from_edges(4, [(0, 1), (2, 3), (3, 2)], roots=[0])
     assert info.value.unreachable == (2, 3)
 

@@ -172,8 +172,7 @@ class ClassificationReport:
             for k in KINDS:
                 parts.append(f"{k}: " + "; ".join(str(c) for c in self.failures(k)))
             raise AssumptionError(
-                "the model satisfies none of the paper's assumptions.\n  "
-                + "\n  ".join(parts),
+                "the model satisfies none of the paper's assumptions.\n  " + "\n  ".join(parts),
                 report=self,
             )
         return self.kind
@@ -222,7 +221,9 @@ def _pbh(
 ) -> Check:
     """PBH test: ``[A - λI, M]`` (or ``[A - λI; M]`` when ``dual``) has rank n at each cluster."""
     n = A.shape[0]
-    scale_base = max(1.0, float(np.linalg.norm(np.vstack([A, M]) if dual else np.hstack([A, M]), 2)))
+    scale_base = max(
+        1.0, float(np.linalg.norm(np.vstack([A, M]) if dual else np.hstack([A, M]), 2))
+    )
     bad: list[complex] = []
     deficient = False
     worst = np.inf
@@ -238,9 +239,7 @@ def _pbh(
             details.append(f"at eigenvalue {_fmt(mu)}: {d.describe()}")
     if bad:
         verdict = "fails" if deficient else "is numerically ambiguous"
-        return Check(
-            name, False, f"{what} {verdict} (PBH test) " + "; ".join(details), tuple(bad)
-        )
+        return Check(name, False, f"{what} {verdict} (PBH test) " + "; ".join(details), tuple(bad))
     return Check(name, True, f"{what} (PBH margin: smallest singular value {worst:.2e})")
 
 
@@ -294,7 +293,8 @@ def _neutral_checks(
         semi = Check(
             "imaginary_axis_semisimple",
             True,
-            "imaginary-axis eigenvalues " + ", ".join(_fmt(complex(0, mu.imag)) for mu, _ in axis)
+            "imaginary-axis eigenvalues "
+            + ", ".join(_fmt(complex(0, mu.imag)) for mu, _ in axis)
             + " are semisimple",
         )
     else:
@@ -310,7 +310,8 @@ def _double_integrator_checks(
         Check(
             "n_equals_2m",
             n == 2 * m,
-            f"n = {n}, m = {m}" + ("" if n == 2 * m else f": a double integrator has n = 2m = {2 * m}"),
+            f"n = {n}, m = {m}"
+            + ("" if n == 2 * m else f": a double integrator has n = 2m = {2 * m}"),
         )
     ]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
@@ -321,7 +322,9 @@ def _double_integrator_checks(
             "A_squared_zero",
             ok,
             f"A² has {r2.describe()}" + ("" if ok else "; a double integrator has A² = 0"),
-            () if ok else tuple(complex(z) for z in np.linalg.eigvals(A) if abs(z) > tol.cluster * scale),
+            ()
+            if ok
+            else tuple(complex(z) for z in np.linalg.eigvals(A) if abs(z) > tol.cluster * scale),
         )
     )
     return out
@@ -423,10 +426,12 @@ def classify(
     tol = tolerances or Tolerances()
     n, m = B.shape
     eigs, clusters = _clusters(A, tol)
-    ctrb = _pbh(A, B, clusters, rtol=tol.rank, name="controllable", what="(A, B) controllable",
-                dual=False)
-    obsv = _pbh(A, C, clusters, rtol=tol.rank, name="observable", what="(C, A) observable",
-                dual=True)
+    ctrb = _pbh(
+        A, B, clusters, rtol=tol.rank, name="controllable", what="(A, B) controllable", dual=False
+    )
+    obsv = _pbh(
+        A, C, clusters, rtol=tol.rank, name="observable", what="(C, A) observable", dual=True
+    )
     checks = {
         "neutrally_stable": (ctrb, obsv, *_neutral_checks(A, clusters, tol)),
         "double_integrator": (*_double_integrator_checks(A, B, tol), ctrb, obsv),

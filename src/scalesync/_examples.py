@@ -32,7 +32,16 @@ class PaperExample:
 
     def design(self) -> Design:
         """The paper's protocol with the paper's gains (checked like any other)."""
-        return design(self.agent, coupling="partial", rho=self.rho, **self.gains)
+        g = self.gains
+        return design(
+            self.agent,
+            coupling="partial",
+            rho=self.rho,
+            K=g.get("K"),
+            Gamma_x=g.get("Gamma_x"),
+            P_d=g.get("P_d"),
+            F=g.get("F"),
+        )
 
 
 def _example1() -> PaperExample:

@@ -17,8 +17,8 @@ __all__ = [
     "cluster_eigenvalues",
     "null_space",
     "power_ranks",
-    "rank_decision",
     "range_basis",
+    "rank_decision",
 ]
 
 #: A singular value within this factor of the threshold makes a rank decision ambiguous.
@@ -55,7 +55,7 @@ class RankDecision:
 
     @property
     def ambiguous(self) -> bool:
-        """True when a singular value lies within a factor ``AMBIGUITY_FACTOR`` of the threshold."""
+        """True when a singular value is within ``AMBIGUITY_FACTOR`` of the threshold."""
         lo = self.threshold / AMBIGUITY_FACTOR
         hi = self.threshold * AMBIGUITY_FACTOR
         return bool(lo < self.smallest_kept < hi or lo < self.largest_dropped < hi)
@@ -164,5 +164,7 @@ def cluster_eigenvalues(
     groups: dict[int, list[int]] = {}
     for i in range(n):
         groups.setdefault(find(i), []).append(i)
-    order = sorted(groups.values(), key=lambda g: (eigenvalues[g].real.mean(), eigenvalues[g].imag.mean()))
+    order = sorted(
+        groups.values(), key=lambda g: (eigenvalues[g].real.mean(), eigenvalues[g].imag.mean())
+    )
     return [np.array(g, dtype=np.intp) for g in order]

@@ -4,4 +4,13 @@ from ._controller import Controller
 from ._design import DESIGNERS, Design, design
 from ._protocol import PROTOCOLS, Designer, Gains, ProtocolSpec
 
-__all__ = ["DESIGNERS", "PROTOCOLS", "Controller", "Design", "Designer", "Gains", "ProtocolSpec", "design"]
+__all__ = [
+    "DESIGNERS",
+    "PROTOCOLS",
+    "Controller",
+    "Design",
+    "Designer",
+    "Gains",
+    "ProtocolSpec",
+    "design",
+]

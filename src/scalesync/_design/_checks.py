@@ -71,7 +71,8 @@ def check_negative_semidefinite(name: str, M: Matrix, *, scale: float, what: str
     return Check(
         name,
         ok,
-        f"largest eigenvalue of {what} is {lam:.3e}" + ("" if ok else f" (must be <= 0; exceeds by {lam:.3e})"),
+        f"largest eigenvalue of {what} is {lam:.3e}"
+        + ("" if ok else f" (must be <= 0; exceeds by {lam:.3e})"),
     )
 
 
@@ -82,7 +83,8 @@ def check_small(name: str, residual: Matrix, *, scale: float, what: str) -> Chec
     return Check(
         name,
         ok,
-        f"max |{what}| = {dev:.2e}" + ("" if ok else f" (must be 0; tolerance {GAIN_RTOL * max(scale, 1.0):.1e})"),
+        f"max |{what}| = {dev:.2e}"
+        + ("" if ok else f" (must be 0; tolerance {GAIN_RTOL * max(scale, 1.0):.1e})"),
     )
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,7 +68,7 @@ class Design:
     @property
     def linear_loop_eigenvalues(self) -> NDArray[np.complex128]:
         """Eigenvalues of ``A + B·feedback``: one agent's loop while no input saturates."""
-        return np.linalg.eigvals(self.agent.A + self.agent.B @ self.feedback)
+        return np.linalg.eigvals(self.agent.A + self.agent.B @ self.feedback).astype(complex)
 
     @property
     def linear_decay_rate(self) -> float:
@@ -81,7 +80,7 @@ class Design:
         """Eigenvalues of ``A - F C`` (partial-state protocols), else ``None``."""
         if self.gains.F is None:
             return None
-        return np.linalg.eigvals(self.agent.A - self.gains.F @ self.agent.C)
+        return np.linalg.eigvals(self.agent.A - self.gains.F @ self.agent.C).astype(complex)
 
     def controller(self, *, root: bool = False) -> Controller:
         """The per-agent controller in the general form of Problem 1.
@@ -239,10 +238,8 @@ def design(
         shape = _shape_of(name, agent, kind)
         if shape is not None and value.shape != shape:
             raise DimensionError(f"`{name}` must have shape {shape}; got {value.shape}")
-        if name == "Gamma_x" and np.linalg.cond(value) > 1e12:
-            raise GainError(
-                f"`Gamma_x` must be non-singular; its condition number is {np.linalg.cond(value):.2e}"
-            )
+        if name == "Gamma_x" and (cond := np.linalg.cond(value)) > 1e12:
+            raise GainError(f"`Gamma_x` must be non-singular; its condition number is {cond:.2e}")
         supplied[name] = value
 
     gains, choices = designer._design(agent, supplied, {"target_decay": target_decay})
@@ -260,9 +257,7 @@ def design(
         checks.append(check_observer(agent.A, agent.C, gains["F"]))
     failed = [c for c in checks if not c.passed]
     if failed:
-        raise GainError(
-            f"the gains of {spec.name} violate: " + "; ".join(str(c) for c in failed)
-        )
+        raise GainError(f"the gains of {spec.name} violate: " + "; ".join(str(c) for c in failed))
     feedback = rho * designer.feedback(agent, gains)
     return Design(
         agent=agent,

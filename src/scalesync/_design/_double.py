@@ -12,9 +12,9 @@ overshoot-driven oscillation once the input leaves saturation).
 
 from __future__ import annotations
 
-import numpy as np
-
 from typing import Any
+
+import numpy as np
 
 from .._agent import Agent
 from .._classify import Check
@@ -85,8 +85,12 @@ class DoubleIntegratorDesigner(Designer):
                 what="[Γ_x A Γ_x⁻¹ - [[0, I], [0, 0]], Γ_x B - [0; I]]",
             ),
             *check_K_double(K, m),
-            check_small("P_d_equals_minus_K1", P_d + K[:, :m], scale=float(np.linalg.norm(K, 2)),
-                        what="P_d + K1"),
+            check_small(
+                "P_d_equals_minus_K1",
+                P_d + K[:, :m],
+                scale=float(np.linalg.norm(K, 2)),
+                what="P_d + K1",
+            ),
         ]
 
     def feedback(self, agent: Agent, gains: dict[str, Matrix]) -> Matrix:

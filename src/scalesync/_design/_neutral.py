@@ -16,10 +16,10 @@ exactly ``ρ``, which makes ``ρ`` the one knob of the design.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import linalg
-
-from typing import Any
 
 from .._agent import Agent
 from .._classify import Check, Tolerances
@@ -39,7 +39,7 @@ def _semisimple_weight(A22: Matrix, tol: Tolerances) -> Matrix:
     k = A22.shape[0]
     if k == 0:
         return np.zeros((0, 0))
-    eigs = np.linalg.eigvals(A22)
+    eigs = np.linalg.eigvals(A22).astype(np.complex128)
     scale = max(1.0, float(np.linalg.norm(A22, 2)))
     cols: list[np.ndarray] = []
     for group in cluster_eigenvalues(eigs, tol=tol.cluster * scale):
@@ -69,7 +69,11 @@ def design_P(A: Matrix, B: Matrix, *, tolerances: Tolerances | None = None) -> M
     threshold = tol.imaginary * scale
     T, Z, sdim = linalg.schur(A, output="real", sort=lambda re, im: re < -threshold)
     A11, A12, A22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]
-    X = linalg.solve_sylvester(A11, -A22, -A12) if sdim and sdim < n else np.zeros((sdim, n - sdim))
+    X = (
+        linalg.solve_sylvester(A11, -A22, -A12)
+        if sdim and sdim < n
+        else np.zeros((sdim, n - sdim))
+    )
     P11 = linalg.solve_continuous_lyapunov(A11.T, -np.eye(sdim)) if sdim else np.zeros((0, 0))
     P22 = _semisimple_weight(A22, tol)
     Tinv = np.eye(n)

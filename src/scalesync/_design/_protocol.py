@@ -109,7 +109,9 @@ class Gains:
     def __getitem__(self, name: str) -> Matrix:
         value = getattr(self, name, None) if name in GAIN_NAMES else None
         if value is None:
-            raise KeyError(f"gain {name!r} is not part of this protocol; it has {list(self.as_dict())}")
+            raise KeyError(
+                f"gain {name!r} is not part of this protocol; it has {list(self.as_dict())}"
+            )
         return value
 
 

@@ -148,7 +148,7 @@ def mixed_form(A: Matrix, B: Matrix, *, rtol: float) -> MixedForm:
     W, _ = range_basis(A @ range1, rtol=rtol, scale=scale)
     Om = _oscillator_basis(A, W)
     inv = np.hstack([S1, S2, F, Om])
-    Gamma = np.linalg.inv(inv)
+    Gamma = np.asarray(np.linalg.inv(inv), dtype=np.float64)
     return MixedForm(
         Gamma_x=Gamma,
         q=q,

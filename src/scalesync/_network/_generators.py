@@ -97,7 +97,11 @@ def star(n_agents: int, *, direction: str = "out") -> Network:
         return _build(N, hub, leaves, (0,), f"star({N})")
     if direction == "both":
         return _build(
-            N, np.concatenate([hub, leaves]), np.concatenate([leaves, hub]), (0,), f"star({N}, both)"
+            N,
+            np.concatenate([hub, leaves]),
+            np.concatenate([leaves, hub]),
+            (0,),
+            f"star({N}, both)",
         )
     raise ValueError(f"`direction` must be 'out' or 'both'; got {direction!r}")
 
@@ -110,12 +114,12 @@ def random_tree(n_agents: int, *, extra_edges: int = 0, seed: Seed = None) -> Ne
     """
     N = _size(n_agents)
     rng = _rng(seed)
-    return _recursive_forest(N, 1, rng, extra_edges, f"random_tree({N}, extra_edges={extra_edges})")
+    return _recursive_forest(
+        N, 1, rng, extra_edges, f"random_tree({N}, extra_edges={extra_edges})"
+    )
 
 
-def forest(
-    n_agents: int, *, n_roots: int, extra_edges: int = 0, seed: Seed = None
-) -> Network:
+def forest(n_agents: int, *, n_roots: int, extra_edges: int = 0, seed: Seed = None) -> Network:
     """A random forest with roots ``0 .. n_roots-1`` (no spanning tree when ``n_roots > 1``).
 
     Node ``i >= n_roots`` receives from a node drawn uniformly from ``0 .. i-1``; plus
@@ -158,9 +162,7 @@ def _recursive_forest(
     )
 
 
-def scale_free(
-    n_agents: int, *, m: int = 2, hubs: str = "send", seed: Seed = None
-) -> Network:
+def scale_free(n_agents: int, *, m: int = 2, hubs: str = "send", seed: Seed = None) -> Network:
     """A directed scale-free network by linear preferential attachment, root 0.
 
     Each new node ``t`` attaches ``m`` edges to earlier nodes chosen with probability
@@ -237,8 +239,10 @@ def erdos_renyi(
     pairs = N * (N - 1)
     for _ in range(max_tries):
         count = rng.binomial(pairs, p)
-        flat = rng.choice(pairs, size=count, replace=False) if pairs <= 10**7 else np.unique(
-            rng.integers(0, pairs, size=count)
+        flat = (
+            rng.choice(pairs, size=count, replace=False)
+            if pairs <= 10**7
+            else np.unique(rng.integers(0, pairs, size=count))
         )
         src = flat // (N - 1)
         off = flat % (N - 1)

@@ -153,7 +153,9 @@ class Network:
             )
         if np.any(~np.isfinite(w)):
             k = int(np.nonzero(~np.isfinite(w))[0][0])
-            raise NetworkError(f"edge {k} ({src_i[k]} -> {dst_i[k]}) has weight {w[k]}; weights must be finite")
+            raise NetworkError(
+                f"edge {k} ({src_i[k]} -> {dst_i[k]}) has weight {w[k]}; weights must be finite"
+            )
         if np.any(w < 0):
             k = int(np.nonzero(w < 0)[0][0])
             raise NetworkError(f"edge {k} ({src_i[k]} -> {dst_i[k]}) has negative weight {w[k]:g}")
@@ -172,7 +174,9 @@ class Network:
         return cls(adj, tuple(int(r) for r in roots), name)
 
     @classmethod
-    def from_adjacency(cls, adjacency: ArrayLike, *, roots: Iterable[int], name: str = "") -> Network:
+    def from_adjacency(
+        cls, adjacency: ArrayLike, *, roots: Iterable[int], name: str = ""
+    ) -> Network:
         """Build from a (dense or sparse) adjacency matrix with ``adjacency[i, j] = a_ij``."""
         if sparse.issparse(adjacency):
             adj = sparse.csr_array(adjacency, dtype=np.float64)
@@ -207,7 +211,9 @@ class Network:
         mat = nx.to_scipy_sparse_array(graph, nodelist=nodes, weight=weight, format="csr")
         # NetworkX: mat[u, v] is the weight of u -> v; ours: a_vu.
         adj = sparse.csr_array(mat.T, dtype=np.float64)
-        return cls(adj, tuple(index[r] for r in roots), getattr(graph, "name", "") or "", tuple(nodes))
+        return cls(
+            adj, tuple(index[r] for r in roots), getattr(graph, "name", "") or "", tuple(nodes)
+        )
 
     # ------------------------------------------------------------------ properties
     @property
@@ -283,7 +289,8 @@ class Network:
 
     def __repr__(self) -> str:
         label = f"{self.name!r}, " if self.name else ""
-        return f"Network({label}N={self.n_agents}, edges={self.n_edges}, roots={list(self.roots)[:5]})"
+        roots = list(self.roots)[:5]
+        return f"Network({label}N={self.n_agents}, edges={self.n_edges}, roots={roots})"
 
 
 def _first(adj: sparse.csr_array, mask: NDArray[np.bool_]) -> tuple[int, int]:
