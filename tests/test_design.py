@@ -229,6 +229,8 @@ def test_supplied_mixed_gains_are_checked():
         ss.design(ex.agent, K=bad, Gamma_x=np.eye(7), P_d=np.eye(2))
     with pytest.raises(ss.GainError, match=r"P_d_positive_definite"):
         ss.design(ex.agent, K=ex.gains["K"], Gamma_x=np.eye(7), P_d=-np.eye(2))
+    with pytest.raises(ss.DimensionError, match=r"`P_d` must have shape \(2, 2\)"):
+        ss.design(ex.agent, K=ex.gains["K"], Gamma_x=np.eye(7), P_d=np.eye(3))
     with pytest.raises(ss.GainError, match=r"`P_d` was given without `K`"):
         ss.design(ex.agent, P_d=np.eye(2))
     weak = ex.gains["K"].copy()

@@ -32,7 +32,7 @@ from scipy import optimize
 
 from .._agent import Agent
 from .._classify import Check
-from .._errors import GainError
+from .._errors import DimensionError, GainError
 from .._linalg import power_ranks
 from ._checks import (
     Matrix,
@@ -247,6 +247,11 @@ class MixedDesigner(Designer):
                 "the design chooses them together)"
             )
         form, how_gamma = self._form(agent, supplied)
+        if "P_d" in supplied and supplied["P_d"].shape != (form.q, form.q):
+            raise DimensionError(
+                f"`P_d` must have shape ({form.q}, {form.q}): the agent has q = {form.q} Jordan "
+                f"block(s) of size 2 at zero; got {supplied['P_d'].shape}"
+            )
         how = {"Gamma_x": how_gamma}
         if "K" in supplied:
             K = supplied["K"]
