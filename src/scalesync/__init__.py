@@ -14,6 +14,8 @@ Networks
 Design
     :func:`design`, :class:`Design`, :class:`Gains`, :class:`Controller`,
     :data:`PROTOCOLS`, :class:`ProtocolSpec`
+Simulation
+    :func:`simulate`, :class:`Simulation`, :class:`ClosedLoop`, :data:`ENGINES`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -29,16 +31,19 @@ from ._errors import AssumptionError, DimensionError, GainError, NetworkError, S
 from ._examples import PaperExample, example
 from ._network import Network
 from ._saturation import saturate
+from ._simulate import ENGINES, ClosedLoop, Simulation, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ENGINES",
     "KINDS",
     "PROTOCOLS",
     "Agent",
     "AssumptionError",
     "Check",
     "ClassificationReport",
+    "ClosedLoop",
     "Controller",
     "Design",
     "DimensionError",
@@ -49,10 +54,12 @@ __all__ = [
     "PaperExample",
     "ProtocolSpec",
     "ScalesyncError",
+    "Simulation",
     "Tolerances",
     "classify",
     "design",
     "example",
     "networks",
     "saturate",
+    "simulate",
 ]

@@ -1,0 +1,7 @@
+"""Simulation of the networked closed loop (reference engine: SciPy's ODE solvers)."""
+
+from ._model import ClosedLoop
+from ._result import Simulation
+from ._simulate import ENGINES, simulate
+
+__all__ = ["ENGINES", "ClosedLoop", "Simulation", "simulate"]

@@ -1,0 +1,191 @@
+"""The networked closed loop of the paper, vectorised over agents.
+
+State layout (one flat vector, blocks stored agent-major so that ``block.reshape(N, n)``
+gives one row per agent)::
+
+    z = [ x (N·n) | x̂ (N·n), partial-state only | χ (N·n) | x_r (n) ]
+
+Right-hand side, with ``σ = sat(χ Kᵀ)`` row-wise and ``L̄`` sparse:
+
+    x'   = x Aᵀ + σ Bᵀ
+    x̂'   = x̂ (A - FC)ᵀ + (L̄ σ) Bᵀ + (L̄ (y - y_r)) Fᵀ            (partial-state)
+    χ'   = χ Aᵀ + σ Bᵀ + L̄ (x - x_r - χ)                         (full-state)
+    χ'   = χ Aᵀ + σ Bᵀ + x̂ - L̄ χ                                 (partial-state)
+    x_r' = A x_r
+
+These are Protocols 1-6 with ``ζ̂_i + ι_i χ_i = Σ_j ℓ̄_ij χ_j`` (and the same for σ): one
+evaluation costs ``O(edges·(n + m + p) + N·n²)`` and has no loop over agents or edges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+
+from .._design import Design
+from .._network import Network
+
+__all__ = ["ClosedLoop"]
+
+Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """The closed loop of ``design`` on ``network``: right-hand side, Jacobian, layout.
+
+    Parameters
+    ----------
+    design : Design
+    network : Network
+    saturation : float or array of shape (m,)
+        Saturation level(s); the paper's is 1.
+    """
+
+    design: Design
+    network: Network
+    saturation: NDArray[np.float64] = field(default_factory=lambda: np.ones(1))
+
+    def __post_init__(self) -> None:
+        level = np.broadcast_to(
+            np.asarray(self.saturation, dtype=np.float64), (self.design.agent.m,)
+        ).copy()
+        if not np.all(np.isfinite(level)) or np.any(level <= 0):
+            raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
+        object.__setattr__(self, "saturation", level)
+        object.__setattr__(self, "_Lbar", self.network.expanded_laplacian())
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def partial(self) -> bool:
+        return self.design.coupling == "partial"
+
+    @property
+    def n_agents(self) -> int:
+        return self.network.n_agents
+
+    @property
+    def n(self) -> int:
+        return self.design.agent.n
+
+    @property
+    def n_controller(self) -> int:
+        """Controller states per agent: ``n`` (full-state) or ``2n`` (partial-state)."""
+        return 2 * self.n if self.partial else self.n
+
+    @property
+    def size(self) -> int:
+        return self.n_agents * (self.n + self.n_controller) + self.n
+
+    def pack(self, x: Vector, xc: Vector, xr: Vector) -> Vector:
+        """Flatten agents ``(N, n)``, controllers ``(N, n_c)`` and exosystem ``(n,)``."""
+        N, n = self.n_agents, self.n
+        parts = [x.reshape(N, n).ravel()]
+        if self.partial:
+            parts.append(xc[:, :n].ravel())
+        parts.append(xc[:, -n:].ravel())
+        parts.append(xr.ravel())
+        return np.concatenate(parts)
+
+    def unpack(self, z: Vector) -> tuple[Vector, Vector, Vector]:
+        """Inverse of :meth:`pack`; also works on ``(size, T)`` arrays (returns time last)."""
+        N, n = self.n_agents, self.n
+        k = N * n
+        x = z[:k].reshape(N, n, *z.shape[1:])
+        if self.partial:
+            xhat = z[k : 2 * k].reshape(N, n, *z.shape[1:])
+            chi = z[2 * k : 3 * k].reshape(N, n, *z.shape[1:])
+            xc = np.concatenate([xhat, chi], axis=1)
+        else:
+            xc = z[k : 2 * k].reshape(N, n, *z.shape[1:])
+        return x, xc, z[-n:]
+
+    # ------------------------------------------------------------------ dynamics
+    def inputs(self, chi: Vector) -> Vector:
+        """Unsaturated inputs ``u = χ Kᵀ`` for ``chi`` of shape ``(..., N, n)``."""
+        return chi @ self.design.feedback.T
+
+    def rhs(self, t: float, z: Vector) -> Vector:
+        """``z'`` at ``z`` (the time ``t`` is unused: the system is autonomous)."""
+        d = self.design
+        A, B, C = d.agent.A, d.agent.B, d.agent.C
+        N, n = self.n_agents, self.n
+        k = N * n
+        Lbar = self._Lbar  # type: ignore[attr-defined]
+        x = z[:k].reshape(N, n)
+        xr = z[-n:]
+        out = np.empty_like(z)
+        if self.partial:
+            xhat = z[k : 2 * k].reshape(N, n)
+            chi = z[2 * k : 3 * k].reshape(N, n)
+        else:
+            chi = z[k : 2 * k].reshape(N, n)
+        sat = np.clip(chi @ d.feedback.T, -self.saturation, self.saturation)
+        Bs = sat @ B.T
+        out[:k] = (x @ A.T + Bs).ravel()
+        if self.partial:
+            F = d.gains.F
+            assert F is not None
+            zeta_bar = Lbar @ ((x - xr) @ C.T)
+            out[k : 2 * k] = (
+                xhat @ (A - F @ C).T + (Lbar @ sat) @ B.T + zeta_bar @ F.T
+            ).ravel()
+            out[2 * k : 3 * k] = (chi @ A.T + Bs + xhat - Lbar @ chi).ravel()
+        else:
+            out[k : 2 * k] = (chi @ A.T + Bs + Lbar @ (x - xr - chi)).ravel()
+        out[-n:] = A @ xr
+        return out
+
+    def jacobian(self, t: float, z: Vector) -> sparse.csr_array:
+        """Sparse Jacobian of :meth:`rhs` (exact where no input is exactly at saturation)."""
+        d = self.design
+        A, B, C = d.agent.A, d.agent.B, d.agent.C
+        N, n = self.n_agents, self.n
+        Lbar = sparse.csr_array(self._Lbar)  # type: ignore[attr-defined]
+        I_N = sparse.identity(N, format="csr")
+        chi = self.unpack(z)[1][:, -n:]
+        u = chi @ d.feedback.T
+        active = (np.abs(u) < self.saturation).astype(np.float64)  # (N, m)
+        # d sat / d chi for agent i: diag(active_i) K  -> block diagonal (N m × N n)
+        K = d.feedback
+        rows = np.repeat(np.arange(N * d.agent.m), n)
+        cols = (np.arange(N)[:, None, None] * n + np.arange(n)[None, None, :]).repeat(
+            d.agent.m, axis=1
+        ).ravel()
+        vals = (active[:, :, None] * K[None, :, :]).ravel()
+        dsat = sparse.csr_array((vals, (rows, cols)), shape=(N * d.agent.m, N * n))
+        kron = sparse.kron
+        Bblk = kron(I_N, sparse.csr_array(B))
+        dBs = Bblk @ dsat  # d(σ Bᵀ)/dχ, (N n × N n)
+        IA = kron(I_N, sparse.csr_array(A))
+        Ln = kron(Lbar, sparse.identity(n))
+        xr_col = -Ln @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n)))
+        Z = None
+        if self.partial:
+            F = d.gains.F
+            assert F is not None
+            LC = kron(Lbar, sparse.csr_array(F @ C))
+            blocks = [
+                [IA, Z, dBs, Z],
+                [LC, kron(I_N, sparse.csr_array(A - F @ C)), kron(Lbar, sparse.csr_array(B)) @ dsat,
+                 -LC @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n)))],
+                [Z, sparse.identity(N * n), IA + dBs - Ln, Z],
+                [Z, Z, Z, sparse.csr_array(A)],
+            ]
+        else:
+            blocks = [
+                [IA, dBs, Z],
+                [Ln, IA + dBs - Ln, xr_col],
+                [Z, Z, sparse.csr_array(A)],
+            ]
+        return sparse.csr_array(sparse.block_array(blocks, format="csr"))
+
+    def linear_matrix(self) -> NDArray[np.float64]:
+        """The dense matrix ``M`` with ``z' = M z`` while no input saturates (tests, small N)."""
+        if self.size > 4000:
+            raise ValueError(f"linear_matrix() is dense; size {self.size} is too large")
+        z = np.zeros(self.size)
+        return self.jacobian(0.0, z).toarray()

@@ -1,0 +1,131 @@
+"""The frozen result of a simulation and the metrics computed from it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._design import Design
+from .._network import Network
+
+__all__ = ["Simulation"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """Trajectories of a networked closed loop, with how they were obtained.
+
+    The time axis is first everywhere.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Recorded times.
+    x : ndarray, shape (T, N, n)
+        Agent states ``x_i(t)``.
+    xr : ndarray, shape (T, n)
+        Exosystem state ``x_r(t)``.
+    controller : ndarray, shape (T, N, n_c)
+        Protocol states: ``χ_i`` (full-state), or ``(x̂_i, χ_i)`` (partial-state).
+    u, sat_u : ndarray, shape (T, N, m)
+        Inputs ``u_i = ρ K χ_i`` before and after saturation.
+    design : Design
+    network : Network
+    settings : dict
+        Horizon, method, tolerances, seed, initial-condition distribution, saturation.
+    status : str
+        ``"finished"`` (reached ``t_final``), ``"synchronized"`` (the ``until`` event fired),
+        ``"failed"`` (solver failure), ``"diverged"`` (NaN or blow-up) or ``"budget"``
+        (step or wall-time budget exhausted).
+    message : str
+        What happened, in words.
+    stats : dict
+        ``n_steps``, ``nfev``, ``njev``, ``wall_time`` (seconds).
+    """
+
+    t: Array
+    x: Array
+    xr: Array
+    controller: Array
+    u: Array
+    sat_u: Array
+    design: Design = field(repr=False)
+    network: Network = field(repr=False)
+    settings: dict[str, Any] = field(repr=False)
+    status: str = "finished"
+    message: str = ""
+    stats: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("t", "x", "xr", "controller", "u", "sat_u"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    @property
+    def success(self) -> bool:
+        """True when the run reached its horizon or its ``until`` event without failing."""
+        return self.status in ("finished", "synchronized")
+
+    @property
+    def chi(self) -> Array:
+        """``χ_i(t)``, shape ``(T, N, n)``."""
+        return self.controller[:, :, -self.x.shape[2] :]
+
+    @property
+    def x_hat(self) -> Array | None:
+        """``x̂_i(t)`` for partial-state protocols, else ``None``."""
+        n = self.x.shape[2]
+        return self.controller[:, :, :n] if self.controller.shape[2] == 2 * n else None
+
+    def sync_error(self, *, relative: bool = False) -> Array:
+        """``max_i ||x_i(t) - x_r(t)||`` over time; ``relative`` divides by its value at t=0."""
+        err = np.linalg.norm(self.x - self.xr[:, None, :], axis=2).max(axis=1)
+        if relative:
+            return err / err[0] if err[0] > 0 else err
+        return err
+
+    def settling_time(self, tol: float = 1e-3, *, relative: bool = True) -> float:
+        """First recorded time after which the (relative) sync error stays ``<= tol``.
+
+        Returns ``inf`` when the error is above ``tol`` at the last recorded time.
+        """
+        err = self.sync_error(relative=relative)
+        above = np.nonzero(err > tol)[0]
+        if above.size == 0:
+            return 0.0
+        last = int(above[-1])
+        if last == err.size - 1:
+            return math.inf
+        # interpolate the crossing in log-error between the last point above and the next
+        e1, e2 = err[last], err[last + 1]
+        t1, t2 = self.t[last], self.t[last + 1]
+        if e2 <= 0:
+            return float(t2)
+        s = (math.log(e1) - math.log(tol)) / (math.log(e1) - math.log(e2))
+        return float(t1 + s * (t2 - t1))
+
+    def saturated_fraction(self) -> float:
+        """Fraction of the recorded time during which some input is saturated."""
+        level = np.asarray(self.settings.get("saturation", 1.0))
+        sat = np.any(np.abs(self.u) >= level, axis=(1, 2)).astype(float)
+        if self.t.size < 2:
+            return float(sat[0]) if sat.size else 0.0
+        dt = np.diff(self.t)
+        return float(np.sum(dt * sat[:-1]) / (self.t[-1] - self.t[0]))
+
+    def summary(self) -> str:
+        """One paragraph: what ran, how it ended, the synchronization reached."""
+        rel = self.sync_error(relative=True)
+        return (
+            f"{self.design.protocol.name} on {self.network!r}: {self.status} "
+            f"({self.message}); t = {self.t[-1]:.6g}, relative sync error {rel[-1]:.3e} "
+            f"(peak {rel.max():.3g}), settling time (1e-3) {self.settling_time(1e-3):.6g}, "
+            f"{self.stats.get('n_steps', 0)} steps, {self.stats.get('wall_time', 0.0):.2f} s"
+        )

@@ -1,0 +1,234 @@
+"""``simulate``: the networked closed loop from initial conditions to synchronization."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._design import Design
+from .._errors import DimensionError
+from .._network import Network
+from .._validation import as_positive_float
+from ._driver import IMPLICIT, METHODS, integrate_loop
+from ._initial import draw_entries
+from ._model import ClosedLoop
+from ._result import Simulation
+
+__all__ = ["ENGINES", "choose_method", "simulate"]
+
+#: Registered simulation engines; ``"scipy"`` (SciPy's ODE solvers) is the reference.
+ENGINES: tuple[str, ...] = ("scipy",)
+
+#: Above this many estimated explicit steps the default method is implicit (BDF).
+_STIFF_STEPS = 2e5
+
+
+def choose_method(loop: ClosedLoop, t_final: float) -> str:
+    """``"RK45"``, or ``"BDF"`` when the loop is stiff for an explicit method.
+
+    The fastest rate in the linear regime is bounded by the fastest eigenvalue of the agent
+    loop, of the observer, and by the coupling ``L̄`` (at most twice the largest weighted
+    in-degree plus one). An explicit method needs about ``t_final · rate / 3`` steps.
+    """
+    d = loop.design
+    rates = [float(np.abs(d.linear_loop_eigenvalues).max())]
+    obs = d.observer_eigenvalues
+    if obs is not None:
+        rates.append(float(np.abs(obs).max()))
+    rates.append(2.0 * float(loop.network.in_degree.max()) + 1.0)
+    steps = t_final * max(rates) / 3.0
+    return "BDF" if steps > _STIFF_STEPS and loop.size <= 200_000 else "RK45"
+
+
+def _block(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise DimensionError(f"`{name}` must have shape {shape}; got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` has NaN or infinite entries")
+    return arr
+
+
+def simulate(
+    design: Design,
+    network: Network,
+    *,
+    t_final: float = 200.0,
+    x0: ArrayLike | None = None,
+    xr0: ArrayLike | None = None,
+    controller0: ArrayLike | None = None,
+    seed: int | np.random.SeedSequence | None = None,
+    ic_size: Sequence[float] = (1.0, 10.0),
+    until: float | None = None,
+    engine: str = "scipy",
+    method: str = "auto",
+    rtol: float = 1e-6,
+    atol: float | None = None,
+    t_eval: ArrayLike | None = None,
+    max_points: int = 4000,
+    max_steps: int | None = None,
+    max_wall_time: float | None = None,
+    saturation: float | ArrayLike = 1.0,
+    progress: bool = True,
+) -> Simulation:
+    """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
+
+    Parameters
+    ----------
+    design : Design
+        The protocol (from :func:`scalesync.design`).
+    network : Network
+        The communication network with its root set.
+    t_final : float, default 200
+        Horizon (the cap when ``until`` is given).
+    x0 : array_like, shape (N, n), optional
+        Agent initial states.
+    xr0 : array_like, shape (n,), optional
+        Exosystem initial state.
+    controller0 : array_like, shape (N, n_c), optional
+        Protocol initial states: ``χ`` (``n_c = n``) or ``(x̂, χ)`` (``n_c = 2n``).
+    seed : int or SeedSequence, optional
+        Required when any initial condition is drawn. Drawn entries are ``±U(lo, hi)``
+        with ``(lo, hi) = ic_size`` and a random sign, independently for every entry of
+        ``x0``, ``xr0`` and ``controller0``.
+    ic_size : (float, float), default (1, 10)
+        Size range of drawn initial entries.
+    until : float, optional
+        Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
+        first falls to ``until`` (the horizon ``t_final`` still caps the run).
+    engine : {"scipy"}
+        The simulation engine (``"scipy"``: SciPy's ODE solvers, the reference).
+    method : str, default "auto"
+        ``"RK45"``, ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` or
+        ``"auto"`` (RK45, or BDF with the exact sparse Jacobian when the network or gains
+        make the problem stiff).
+    rtol, atol : float
+        Solver tolerances; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
+        Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
+        for accurate trajectories.
+    t_eval : array_like, optional
+        Record at these times; default: every accepted step, thinned by halves beyond
+        ``max_points`` points.
+    max_steps, max_wall_time : optional
+        Budgets; a run that exhausts one ends with ``status="budget"``.
+    saturation : float or array of shape (m,), default 1
+        Saturation level(s) of ``σ`` (the paper's is 1).
+    progress : bool, default True
+        Show a progress bar for runs longer than two seconds.
+
+    Returns
+    -------
+    Simulation
+        Trajectories, inputs, settings and status. Solver failure, NaN and divergence are
+        reported in ``status``/``message`` (``success`` is False), never returned silently.
+
+    Examples
+    --------
+    >>> import scalesync as ss
+    >>> d = ss.design(ss.example(1).agent)
+    >>> sim = ss.simulate(d, ss.networks.paper_network(1), t_final=50, seed=1, progress=False)
+    >>> sim.success, sim.x.shape == (sim.t.size, 3, 2)
+    (True, True)
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
+    if not isinstance(network, Network):
+        raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; registered engines: {list(ENGINES)}")
+    if method != "auto" and method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {list(METHODS)}")
+    t_final = as_positive_float(t_final, "t_final")
+    rtol = as_positive_float(rtol, "rtol")
+    if until is not None:
+        until = as_positive_float(until, "until")
+    loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
+    N, n, nc = loop.n_agents, loop.n, loop.n_controller
+    x0_ = _block(x0, (N, n), "x0")
+    xr0_ = _block(xr0, (n,), "xr0")
+    c0_ = _block(controller0, (N, nc), "controller0")
+    if any(v is None for v in (x0_, xr0_, c0_)):
+        if seed is None:
+            raise ValueError(
+                "initial conditions are drawn at random: pass `seed=` (an int) or give all of "
+                "`x0`, `xr0` and `controller0`"
+            )
+        rng = np.random.default_rng(seed)
+        drawn = [draw_entries(rng, s, ic_size) for s in ((N, n), (n,), (N, nc))]
+        x0_ = drawn[0] if x0_ is None else x0_
+        xr0_ = drawn[1] if xr0_ is None else xr0_
+        c0_ = drawn[2] if c0_ is None else c0_
+    assert x0_ is not None and xr0_ is not None and c0_ is not None
+    z0 = loop.pack(x0_, c0_, xr0_)
+    if method == "auto":
+        method = choose_method(loop, t_final)
+    if atol is None:
+        atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
+    atol = as_positive_float(atol, "atol")
+
+    event = None
+    if until is not None:
+        err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
+        scale = err0 if err0 > 0 else 1.0
+        k = N * n
+        level = until
+
+        def event(z: NDArray[np.float64]) -> float:
+            x, xr = z[:k].reshape(N, n), z[-n:]
+            return float(np.linalg.norm(x - xr, axis=1).max()) / scale - level
+
+    start = time.perf_counter()
+    out = integrate_loop(
+        loop.rhs,
+        z0,
+        t_final,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        jac=loop.jacobian if method in IMPLICIT else None,
+        t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
+        max_points=max_points,
+        event=event,
+        max_steps=max_steps,
+        max_wall_time=max_wall_time,
+        progress=progress,
+    )
+    wall = time.perf_counter() - start
+    x, xc, xr = loop.unpack(out.z.T)
+    x = np.moveaxis(x, -1, 0)
+    xc = np.moveaxis(xc, -1, 0)
+    xr = np.moveaxis(xr, -1, 0)
+    u = loop.inputs(xc[:, :, -n:])
+    settings: dict[str, Any] = {
+        "engine": engine,
+        "t_final": t_final,
+        "method": method,
+        "rtol": rtol,
+        "atol": atol,
+        "until": until,
+        "seed": None if seed is None else str(seed),
+        "ic_size": [float(v) for v in ic_size],
+        "saturation": loop.saturation.tolist(),
+        "max_steps": max_steps,
+        "max_wall_time": max_wall_time,
+    }
+    return Simulation(
+        t=out.t,
+        x=x,
+        xr=xr,
+        controller=xc,
+        u=u,
+        sat_u=np.clip(u, -loop.saturation, loop.saturation),
+        design=design,
+        network=network,
+        settings=settings,
+        status=out.status,
+        message=out.message,
+        stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall},
+    )
