@@ -143,6 +143,8 @@ def integrate_loop(
                     spacing = 2.0 * max(spacing, float(np.min(np.diff(times))))
             if bar is not None:
                 bar.update(t_new - t_old)
+                if g_old is not None and n_steps % 100 == 0:
+                    bar.set_postfix_str(f"to go: {g_old:+.2e}", refresh=False)
             if status == "synchronized":
                 break
             if max_steps is not None and n_steps >= max_steps:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -97,7 +99,8 @@ class Simulation:
         Returns ``inf`` when the error is above ``tol`` at the last recorded time.
         """
         err = self.sync_error(relative=relative)
-        above = np.nonzero(err > tol)[0]
+        # the `until` event stops within root-finding accuracy of the tolerance
+        above = np.nonzero(err > tol * (1.0 + 1e-6))[0]
         if above.size == 0:
             return 0.0
         last = int(above[-1])
@@ -119,6 +122,26 @@ class Simulation:
             return float(sat[0]) if sat.size else 0.0
         dt = np.diff(self.t)
         return float(np.sum(dt * sat[:-1]) / (self.t[-1] - self.t[0]))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write to a self-describing HDF5 file (atomically); read back with :meth:`load`."""
+        from .._io import save_simulation
+
+        return save_simulation(self, path)
+
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> Simulation:
+        """Read a file written by :meth:`save` (the design is re-checked)."""
+        from .._io import load_simulation
+
+        sim: Simulation = load_simulation(path)
+        return sim
+
+    def to_csv(self, path: str | os.PathLike[str]) -> Path:
+        """Export t, the sync error, x_r, every x_i, u_i and sat(u_i) as CSV (atomically)."""
+        from .._io import simulation_to_csv
+
+        return simulation_to_csv(self, path)
 
     def summary(self) -> str:
         """One paragraph: what ran, how it ended, the synchronization reached."""

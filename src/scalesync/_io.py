@@ -1,0 +1,188 @@
+"""Keeping results: self-describing HDF5 files and CSV export, written atomically.
+
+An HDF5 file holds the trajectories, the design (model and every gain), the network (as
+CSR arrays and the root set), the settings, the status and the versions of scalesync and
+its dependencies. Every dataset carries a ``description`` attribute naming its axes.
+Writes go to a temporary file in the same folder that is renamed over the target only
+once complete, so an interrupted save never leaves a corrupt file in place of a good one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+__all__ = ["atomic_path", "load_simulation", "save_simulation", "simulation_to_csv"]
+
+FORMAT = "scalesync.simulation"
+FORMAT_VERSION = 1
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], *, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success only."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, target)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def versions() -> dict[str, str]:
+    """Versions of scalesync and the libraries that shape its numbers."""
+    import h5py
+    import scipy
+
+    from . import __version__
+
+    return {
+        "scalesync": __version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "h5py": h5py.__version__,
+    }
+
+
+def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
+    """Write ``sim`` to an HDF5 file at ``path`` (atomically) and return the path."""
+    import h5py
+
+    d = sim.design
+    net = sim.network
+    adj = net.adjacency
+    with atomic_path(path, suffix=".h5") as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["status"] = sim.status
+        f.attrs["message"] = sim.message
+        f.attrs["settings"] = json.dumps(sim.settings)
+        f.attrs["stats"] = json.dumps(sim.stats)
+        f.attrs["versions"] = json.dumps(versions())
+        traj = f.create_group("trajectories")
+        for name, desc in (
+            ("t", "time, shape (T,)"),
+            ("x", "agent states x_i(t), shape (T, N, n)"),
+            ("xr", "exosystem state x_r(t), shape (T, n)"),
+            ("controller", "protocol states: chi (full-state) or (x_hat, chi), shape (T, N, n_c)"),
+            ("u", "inputs before saturation u_i(t), shape (T, N, m)"),
+        ):
+            ds = traj.create_dataset(name, data=getattr(sim, name), compression="gzip")
+            ds.attrs["description"] = desc
+        g = f.create_group("design")
+        g.attrs["protocol"] = d.protocol.number
+        g.attrs["kind"] = d.protocol.kind
+        g.attrs["coupling"] = d.protocol.coupling
+        g.attrs["rho"] = d.rho
+        g.attrs["choices"] = json.dumps(d.choices)
+        for name in ("A", "B", "C"):
+            g.create_dataset(name, data=getattr(d.agent, name))
+        gains = g.create_group("gains")
+        for name, value in d.gains.as_dict().items():
+            gains.create_dataset(name, data=value)
+        g.create_dataset("feedback", data=d.feedback).attrs["description"] = "u_i = feedback @ chi_i"
+        n = f.create_group("network")
+        n.attrs["name"] = net.name
+        n.attrs["n_agents"] = net.n_agents
+        n.attrs["description"] = "CSR adjacency: adjacency[i, j] = a_ij (i receives from j)"
+        n.create_dataset("indptr", data=adj.indptr)
+        n.create_dataset("indices", data=adj.indices)
+        n.create_dataset("data", data=adj.data)
+        n.create_dataset("roots", data=np.asarray(net.roots, dtype=np.int64))
+    return Path(path)
+
+
+def load_simulation(path: str | os.PathLike[str]) -> Any:
+    """Read a file written by :meth:`Simulation.save`; the design is re-checked on load."""
+    import h5py
+    from scipy import sparse
+
+    from ._agent import Agent
+    from ._design import design as make_design
+    from ._errors import ScalesyncError
+    from ._network import Network
+    from ._simulate import Simulation
+
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != FORMAT:
+            raise ScalesyncError(f"{path} is not a scalesync simulation file")
+        g = f["design"]
+        agent = Agent(g["A"][()], g["B"][()], g["C"][()])
+        gains = {k: v[()] for k, v in g["gains"].items()}
+        if g.attrs["kind"] == "neutrally_stable":
+            gains = {k: v for k, v in gains.items() if k in ("P", "F")}
+        d = make_design(
+            agent,
+            coupling=str(g.attrs["coupling"]),
+            rho=float(g.attrs["rho"]),
+            kind=str(g.attrs["kind"]),
+            **gains,
+        )
+        n = f["network"]
+        N = int(n.attrs["n_agents"])
+        adj = sparse.csr_array((n["data"][()], n["indices"][()], n["indptr"][()]), shape=(N, N))
+        net = Network(adj, tuple(int(r) for r in n["roots"][()]), str(n.attrs["name"]))
+        traj = f["trajectories"]
+        settings = json.loads(f.attrs["settings"])
+        u = traj["u"][()]
+        level = np.asarray(settings.get("saturation", 1.0))
+        return Simulation(
+            t=traj["t"][()],
+            x=traj["x"][()],
+            xr=traj["xr"][()],
+            controller=traj["controller"][()],
+            u=u,
+            sat_u=np.clip(u, -level, level),
+            design=d,
+            network=net,
+            settings=settings,
+            status=str(f.attrs["status"]),
+            message=str(f.attrs["message"]),
+            stats=json.loads(f.attrs["stats"]),
+        )
+
+
+def simulation_to_csv(sim: Any, path: str | os.PathLike[str]) -> Path:
+    """One row per recorded time: t, the sync error, x_r, every x_i, u_i and sat(u_i)."""
+    T, N, n = sim.x.shape
+    m = sim.u.shape[2]
+    header = ["t", "sync_error"] + [f"xr_{k}" for k in range(n)]
+    header += [f"x_{i}_{k}" for i in range(N) for k in range(n)]
+    header += [f"u_{i}_{k}" for i in range(N) for k in range(m)]
+    header += [f"sat_u_{i}_{k}" for i in range(N) for k in range(m)]
+    data = np.column_stack(
+        [
+            sim.t,
+            sim.sync_error(),
+            sim.xr,
+            sim.x.reshape(T, N * n),
+            sim.u.reshape(T, N * m),
+            sim.sat_u.reshape(T, N * m),
+        ]
+    )
+    return _write_text(path, lambda fh: _write_rows(fh, header, data))
+
+
+def _write_rows(fh: IO[str], header: list[str], data: np.ndarray) -> None:
+    writer = csv.writer(fh)
+    writer.writerow(header)
+    writer.writerows(np.char.mod("%.17g", data).tolist())
+
+
+def _write_text(path: str | os.PathLike[str], write: Callable[[IO[str]], None]) -> Path:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        write(fh)
+    return Path(path)

@@ -1,0 +1,252 @@
+"""Scenario and model files (TOML): what the command line reads.
+
+A model file has ``[agent]`` and optionally ``[design]``; a scenario file adds
+``[network]`` and ``[simulation]``::
+
+    [agent]                 # example = 1 | 2, or the matrices A, B and optionally C
+    example = 1
+    [design]
+    coupling = "partial"    # "full" needs C = I
+    rho = 1.0
+    gains = "paper"         # "paper" (examples only) or "designed" (default); or K, F, P, ...
+    [network]
+    generator = "paper"     # paper | path | ring | star | random_tree | scale_free |
+    number = 2              #   erdos_renyi | forest | edges | file
+    [simulation]
+    t_final = 200.0
+    until = 1e-3            # stop at this relative sync error (t_final caps the run)
+    seed = 7
+    ic_size = [1.0, 10.0]
+
+Every error names the file, the line, the table and the key.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _network as networks
+from ._agent import Agent
+from ._design import Design, design
+from ._errors import ScalesyncError
+from ._examples import example
+from ._network import Network
+
+__all__ = ["Scenario", "ScenarioError", "load_model", "load_scenario"]
+
+
+class ScenarioError(ScalesyncError, ValueError):
+    """A scenario or model file is malformed; the message gives file, line, table and key."""
+
+
+_KEYS: dict[str, tuple[str, ...]] = {
+    "agent": ("example", "A", "B", "C"),
+    "design": ("coupling", "rho", "gains", "kind", "P", "K", "Gamma_x", "P_d", "F",
+               "observer_decay", "target_decay"),
+    "network": ("generator", "number", "n_agents", "edges", "file", "roots", "seed",
+                "extra_edges", "m", "hubs", "p", "n_roots", "direction"),
+    "simulation": ("t_final", "until", "seed", "ic_size", "method", "rtol", "atol",
+                   "saturation", "max_points", "max_steps", "max_wall_time"),
+}
+
+_GENERATORS = {
+    "path": (networks.path, ("n_agents",)),
+    "ring": (networks.ring, ("n_agents",)),
+    "star": (networks.star, ("n_agents", "direction")),
+    "random_tree": (networks.random_tree, ("n_agents", "extra_edges", "seed")),
+    "scale_free": (networks.scale_free, ("n_agents", "m", "hubs", "seed")),
+    "erdos_renyi": (networks.erdos_renyi, ("n_agents", "p", "roots", "seed")),
+    "forest": (networks.forest, ("n_agents", "n_roots", "extra_edges", "seed")),
+}
+
+
+class _Source:
+    """The file's text, to name the line of a table or key in error messages."""
+
+    def __init__(self, path: Path, text: str) -> None:
+        self.path = path
+        self.lines = text.splitlines()
+
+    def line_of(self, table: str, key: str | None = None) -> int | None:
+        current = None
+        header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.-]+)\s*\]")
+        for number, line in enumerate(self.lines, start=1):
+            match = header.match(line)
+            if match:
+                current = match.group(1)
+                if key is None and current == table:
+                    return number
+                continue
+            if key is not None and current == table and re.match(rf"^\s*{re.escape(key)}\s*=", line):
+                return number
+        return None
+
+    def error(self, table: str, key: str | None, problem: str) -> ScenarioError:
+        line = self.line_of(table, key)
+        where = f"{self.path}:{line}" if line else str(self.path)
+        name = f"[{table}] {key}" if key else f"[{table}]"
+        return ScenarioError(f"{where}: {name}: {problem}")
+
+
+def _read(path: str | Path) -> tuple[dict[str, Any], _Source]:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read {p}: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from exc
+    src = _Source(p, text)
+    for table, value in data.items():
+        if table not in _KEYS:
+            raise src.error(table, None, f"unknown table; expected one of {sorted(_KEYS)}")
+        if not isinstance(value, dict):
+            raise src.error(table, None, "must be a table ([name] followed by keys)")
+        for key in value:
+            if key not in _KEYS[table]:
+                raise src.error(table, key, f"unknown key; valid keys: {', '.join(_KEYS[table])}")
+    return data, src
+
+
+def _call(src: _Source, table: str, key: str | None, fn: Any, *args: Any, **kwargs: Any) -> Any:
+    """Run ``fn`` and turn a library error into one that names the place in the file."""
+    try:
+        return fn(*args, **kwargs)
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise src.error(table, key, str(exc)) from exc
+
+
+def _agent(data: dict[str, Any], src: _Source) -> tuple[Agent, int | None]:
+    spec = data.get("agent")
+    if spec is None:
+        raise ScenarioError(f"{src.path}: missing table [agent]")
+    if "example" in spec:
+        number = spec["example"]
+        if number not in (1, 2):
+            raise src.error("agent", "example", f"must be 1 or 2; got {number!r}")
+        return example(number).agent, number
+    for key in ("A", "B"):
+        if key not in spec:
+            raise src.error("agent", None, f"give `example` or the matrices A and B (missing {key})")
+    return _call(src, "agent", None, Agent, spec["A"], spec["B"], spec.get("C")), None
+
+
+def _design(data: dict[str, Any], src: _Source, agent: Agent, number: int | None) -> Design:
+    spec = dict(data.get("design", {}))
+    gains_mode = spec.pop("gains", "designed")
+    kwargs: dict[str, Any] = {k: v for k, v in spec.items()}
+    if gains_mode == "paper":
+        if number is None:
+            raise src.error("design", "gains", "'paper' needs [agent] example = 1 or 2")
+        for k, v in example(number).gains.items():
+            kwargs.setdefault(k, v)
+        kwargs.setdefault("coupling", "partial")
+    elif gains_mode != "designed":
+        raise src.error("design", "gains", f"must be 'paper' or 'designed'; got {gains_mode!r}")
+    try:
+        return design(agent, **kwargs)
+    except (ValueError, TypeError) as exc:
+        bad = next((k for k in kwargs if f"`{k}`" in str(exc) or k in str(exc).split(":")[0]), None)
+        raise src.error("design", bad, str(exc)) from exc
+
+
+def _network(data: dict[str, Any], src: _Source) -> Network:
+    spec = data.get("network")
+    if spec is None:
+        raise ScenarioError(f"{src.path}: missing table [network]")
+    gen = spec.get("generator")
+    if gen is None:
+        raise src.error("network", None, "missing key `generator`")
+    if gen == "paper":
+        return _call(src, "network", "number", networks.paper_network, spec.get("number", 1))
+    if gen in ("edges", "file"):
+        for key in ("n_agents", "roots"):
+            if key not in spec:
+                raise src.error("network", None, f"generator '{gen}' needs `{key}`")
+        if gen == "edges":
+            if "edges" not in spec:
+                raise src.error("network", None, "generator 'edges' needs `edges = [[j, i, w], ...]`")
+            edges = spec["edges"]
+            key = "edges"
+        else:
+            if "file" not in spec:
+                raise src.error("network", None, "generator 'file' needs `file = \"edges.csv\"`")
+            path = (src.path.parent / spec["file"]).resolve()
+            try:
+                edges = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+            except (OSError, ValueError) as exc:
+                raise src.error("network", "file", f"cannot read edge list {path}: {exc}") from exc
+            key = "file"
+        return _call(src, "network", key, Network.from_edges, spec["n_agents"], edges,
+                     roots=spec["roots"])
+    if gen not in _GENERATORS:
+        valid = ", ".join(["paper", "edges", "file", *_GENERATORS])
+        raise src.error("network", "generator", f"unknown generator {gen!r}; choose one of {valid}")
+    fn, params = _GENERATORS[gen]
+    if "n_agents" not in spec:
+        raise src.error("network", None, f"generator '{gen}' needs `n_agents`")
+    extra = [k for k in spec if k not in (*params, "generator")]
+    if extra:
+        raise src.error("network", extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})")
+    kwargs = {k: spec[k] for k in params if k in spec and k != "n_agents"}
+    if "roots" in kwargs:
+        kwargs["roots"] = tuple(kwargs["roots"])
+    try:
+        return fn(spec["n_agents"], **kwargs)
+    except (ValueError, TypeError) as exc:
+        bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
+        raise src.error("network", bad, str(exc)) from exc
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario: the design, the network and the simulation options."""
+
+    design: Design
+    network: Network
+    options: dict[str, Any]
+    path: Path
+    source: _Source
+
+    def run(self, *, progress: bool = True) -> Any:
+        """Simulate the scenario; errors in the options name their key and line."""
+        from ._simulate import simulate
+
+        try:
+            return simulate(self.design, self.network, progress=progress, **self.options)
+        except (ValueError, TypeError) as exc:
+            bad = next((k for k in self.options if f"`{k}`" in str(exc)), None)
+            raise self.source.error("simulation", bad, str(exc)) from exc
+
+
+def load_model(path: str | Path) -> Design:
+    """Read a model file (``[agent]`` and optionally ``[design]``) and design its protocol."""
+    data, src = _read(path)
+    agent, number = _agent(data, src)
+    return _design(data, src, agent, number)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario file; the design and the network are built (and checked) here."""
+    data, src = _read(path)
+    agent, number = _agent(data, src)
+    d = _design(data, src, agent, number)
+    net = _network(data, src)
+    if "simulation" not in data:
+        raise ScenarioError(f"{src.path}: missing table [simulation] (it needs at least `seed`)")
+    options = dict(data["simulation"])
+    if "seed" not in options:
+        raise src.error("simulation", None, "missing `seed = <int>`: initial conditions are drawn")
+    if "ic_size" in options:
+        options["ic_size"] = tuple(options["ic_size"])
+    return Scenario(d, net, options, Path(path), src)
