@@ -31,7 +31,7 @@ from ._errors import AssumptionError, DimensionError, GainError, NetworkError, S
 from ._examples import PaperExample, example
 from ._network import Network
 from ._saturation import saturate
-from ._simulate import ENGINES, ClosedLoop, Simulation, simulate
+from ._simulate import ENGINES, ClosedLoop, Simulation, StiffnessWarning, simulate
 
 __version__ = "0.1.0"
 
@@ -55,6 +55,7 @@ __all__ = [
     "ProtocolSpec",
     "ScalesyncError",
     "Simulation",
+    "StiffnessWarning",
     "Tolerances",
     "classify",
     "design",

@@ -6,13 +6,17 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
+
+if TYPE_CHECKING:
+    from ._simulate import Simulation
 
 __all__ = ["main"]
 
 
-def _write_outputs(sim, out: Path, prefix: str = "") -> list[Path]:  # type: ignore[no-untyped-def]
+def _write_outputs(sim: Simulation, out: Path, prefix: str = "") -> list[Path]:
     from .plotting import save_figures
 
     out.mkdir(parents=True, exist_ok=True)
@@ -61,7 +65,9 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if args.controller:
         for root in (False, True):
             path = Path(args.controller)
-            path = path.with_name(f"{path.stem}_{'root' if root else 'agent'}{path.suffix or '.json'}")
+            path = path.with_name(
+                f"{path.stem}_{'root' if root else 'agent'}{path.suffix or '.json'}"
+            )
             d.controller(root=root).save(path)
             print(f"wrote {'root' if root else 'non-root'} controller to {path}")
     return 0
@@ -98,17 +104,34 @@ def build_parser() -> argparse.ArgumentParser:
         "summary.txt.",
     )
     ex.add_argument("number", type=int, choices=(1, 2), help="the paper's example number")
-    ex.add_argument("--agents", type=int, choices=(3, 10), default=3,
-                    help="3 (paper network 1) or 10 agents (paper network 2); default 3")
-    ex.add_argument("--gains", choices=("paper", "designed"), default="paper",
-                    help="the paper's F and K (default) or scalesync's own design")
-    ex.add_argument("--t-final", type=float, default=5000.0,
-                    help="horizon cap (default 5000)")
-    ex.add_argument("--until", type=float, default=1e-3,
-                    help="stop at this relative sync error (default 1e-3)")
-    ex.add_argument("--seed", type=int, default=0, help="seed of the initial conditions (default 0)")
-    ex.add_argument("--ic-size", type=float, nargs=2, default=(1.0, 10.0), metavar=("LO", "HI"),
-                    help="initial entries are ±U(LO, HI) (default 1 10)")
+    ex.add_argument(
+        "--agents",
+        type=int,
+        choices=(3, 10),
+        default=3,
+        help="3 (paper network 1) or 10 agents (paper network 2); default 3",
+    )
+    ex.add_argument(
+        "--gains",
+        choices=("paper", "designed"),
+        default="paper",
+        help="the paper's F and K (default) or scalesync's own design",
+    )
+    ex.add_argument("--t-final", type=float, default=5000.0, help="horizon cap (default 5000)")
+    ex.add_argument(
+        "--until", type=float, default=1e-3, help="stop at this relative sync error (default 1e-3)"
+    )
+    ex.add_argument(
+        "--seed", type=int, default=0, help="seed of the initial conditions (default 0)"
+    )
+    ex.add_argument(
+        "--ic-size",
+        type=float,
+        nargs=2,
+        default=(1.0, 10.0),
+        metavar=("LO", "HI"),
+        help="initial entries are ±U(LO, HI) (default 1 10)",
+    )
     ex.add_argument("--out", help="output folder (default output/example<N>_<agents>agents)")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
     ex.set_defaults(func=_cmd_example)
@@ -120,8 +143,11 @@ def build_parser() -> argparse.ArgumentParser:
         "[design] with coupling, rho, gains), print the classification and the design.",
     )
     de.add_argument("model", help="model file (TOML)")
-    de.add_argument("--controller", metavar="FILE.json",
-                    help="also export the per-agent controllers (FILE_agent.json, FILE_root.json)")
+    de.add_argument(
+        "--controller",
+        metavar="FILE.json",
+        help="also export the per-agent controllers (FILE_agent.json, FILE_root.json)",
+    )
     de.set_defaults(func=_cmd_design)
 
     si = sub.add_parser(

@@ -31,7 +31,9 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = "") -> Iterator[P
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success only."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
+    )
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -93,7 +95,9 @@ def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
         gains = g.create_group("gains")
         for name, value in d.gains.as_dict().items():
             gains.create_dataset(name, data=value)
-        g.create_dataset("feedback", data=d.feedback).attrs["description"] = "u_i = feedback @ chi_i"
+        g.create_dataset("feedback", data=d.feedback).attrs["description"] = (
+            "u_i = feedback @ chi_i"
+        )
         n = f.create_group("network")
         n.attrs["name"] = net.name
         n.attrs["n_agents"] = net.n_agents

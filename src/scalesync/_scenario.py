@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,15 +48,50 @@ class ScenarioError(ScalesyncError, ValueError):
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "agent": ("example", "A", "B", "C"),
-    "design": ("coupling", "rho", "gains", "kind", "P", "K", "Gamma_x", "P_d", "F",
-               "observer_decay", "target_decay"),
-    "network": ("generator", "number", "n_agents", "edges", "file", "roots", "seed",
-                "extra_edges", "m", "hubs", "p", "n_roots", "direction"),
-    "simulation": ("t_final", "until", "seed", "ic_size", "method", "rtol", "atol",
-                   "saturation", "max_points", "max_steps", "max_wall_time"),
+    "design": (
+        "coupling",
+        "rho",
+        "gains",
+        "kind",
+        "P",
+        "K",
+        "Gamma_x",
+        "P_d",
+        "F",
+        "observer_decay",
+        "target_decay",
+    ),
+    "network": (
+        "generator",
+        "number",
+        "n_agents",
+        "edges",
+        "file",
+        "roots",
+        "seed",
+        "extra_edges",
+        "m",
+        "hubs",
+        "p",
+        "n_roots",
+        "direction",
+    ),
+    "simulation": (
+        "t_final",
+        "until",
+        "seed",
+        "ic_size",
+        "method",
+        "rtol",
+        "atol",
+        "saturation",
+        "max_points",
+        "max_steps",
+        "max_wall_time",
+    ),
 }
 
-_GENERATORS = {
+_GENERATORS: dict[str, tuple[Callable[..., Network], tuple[str, ...]]] = {
     "path": (networks.path, ("n_agents",)),
     "ring": (networks.ring, ("n_agents",)),
     "star": (networks.star, ("n_agents", "direction")),
@@ -83,7 +119,11 @@ class _Source:
                 if key is None and current == table:
                     return number
                 continue
-            if key is not None and current == table and re.match(rf"^\s*{re.escape(key)}\s*=", line):
+            if (
+                key is not None
+                and current == table
+                and re.match(rf"^\s*{re.escape(key)}\s*=", line)
+            ):
                 return number
         return None
 
@@ -137,7 +177,9 @@ def _agent(data: dict[str, Any], src: _Source) -> tuple[Agent, int | None]:
         return example(number).agent, number
     for key in ("A", "B"):
         if key not in spec:
-            raise src.error("agent", None, f"give `example` or the matrices A and B (missing {key})")
+            raise src.error(
+                "agent", None, f"give `example` or the matrices A and B (missing {key})"
+            )
     return _call(src, "agent", None, Agent, spec["A"], spec["B"], spec.get("C")), None
 
 
@@ -156,7 +198,9 @@ def _design(data: dict[str, Any], src: _Source, agent: Agent, number: int | None
     try:
         return design(agent, **kwargs)
     except (ValueError, TypeError) as exc:
-        bad = next((k for k in kwargs if f"`{k}`" in str(exc) or k in str(exc).split(":")[0]), None)
+        bad = next(
+            (k for k in kwargs if f"`{k}`" in str(exc) or k in str(exc).split(":")[0]), None
+        )
         raise src.error("design", bad, str(exc)) from exc
 
 
@@ -175,7 +219,9 @@ def _network(data: dict[str, Any], src: _Source) -> Network:
                 raise src.error("network", None, f"generator '{gen}' needs `{key}`")
         if gen == "edges":
             if "edges" not in spec:
-                raise src.error("network", None, "generator 'edges' needs `edges = [[j, i, w], ...]`")
+                raise src.error(
+                    "network", None, "generator 'edges' needs `edges = [[j, i, w], ...]`"
+                )
             edges = spec["edges"]
             key = "edges"
         else:
@@ -187,17 +233,22 @@ def _network(data: dict[str, Any], src: _Source) -> Network:
             except (OSError, ValueError) as exc:
                 raise src.error("network", "file", f"cannot read edge list {path}: {exc}") from exc
             key = "file"
-        return _call(src, "network", key, Network.from_edges, spec["n_agents"], edges,
-                     roots=spec["roots"])
+        return _call(
+            src, "network", key, Network.from_edges, spec["n_agents"], edges, roots=spec["roots"]
+        )
     if gen not in _GENERATORS:
         valid = ", ".join(["paper", "edges", "file", *_GENERATORS])
-        raise src.error("network", "generator", f"unknown generator {gen!r}; choose one of {valid}")
+        raise src.error(
+            "network", "generator", f"unknown generator {gen!r}; choose one of {valid}"
+        )
     fn, params = _GENERATORS[gen]
     if "n_agents" not in spec:
         raise src.error("network", None, f"generator '{gen}' needs `n_agents`")
     extra = [k for k in spec if k not in (*params, "generator")]
     if extra:
-        raise src.error("network", extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})")
+        raise src.error(
+            "network", extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})"
+        )
     kwargs = {k: spec[k] for k in params if k in spec and k != "n_agents"}
     if "roots" in kwargs:
         kwargs["roots"] = tuple(kwargs["roots"])

@@ -28,9 +28,7 @@ def _pyplot() -> Any:
             matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise ImportError(
-            "plotting needs Matplotlib: pip install 'scalesync[plot]'"
-        ) from exc
+        raise ImportError("plotting needs Matplotlib: pip install 'scalesync[plot]'") from exc
     return plt
 
 
@@ -50,7 +48,9 @@ def plot_states(sim: Simulation, *, max_agents: int = 50, title: str | None = No
     n = sim.x.shape[2]
     cols = 1 if n <= 3 else 2
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(7 * cols, 2.0 * rows + 1), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(7 * cols, 2.0 * rows + 1), sharex=True, squeeze=False
+    )
     shown = _agents(sim, max_agents)
     for k in range(n):
         ax = axes.flat[k]
@@ -106,12 +106,18 @@ def plot_inputs(sim: Simulation, *, max_agents: int = 50, title: str | None = No
     return fig
 
 
-def save_figures(sim: Simulation, folder: str | os.PathLike[str], *, prefix: str = "") -> list[Path]:
+def save_figures(
+    sim: Simulation, folder: str | os.PathLike[str], *, prefix: str = ""
+) -> list[Path]:
     """Write the three figures as ``{prefix}states.png``, ``…sync_error.png``, ``…inputs.png``."""
     plt = _pyplot()
     out = Path(folder)
     written = []
-    for name, maker in (("states", plot_states), ("sync_error", plot_sync_error), ("inputs", plot_inputs)):
+    for name, maker in (
+        ("states", plot_states),
+        ("sync_error", plot_sync_error),
+        ("inputs", plot_inputs),
+    ):
         fig = maker(sim)
         path = out / f"{prefix}{name}.png"
         with atomic_path(path, suffix=".png") as tmp:

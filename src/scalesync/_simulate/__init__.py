@@ -2,6 +2,6 @@
 
 from ._model import ClosedLoop
 from ._result import Simulation
-from ._simulate import ENGINES, simulate
+from ._simulate import ENGINES, StiffnessWarning, simulate
 
-__all__ = ["ENGINES", "ClosedLoop", "Simulation", "simulate"]
+__all__ = ["ENGINES", "ClosedLoop", "Simulation", "StiffnessWarning", "simulate"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +59,7 @@ def integrate_loop(
     t_eval: Vector | None = None,
     max_points: int = 4000,
     event: Callable[[Vector], float] | None = None,
+    event_label: Callable[[float], str] | None = None,
     max_steps: int | None = None,
     max_wall_time: float | None = None,
     divergence: float = 1e12,
@@ -104,19 +106,23 @@ def integrate_loop(
                 break
             z, t_new = solver.y, solver.t
             if not np.all(np.isfinite(z)):
-                status, message = "diverged", f"the state became NaN or infinite near t = {t_new:.6g}"
+                status, message = (
+                    "diverged",
+                    f"the state became NaN or infinite near t = {t_new:.6g}",
+                )
                 break
             if float(np.linalg.norm(z)) > bound:
-                status, message = "diverged", f"the state norm exceeded {bound:.3g} at t = {t_new:.6g}"
+                status, message = (
+                    "diverged",
+                    f"the state norm exceeded {bound:.3g} at t = {t_new:.6g}",
+                )
                 break
             dense = None
             if event is not None:
                 g_new = event(z)
                 if g_old is not None and g_old > 0 >= g_new:
                     dense = solver.dense_output()
-                    t_event = float(
-                        optimize.brentq(lambda s: event(dense(s)), t_old, t_new, xtol=1e-10 * max(1.0, t_new))
-                    )
+                    t_event = _locate(event, dense, t_old, t_new)
                     z = dense(t_event)
                     t_new = t_event
                     status, message = "synchronized", f"synchronized at t = {t_event:.6g}"
@@ -132,23 +138,30 @@ def integrate_loop(
                 if status == "synchronized" and (not times or times[-1] < t_new):
                     times.append(t_new)
                     states.append(z.copy())
-            elif t_new - times[-1] >= spacing or status == "synchronized" or solver.status != "running":
+            elif (
+                t_new - times[-1] >= spacing
+                or status == "synchronized"
+                or solver.status != "running"
+            ):
                 times.append(t_new)
                 states.append(np.array(z, copy=True))
                 if len(times) > max_points:
                     # keep the first and every other point; at least the last stays
-                    keep = list(range(0, len(times) - 1, 2)) + [len(times) - 1]
+                    keep = [*range(0, len(times) - 1, 2), len(times) - 1]
                     times = [times[k] for k in keep]
                     states = [states[k] for k in keep]
                     spacing = 2.0 * max(spacing, float(np.min(np.diff(times))))
             if bar is not None:
                 bar.update(t_new - t_old)
-                if g_old is not None and n_steps % 100 == 0:
-                    bar.set_postfix_str(f"to go: {g_old:+.2e}", refresh=False)
+                if g_old is not None and event_label is not None and n_steps % 100 == 0:
+                    bar.set_postfix_str(event_label(g_old), refresh=False)
             if status == "synchronized":
                 break
             if max_steps is not None and n_steps >= max_steps:
-                status, message = "budget", f"step budget of {max_steps} steps exhausted at t = {t_new:.6g}"
+                status, message = (
+                    "budget",
+                    f"step budget of {max_steps} steps exhausted at t = {t_new:.6g}",
+                )
                 break
             if max_wall_time is not None and time.perf_counter() - start > max_wall_time:
                 status = "budget"
@@ -169,7 +182,14 @@ def integrate_loop(
     )
 
 
-def _progress(total: float):  # type: ignore[no-untyped-def]
+def _locate(
+    event: Callable[[Vector], float], dense: Callable[[float], Vector], t0: float, t1: float
+) -> float:
+    """The time in ``[t0, t1]`` where ``event`` crosses zero, on the step's dense output."""
+    return float(optimize.brentq(lambda s: event(dense(s)), t0, t1, xtol=1e-10 * max(1.0, t1)))
+
+
+def _progress(total: float) -> Any:
     from tqdm.auto import tqdm
 
     # Shown only for runs longer than two seconds.

@@ -130,9 +130,7 @@ class ClosedLoop:
             F = d.gains.F
             assert F is not None
             zeta_bar = Lbar @ ((x - xr) @ C.T)
-            out[k : 2 * k] = (
-                xhat @ (A - F @ C).T + (Lbar @ sat) @ B.T + zeta_bar @ F.T
-            ).ravel()
+            out[k : 2 * k] = (xhat @ (A - F @ C).T + (Lbar @ sat) @ B.T + zeta_bar @ F.T).ravel()
             out[2 * k : 3 * k] = (chi @ A.T + Bs + xhat - Lbar @ chi).ravel()
         else:
             out[k : 2 * k] = (chi @ A.T + Bs + Lbar @ (x - xr - chi)).ravel()
@@ -152,9 +150,11 @@ class ClosedLoop:
         # d sat / d chi for agent i: diag(active_i) K  -> block diagonal (N m × N n)
         K = d.feedback
         rows = np.repeat(np.arange(N * d.agent.m), n)
-        cols = (np.arange(N)[:, None, None] * n + np.arange(n)[None, None, :]).repeat(
-            d.agent.m, axis=1
-        ).ravel()
+        cols = (
+            (np.arange(N)[:, None, None] * n + np.arange(n)[None, None, :])
+            .repeat(d.agent.m, axis=1)
+            .ravel()
+        )
         vals = (active[:, :, None] * K[None, :, :]).ravel()
         dsat = sparse.csr_array((vals, (rows, cols)), shape=(N * d.agent.m, N * n))
         kron = sparse.kron
@@ -170,8 +170,12 @@ class ClosedLoop:
             LC = kron(Lbar, sparse.csr_array(F @ C))
             blocks = [
                 [IA, Z, dBs, Z],
-                [LC, kron(I_N, sparse.csr_array(A - F @ C)), kron(Lbar, sparse.csr_array(B)) @ dsat,
-                 -LC @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n)))],
+                [
+                    LC,
+                    kron(I_N, sparse.csr_array(A - F @ C)),
+                    kron(Lbar, sparse.csr_array(B)) @ dsat,
+                    -LC @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n))),
+                ],
                 [Z, sparse.identity(N * n), IA + dBs - Ln, Z],
                 [Z, Z, Z, sparse.csr_array(A)],
             ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -18,21 +19,31 @@ from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._result import Simulation
 
-__all__ = ["ENGINES", "choose_method", "simulate"]
+__all__ = ["ENGINES", "StiffnessWarning", "choose_method", "simulate", "stiffness_rate"]
+
+
+class StiffnessWarning(UserWarning):
+    """The network or the gains make the problem stiff for the chosen solver."""
+
 
 #: Registered simulation engines; ``"scipy"`` (SciPy's ODE solvers) is the reference.
 ENGINES: tuple[str, ...] = ("scipy",)
 
-#: Above this many estimated explicit steps the default method is implicit (BDF).
-_STIFF_STEPS = 2e5
+#: Above this linear-regime rate the default method is implicit (BDF). The saturated
+#: transients of these protocols need steps of about 0.05-0.1 time units for accuracy;
+#: an explicit method is held to ``h < 3 / rate`` by stability, which costs more than
+#: that only once the rate passes a few tens.
+_STIFF_RATE = 50.0
+#: Largest state for which BDF with a sparse LU is used automatically.
+_IMPLICIT_MAX_SIZE = 20_000
 
 
-def choose_method(loop: ClosedLoop, t_final: float) -> str:
-    """``"RK45"``, or ``"BDF"`` when the loop is stiff for an explicit method.
+def stiffness_rate(loop: ClosedLoop) -> float:
+    """Bound on the fastest linear-regime rate of the networked loop.
 
-    The fastest rate in the linear regime is bounded by the fastest eigenvalue of the agent
-    loop, of the observer, and by the coupling ``L̄`` (at most twice the largest weighted
-    in-degree plus one). An explicit method needs about ``t_final · rate / 3`` steps.
+    The largest of: the fastest eigenvalue of the agent loop ``A + B·feedback``, of the
+    observer ``A - FC``, and the coupling ``L̄`` (at most twice the largest weighted
+    in-degree plus one, by Gershgorin).
     """
     d = loop.design
     rates = [float(np.abs(d.linear_loop_eigenvalues).max())]
@@ -40,11 +51,18 @@ def choose_method(loop: ClosedLoop, t_final: float) -> str:
     if obs is not None:
         rates.append(float(np.abs(obs).max()))
     rates.append(2.0 * float(loop.network.in_degree.max()) + 1.0)
-    steps = t_final * max(rates) / 3.0
-    return "BDF" if steps > _STIFF_STEPS and loop.size <= 200_000 else "RK45"
+    return max(rates)
 
 
-def _block(value: ArrayLike | None, shape: tuple[int, ...], name: str) -> NDArray[np.float64] | None:
+def choose_method(loop: ClosedLoop) -> str:
+    """``"RK45"``, or ``"BDF"`` (exact sparse Jacobian) when the loop is stiff and small."""
+    stiff = stiffness_rate(loop) > _STIFF_RATE
+    return "BDF" if stiff and loop.size <= _IMPLICIT_MAX_SIZE else "RK45"
+
+
+def _block(
+    value: ArrayLike | None, shape: tuple[int, ...], name: str
+) -> NDArray[np.float64] | None:
     if value is None:
         return None
     arr = np.asarray(value, dtype=np.float64)
@@ -167,7 +185,17 @@ def simulate(
     assert x0_ is not None and xr0_ is not None and c0_ is not None
     z0 = loop.pack(x0_, c0_, xr0_)
     if method == "auto":
-        method = choose_method(loop, t_final)
+        method = choose_method(loop)
+        rate = stiffness_rate(loop)
+        if rate > _STIFF_RATE and method == "RK45":
+            warnings.warn(
+                f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
+                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and too "
+                f"large (state size {loop.size}) for the implicit solver: RK45 will take steps "
+                f"of about {3.0 / rate:.2g}; pass method='BDF' to force the implicit solver",
+                StiffnessWarning,
+                stacklevel=2,
+            )
     if atol is None:
         atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
     atol = as_positive_float(atol, "atol")
@@ -195,6 +223,7 @@ def simulate(
         t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
         max_points=max_points,
         event=event,
+        event_label=None if until is None else (lambda g: f"rel. error {g + until:.2e}"),
         max_steps=max_steps,
         max_wall_time=max_wall_time,
         progress=progress,
