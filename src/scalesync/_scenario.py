@@ -23,8 +23,6 @@ Every error names the file, the line, the table and the key.
 
 from __future__ import annotations
 
-import re
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,15 +33,11 @@ import numpy as np
 from . import _network as networks
 from ._agent import Agent
 from ._design import Design, design
-from ._errors import ScalesyncError
 from ._examples import example
 from ._network import Network
+from ._toml import ScenarioError, Source, call, read_toml
 
 __all__ = ["Scenario", "ScenarioError", "load_model", "load_scenario"]
-
-
-class ScenarioError(ScalesyncError, ValueError):
-    """A scenario or model file is malformed; the message gives file, line, table and key."""
 
 
 _KEYS: dict[str, tuple[str, ...]] = {
@@ -102,71 +96,11 @@ _GENERATORS: dict[str, tuple[Callable[..., Network], tuple[str, ...]]] = {
 }
 
 
-class _Source:
-    """The file's text, to name the line of a table or key in error messages."""
-
-    def __init__(self, path: Path, text: str) -> None:
-        self.path = path
-        self.lines = text.splitlines()
-
-    def line_of(self, table: str, key: str | None = None) -> int | None:
-        current = None
-        header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.-]+)\s*\]")
-        for number, line in enumerate(self.lines, start=1):
-            match = header.match(line)
-            if match:
-                current = match.group(1)
-                if key is None and current == table:
-                    return number
-                continue
-            if (
-                key is not None
-                and current == table
-                and re.match(rf"^\s*{re.escape(key)}\s*=", line)
-            ):
-                return number
-        return None
-
-    def error(self, table: str, key: str | None, problem: str) -> ScenarioError:
-        line = self.line_of(table, key)
-        where = f"{self.path}:{line}" if line else str(self.path)
-        name = f"[{table}] {key}" if key else f"[{table}]"
-        return ScenarioError(f"{where}: {name}: {problem}")
+def _read(path: str | Path) -> tuple[dict[str, Any], Source]:
+    return read_toml(path, _KEYS)
 
 
-def _read(path: str | Path) -> tuple[dict[str, Any], _Source]:
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"cannot read {p}: {exc.strerror}") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p}: not valid TOML: {exc}") from exc
-    src = _Source(p, text)
-    for table, value in data.items():
-        if table not in _KEYS:
-            raise src.error(table, None, f"unknown table; expected one of {sorted(_KEYS)}")
-        if not isinstance(value, dict):
-            raise src.error(table, None, "must be a table ([name] followed by keys)")
-        for key in value:
-            if key not in _KEYS[table]:
-                raise src.error(table, key, f"unknown key; valid keys: {', '.join(_KEYS[table])}")
-    return data, src
-
-
-def _call(src: _Source, table: str, key: str | None, fn: Any, *args: Any, **kwargs: Any) -> Any:
-    """Run ``fn`` and turn a library error into one that names the place in the file."""
-    try:
-        return fn(*args, **kwargs)
-    except ScenarioError:
-        raise
-    except (ValueError, TypeError) as exc:
-        raise src.error(table, key, str(exc)) from exc
-
-
-def _agent(data: dict[str, Any], src: _Source) -> tuple[Agent, int | None]:
+def _agent(data: dict[str, Any], src: Source) -> tuple[Agent, int | None]:
     spec = data.get("agent")
     if spec is None:
         raise ScenarioError(f"{src.path}: missing table [agent]")
@@ -180,10 +114,10 @@ def _agent(data: dict[str, Any], src: _Source) -> tuple[Agent, int | None]:
             raise src.error(
                 "agent", None, f"give `example` or the matrices A and B (missing {key})"
             )
-    return _call(src, "agent", None, Agent, spec["A"], spec["B"], spec.get("C")), None
+    return call(src, "agent", None, Agent, spec["A"], spec["B"], spec.get("C")), None
 
 
-def _design(data: dict[str, Any], src: _Source, agent: Agent, number: int | None) -> Design:
+def _design(data: dict[str, Any], src: Source, agent: Agent, number: int | None) -> Design:
     spec = dict(data.get("design", {}))
     gains_mode = spec.pop("gains", "designed")
     kwargs: dict[str, Any] = {k: v for k, v in spec.items()}
@@ -204,7 +138,7 @@ def _design(data: dict[str, Any], src: _Source, agent: Agent, number: int | None
         raise src.error("design", bad, str(exc)) from exc
 
 
-def _network(data: dict[str, Any], src: _Source) -> Network:
+def _network(data: dict[str, Any], src: Source) -> Network:
     spec = data.get("network")
     if spec is None:
         raise ScenarioError(f"{src.path}: missing table [network]")
@@ -212,7 +146,7 @@ def _network(data: dict[str, Any], src: _Source) -> Network:
     if gen is None:
         raise src.error("network", None, "missing key `generator`")
     if gen == "paper":
-        return _call(src, "network", "number", networks.paper_network, spec.get("number", 1))
+        return call(src, "network", "number", networks.paper_network, spec.get("number", 1))
     if gen in ("edges", "file"):
         for key in ("n_agents", "roots"):
             if key not in spec:
@@ -233,7 +167,7 @@ def _network(data: dict[str, Any], src: _Source) -> Network:
             except (OSError, ValueError) as exc:
                 raise src.error("network", "file", f"cannot read edge list {path}: {exc}") from exc
             key = "file"
-        return _call(
+        return call(
             src, "network", key, Network.from_edges, spec["n_agents"], edges, roots=spec["roots"]
         )
     if gen not in _GENERATORS:
@@ -267,7 +201,7 @@ class Scenario:
     network: Network
     options: dict[str, Any]
     path: Path
-    source: _Source
+    source: Source
 
     def run(self, *, progress: bool = True) -> Any:
         """Simulate the scenario; errors in the options name their key and line."""
