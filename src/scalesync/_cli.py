@@ -85,6 +85,34 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if sim.success else 1
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ._campaign import sweep
+
+    campaign = sweep(
+        args.campaign,
+        out=args.out,
+        scheduler=args.scheduler,
+        n_workers=args.workers,
+        max_worker_deaths=args.max_worker_deaths,
+        progress=not args.quiet,
+    )
+    print(campaign.summary())
+    print(f"results stored in {Path(args.out).resolve() / 'campaign.sqlite'}")
+    if args.parquet:
+        print(f"table exported to {campaign.to_parquet()}")
+    return 0 if campaign.complete else 1
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ._campaign import open_campaign, report
+
+    campaign = open_campaign(args.results)
+    path = report(campaign, out=args.out)
+    print(campaign.summary())
+    print(f"report written to {path.resolve()} (figures beside it)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scalesync",
@@ -160,6 +188,33 @@ def build_parser() -> argparse.ArgumentParser:
     si.add_argument("--out", required=True, help="output folder")
     si.add_argument("--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=_cmd_simulate)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a scale-free verification campaign on Dask",
+        description="Run every run of CAMPAIGN (a campaign file, or the built-in 'example1' or "
+        "'example2') that is not yet stored in --out. Default: a Dask LocalCluster with one "
+        "worker per core; --scheduler uses an existing cluster. Rerunning resumes.",
+    )
+    sw.add_argument("campaign", help="campaign file (TOML) or a built-in name: example1, example2")
+    sw.add_argument("--out", required=True, help="results folder (its store makes reruns resume)")
+    sw.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://host:8786")
+    sw.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
+    sw.add_argument("--max-worker-deaths", type=int, default=3,
+                    help="a run whose worker dies this many times is stored as failed (default 3)")
+    sw.add_argument("--parquet", action="store_true", help="also export the table to runs.parquet")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
+
+    rp = sub.add_parser(
+        "report",
+        help="figures and an HTML summary of a campaign's results",
+        description="Write settling time vs N, success rate and settling-time distribution "
+        "figures (PNG) and report.html (figures embedded) for the campaign stored in RESULTS.",
+    )
+    rp.add_argument("results", help="results folder of a campaign")
+    rp.add_argument("--out", help="output folder (default RESULTS/report)")
+    rp.set_defaults(func=_cmd_report)
     return parser
 
 
@@ -171,7 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScalesyncError, ValueError) as exc:
+    except (ScalesyncError, ValueError, FileNotFoundError) as exc:
         print(f"scalesync: error: {exc}", file=sys.stderr)
         return 2
 

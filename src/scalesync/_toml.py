@@ -9,7 +9,7 @@ from typing import Any
 
 from ._errors import ScalesyncError
 
-__all__ = ["ScenarioError", "Source", "call", "read_toml"]
+__all__ = ["ScenarioError", "Source", "call", "parse_toml", "read_toml"]
 
 
 class ScenarioError(ScalesyncError, ValueError):
@@ -52,15 +52,23 @@ class Source:
 
 
 def read_toml(path: str | Path, keys: dict[str, tuple[str, ...]]) -> tuple[dict[str, Any], Source]:
-    """Parse ``path``; refuse tables and keys not listed in ``keys`` (table -> valid keys).
-
-    A table listed with the key ``"*"`` accepts any key.
-    """
+    """Read and parse ``path`` with :func:`parse_toml`."""
     p = Path(path)
     try:
         text = p.read_text()
     except OSError as exc:
         raise ScenarioError(f"cannot read {p}: {exc.strerror}") from exc
+    return parse_toml(text, p, keys)
+
+
+def parse_toml(
+    text: str, p: Path, keys: dict[str, tuple[str, ...]]
+) -> tuple[dict[str, Any], Source]:
+    """Parse ``text`` (from ``p``); refuse tables and keys not in ``keys`` (table -> keys).
+
+    A table listed with the key ``"*"`` accepts any key; nested tables ``[a.b]`` are checked
+    under ``a``.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -1,0 +1,18 @@
+"""Scale-free verification campaigns on Dask (needs ``pip install 'scalesync[sweep]'``)."""
+
+from ._families import FAMILIES
+from ._spec import BUILTIN, CampaignSpec, RunTask, load_campaign
+from ._report import report
+from ._sweep import Campaign, open_campaign, sweep
+
+__all__ = [
+    "BUILTIN",
+    "FAMILIES",
+    "Campaign",
+    "CampaignSpec",
+    "RunTask",
+    "load_campaign",
+    "open_campaign",
+    "report",
+    "sweep",
+]

@@ -1,0 +1,206 @@
+"""``report``: tables and figures of what a campaign store holds, and a one-page HTML.
+
+Figures (PNG): settling time against N per family (median and range of the converged
+runs, with the median network floor ``ln(1/tol)/min Re λ(L̄)``), the success rate per
+family and initial-condition magnitude, and the distribution of settling times. The HTML
+page embeds them (base64), so it is one self-contained file that opens in any browser.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._io import atomic_path
+from ._sweep import Campaign, open_campaign
+
+__all__ = ["report"]
+
+
+def _pyplot() -> Any:
+    from ..plotting import _pyplot as get
+
+    return get()
+
+
+def _finite(values: list[Any]) -> list[float]:
+    return [float(v) for v in values if v is not None and math.isfinite(float(v))]
+
+
+def _fig_settling_vs_n(records: list[dict[str, Any]], path: Path) -> Path:
+    """One panel per initial-condition magnitude: median and range per family, and the floor."""
+    plt = _pyplot()
+    mags = sorted({float(r["ic_magnitude"]) for r in records}) or [1.0]
+    fig, axes = plt.subplots(1, len(mags), figsize=(4.2 * len(mags) + 1, 4.2), squeeze=False,
+                             sharey=True)
+    for ax, M in zip(axes[0], mags, strict=True):
+        sel = [r for r in records if float(r["ic_magnitude"]) == M]
+        by_family: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+        floors: dict[int, list[float]] = defaultdict(list)
+        for r in sel:
+            if r["converged"] and r["settling_time"] is not None:
+                by_family[r["family"]][r["n_agents"]].append(float(r["settling_time"]))
+            if r.get("floor") is not None:
+                floors[r["n_agents"]].append(float(r["floor"]))
+        for family, by_n in sorted(by_family.items()):
+            Ns = sorted(by_n)
+            med = [float(np.median(by_n[N])) for N in Ns]
+            line = ax.plot(Ns, med, "o-", label=family)[0]
+            ax.fill_between(Ns, [min(by_n[N]) for N in Ns], [max(by_n[N]) for N in Ns],
+                            color=line.get_color(), alpha=0.15)
+        if floors:
+            Ns = sorted(floors)
+            ax.plot(Ns, [float(np.median(floors[N])) for N in Ns], "k--", label="network floor")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("number of agents N")
+        ax.set_title(f"initial magnitude {M:g}")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].set_ylabel("settling time (median, range)")
+    axes[0, -1].legend(fontsize="small")
+    fig.suptitle("settling time against N, per family")
+    return _save(fig, path)
+
+
+def _fig_success(records: list[dict[str, Any]], path: Path) -> Path:
+    plt = _pyplot()
+    families = sorted({r["family"] for r in records})
+    mags = sorted({float(r["ic_magnitude"]) for r in records})
+    rate = np.full((len(families), len(mags)), np.nan)
+    for i, f in enumerate(families):
+        for j, M in enumerate(mags):
+            sel = [r for r in records if r["family"] == f and float(r["ic_magnitude"]) == M]
+            if sel:
+                rate[i, j] = sum(r["converged"] for r in sel) / len(sel)
+    fig, ax = plt.subplots(figsize=(1.6 * len(mags) + 3, 0.6 * len(families) + 1.8))
+    im = ax.imshow(rate, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
+    for i in range(len(families)):
+        for j in range(len(mags)):
+            if np.isfinite(rate[i, j]):
+                ax.text(j, i, f"{100 * rate[i, j]:.0f}%", ha="center", va="center")
+    ax.set_xticks(range(len(mags)), [f"{M:g}" for M in mags])
+    ax.set_yticks(range(len(families)), families)
+    ax.set_xlabel("initial-condition magnitude")
+    ax.set_title("success rate")
+    fig.colorbar(im, ax=ax, fraction=0.05)
+    return _save(fig, path)
+
+
+def _fig_distribution(records: list[dict[str, Any]], path: Path) -> Path:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    values = _finite([r["settling_time"] for r in records if r["converged"]])
+    if values:
+        lo, hi = max(min(values), 1e-3), max(values)
+        bins = np.logspace(np.log10(lo), np.log10(hi * 1.0001), 30) if hi > lo else 10
+        for family in sorted({r["family"] for r in records}):
+            fam = _finite([r["settling_time"] for r in records if r["converged"] and r["family"] == family])
+            if fam:
+                ax.hist(fam, bins=bins, alpha=0.5, label=family)
+        ax.set_xscale("log")
+        ax.legend(fontsize="small")
+    ax.set_xlabel("settling time")
+    ax.set_ylabel("runs")
+    ax.set_title("distribution of settling times")
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    plt = _pyplot()
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return path
+
+
+def _family_rows(records: list[dict[str, Any]]) -> list[list[str]]:
+    rows = []
+    for family in sorted({r["family"] for r in records}):
+        sel = [r for r in records if r["family"] == family]
+        ok = [r for r in sel if r["converged"]]
+        st = _finite([r["settling_time"] for r in ok])
+        rows.append(
+            [
+                family,
+                str(len(sel)),
+                f"{100 * len(ok) / len(sel):.1f}%",
+                f"{np.median(st):.4g}" if st else "–",
+                f"{max(st):.4g}" if st else "–",
+                ", ".join(str(n) for n in sorted({r["n_agents"] for r in sel})),
+            ]
+        )
+    return rows
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) -> Path:
+    """Write the figures and ``report.html`` for a campaign; return the HTML's path.
+
+    Parameters
+    ----------
+    campaign : Campaign or path
+        A campaign (from :func:`sweep`) or its results folder.
+    out : path, optional
+        Where to write (default ``<results folder>/report``).
+    """
+    camp = campaign if isinstance(campaign, Campaign) else open_campaign(campaign)
+    records = camp.records()
+    folder = Path(out) if out is not None else camp.folder / "report"
+    folder.mkdir(parents=True, exist_ok=True)
+    figures = [
+        ("Settling time against N", _fig_settling_vs_n(records, folder / "settling_time_vs_n.png")),
+        ("Success rate per family and initial-condition magnitude", _fig_success(records, folder / "success_rate.png")),
+        ("Distribution of settling times", _fig_distribution(records, folder / "settling_time_distribution.png")),
+    ]
+    failed = [r for r in records if not r["converged"]]
+    images = "".join(
+        f'<figure><img alt="{html.escape(title)}" src="data:image/png;base64,'
+        f'{base64.b64encode(p.read_bytes()).decode()}"><figcaption>{html.escape(title)}</figcaption></figure>'
+        for title, p in figures
+    )
+    fail_rows = [[r["key"], str(r["status"]), str(r["message"] or "")[:200]] for r in failed[:200]]
+    counts = ", ".join(f"{k}: {v}" for k, v in sorted(camp.counts.items()))
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>scalesync campaign {html.escape(camp.spec.name)}</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1000px; margin: 2em auto; color: #222; }}
+table {{ border-collapse: collapse; margin: 1em 0; }}
+td, th {{ border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: left; }}
+figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }}
+</style></head>
+<body>
+<h1>Campaign {html.escape(camp.spec.name)}</h1>
+<p>{sum(camp.counts.values())} of {camp.n_runs} runs stored ({html.escape(counts)}).
+Tolerance {camp.spec.simulation["tol"]:g} on the relative synchronization error; initial
+entries ±U(M/10, M) for magnitude M; ρ ∈ {{{", ".join(f"{r:g}" for r in camp.spec.rhos)}}}.</p>
+<h2>Per family</h2>
+{_table(["family", "runs", "converged", "median settling time", "worst settling time", "sizes N"], _family_rows(records))}
+<h2>Figures</h2>
+{images}
+<h2>Runs that did not converge ({len(failed)})</h2>
+{_table(["run", "status", "message"], fail_rows) if fail_rows else "<p>None.</p>"}
+<script>
+window.addEventListener("load", function () {{
+  var shown = Array.prototype.filter.call(document.images, function (i) {{ return i.naturalWidth > 0; }});
+  document.body.setAttribute("data-figures-shown", String(shown.length));
+}});
+</script>
+</body></html>
+"""
+    path = folder / "report.html"
+    with atomic_path(path, suffix=".html") as tmp:
+        tmp.write_text(page)
+    return path

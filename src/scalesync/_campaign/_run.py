@@ -1,0 +1,111 @@
+"""One campaign run, as executed on a worker: plain data in, a plain record out.
+
+The function never raises for a problem of the run itself: an exception becomes a record
+with ``status="error"`` and the traceback, so one bad run never stops a campaign.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import socket
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._spec import RunTask
+
+__all__ = ["RECORD_FIELDS", "run_task"]
+
+#: Columns of a run's record, in store order.
+RECORD_FIELDS: tuple[str, ...] = (
+    "key", "config_hash", "family", "n_agents", "n_edges", "ic_magnitude", "rho", "rep",
+    "status", "converged", "final_error", "peak_error", "settling_time", "floor",
+    "saturated_fraction", "sim_time", "n_steps", "nfev", "njev", "wall_time", "message",
+    "traceback", "worker", "trajectory",
+)
+
+
+@functools.lru_cache(maxsize=16)
+def _design(agent_json: str, design_json: str, rho: float) -> Any:
+    from .._agent import Agent
+    from .._design import design
+
+    agent = json.loads(agent_json)
+    options = json.loads(design_json)
+    gains = {k: np.asarray(v) for k, v in options.items() if k in ("P", "K", "Gamma_x", "P_d", "F")}
+    rest = {k: v for k, v in options.items() if k not in gains}
+    return design(Agent(agent["A"], agent["B"], agent["C"]), rho=rho, **rest, **gains)
+
+
+def _floor(net: Any, tol: float) -> float | None:
+    """``ln(1/tol) / min Re λ(L̄)``: no gain makes the estimation error decay faster."""
+    if net.n_agents > 3000:
+        return None
+    lam = float(net.eigenvalues().real.min())
+    return math.log(1.0 / tol) / lam if lam > 0 else None
+
+
+def run_task(task: RunTask) -> dict[str, Any]:
+    """Run one task and return its record (see :data:`RECORD_FIELDS`)."""
+    from .._simulate import simulate
+    from ._families import FAMILIES
+
+    start = time.perf_counter()
+    record: dict[str, Any] = {
+        "key": task.key,
+        "config_hash": task.config_hash,
+        "family": task.family,
+        "n_agents": task.n_agents,
+        "ic_magnitude": task.ic_magnitude,
+        "rho": task.rho,
+        "rep": task.rep,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
+    try:
+        sim_opts = dict(task.simulation)
+        tol = float(sim_opts.pop("tol"))
+        d = _design(json.dumps(task.agent, sort_keys=True), json.dumps(task.design, sort_keys=True), task.rho)
+        net_seed, ic_seed = task.seeds()
+        net = FAMILIES[task.family].build(task.n_agents, net_seed, task.family_params)
+        M = task.ic_magnitude
+        sim = simulate(
+            d,
+            net,
+            until=tol,
+            seed=ic_seed,
+            ic_size=(M / 10.0, M),
+            progress=False,
+            **sim_opts,
+        )
+        rel = sim.sync_error(relative=True)
+        record.update(
+            n_edges=net.n_edges,
+            status=sim.status,
+            converged=sim.status == "synchronized",
+            final_error=float(rel[-1]),
+            peak_error=float(rel.max()),
+            settling_time=sim.settling_time(tol),
+            floor=_floor(net, tol),
+            saturated_fraction=sim.saturated_fraction(),
+            sim_time=float(sim.t[-1]),
+            n_steps=sim.stats["n_steps"],
+            nfev=sim.stats["nfev"],
+            njev=sim.stats["njev"],
+            message=sim.message,
+            traceback=None,
+        )
+        if task.trajectory_dir is not None:
+            path = Path(task.trajectory_dir) / (task.key.replace("/", "__") + f"__{task.config_hash}.h5")
+            sim.save(path)  # atomic: a temporary file renamed into place
+            record["trajectory"] = str(path)
+    except Exception as exc:  # a problem of this run: record it, keep the campaign going
+        record.update(status="error", converged=False, message=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc())
+    record["wall_time"] = time.perf_counter() - start
+    return {k: record.get(k) for k in RECORD_FIELDS}

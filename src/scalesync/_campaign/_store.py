@@ -1,0 +1,95 @@
+"""The campaign store: SQLite in WAL mode, written by the driver only.
+
+One row per run, keyed on (run key, config hash), committed in its own transaction as
+soon as the result arrives: a driver killed at any moment loses at most the runs in
+flight. The ``meta`` table records the campaign file, its name, and the versions of
+scalesync and its dependencies.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from ._run import RECORD_FIELDS
+
+__all__ = ["Store"]
+
+_TYPES = {
+    "n_agents": "INTEGER", "n_edges": "INTEGER", "rep": "INTEGER", "converged": "INTEGER",
+    "n_steps": "INTEGER", "nfev": "INTEGER", "njev": "INTEGER", "ic_magnitude": "REAL",
+    "rho": "REAL", "final_error": "REAL", "peak_error": "REAL", "settling_time": "REAL",
+    "floor": "REAL", "saturated_fraction": "REAL", "sim_time": "REAL", "wall_time": "REAL",
+}
+
+
+class Store:
+    """A campaign's results on disk (``<folder>/campaign.sqlite``)."""
+
+    FILENAME = "campaign.sqlite"
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.path = self.folder / self.FILENAME
+        self._db = sqlite3.connect(self.path, timeout=30.0)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        cols = ", ".join(f"{f} {_TYPES.get(f, 'TEXT')}" for f in RECORD_FIELDS)
+        with self._db:
+            self._db.execute(
+                f"CREATE TABLE IF NOT EXISTS runs ({cols}, finished_at REAL, "
+                "PRIMARY KEY (key, config_hash))"
+            )
+            self._db.execute("CREATE TABLE IF NOT EXISTS meta (k TEXT PRIMARY KEY, v TEXT)")
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def set_meta(self, values: dict[str, Any]) -> None:
+        with self._db:
+            self._db.executemany(
+                "INSERT OR REPLACE INTO meta (k, v) VALUES (?, ?)",
+                [(k, v if isinstance(v, str) else json.dumps(v)) for k, v in values.items()],
+            )
+
+    def meta(self) -> dict[str, str]:
+        return dict(self._db.execute("SELECT k, v FROM meta").fetchall())
+
+    def done(self) -> set[tuple[str, str]]:
+        """(key, config_hash) of every stored run."""
+        return set(self._db.execute("SELECT key, config_hash FROM runs").fetchall())
+
+    def put(self, record: dict[str, Any]) -> None:
+        """Store one run's record in its own transaction (replacing an older one)."""
+        row = [record.get(f) for f in RECORD_FIELDS]
+        marks = ", ".join("?" for _ in range(len(RECORD_FIELDS) + 1))
+        with self._db:
+            self._db.execute(
+                f"INSERT OR REPLACE INTO runs ({', '.join(RECORD_FIELDS)}, finished_at) "
+                f"VALUES ({marks})",
+                [*row, time.time()],
+            )
+
+    def records(self, *, keys: Iterable[tuple[str, str]] | None = None) -> list[dict[str, Any]]:
+        """Every stored record (as dicts), ordered by key."""
+        cur = self._db.execute(f"SELECT {', '.join(RECORD_FIELDS)} FROM runs ORDER BY key")
+        wanted = set(keys) if keys is not None else None
+        out = []
+        for row in cur.fetchall():
+            rec = dict(zip(RECORD_FIELDS, row, strict=True))
+            if wanted is not None and (rec["key"], rec["config_hash"]) not in wanted:
+                continue
+            rec["converged"] = bool(rec["converged"])
+            out.append(rec)
+        return out

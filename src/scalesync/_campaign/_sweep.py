@@ -1,0 +1,263 @@
+"""``sweep``: run a campaign on Dask, store every result, lose nothing.
+
+Dask distributed does the scheduling: a ``LocalCluster`` with one single-threaded worker
+process per core by default, or an existing cluster given by its scheduler address. The
+driver alone writes the store, one transaction per result, as results arrive.
+
+What happens when things break:
+
+* a worker dies (killed, out of memory): Dask reschedules its runs on the other workers;
+* a run that kills every worker it lands on: after ``max_worker_deaths`` deaths Dask gives
+  up on it (``KilledWorker``) and the run is stored as ``failed`` (quarantined); the rest
+  of the campaign finishes;
+* a run that hangs in the solver or diverges: its own ``max_steps``/``max_wall_time``
+  budget or the divergence check ends it, and it is stored with that status;
+* the driver dies: rerunning the same command skips every stored run (same key and
+  config hash) and runs the rest; seeds derive from the campaign seed and the run key, so
+  the runs are the same whichever pass does them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .._io import versions
+from ._run import run_task
+from ._spec import CampaignSpec, RunTask, load_campaign
+from ._store import Store
+
+__all__ = ["Campaign", "sweep"]
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A campaign's results, read from its store.
+
+    Attributes
+    ----------
+    folder : Path
+        Where the store (``campaign.sqlite``) and any trajectories live.
+    spec : CampaignSpec
+        The campaign as parsed.
+    n_runs : int
+        Number of runs the campaign defines.
+    counts : dict
+        Stored runs by status.
+    """
+
+    folder: Path
+    spec: CampaignSpec
+    n_runs: int
+    counts: dict[str, int]
+
+    @property
+    def complete(self) -> bool:
+        """True when every run of the campaign is stored."""
+        return sum(self.counts.values()) >= self.n_runs
+
+    def records(self) -> list[dict[str, Any]]:
+        """Every stored record of this campaign (current config hashes only)."""
+        wanted = {(t.key, t.config_hash) for t in self.spec.tasks()}
+        with Store(self.folder) as store:
+            return store.records(keys=wanted)
+
+    def table(self) -> Any:
+        """The records as a pandas DataFrame (needs pandas: ``pip install 'scalesync[sweep]'``)."""
+        import pandas as pd
+
+        return pd.DataFrame.from_records(self.records())
+
+    def to_parquet(self, path: str | Path | None = None) -> Path:
+        """Export the table to Parquet (default ``<folder>/runs.parquet``), atomically."""
+        from .._io import atomic_path
+
+        target = Path(path) if path is not None else self.folder / "runs.parquet"
+        with atomic_path(target, suffix=".parquet") as tmp:
+            self.table().to_parquet(tmp, index=False)
+        return target
+
+    def summary(self) -> str:
+        parts = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
+        return f"campaign {self.spec.name!r}: {sum(self.counts.values())}/{self.n_runs} runs stored ({parts})"
+
+
+def _counts(records: list[dict[str, Any]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in records:
+        out[r["status"]] = out.get(r["status"], 0) + 1
+    return out
+
+
+@contextlib.contextmanager
+def _client(scheduler: str | None, n_workers: int | None, max_worker_deaths: int) -> Iterator[Any]:
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": max_worker_deaths - 1}):
+        if scheduler is not None:
+            with Client(scheduler) as client:
+                yield client
+            return
+        workers = n_workers or os.cpu_count() or 1
+        with (
+            LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=40,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            yield client
+
+
+def sweep(
+    campaign: str | Path | CampaignSpec,
+    *,
+    out: str | Path,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    max_worker_deaths: int = 3,
+    progress: bool = True,
+    runner: Callable[[RunTask], dict[str, Any]] = run_task,
+) -> Campaign:
+    """Run every run of ``campaign`` not yet stored in ``out``; return the results.
+
+    Parameters
+    ----------
+    campaign : path, built-in name or CampaignSpec
+        A campaign file (see :mod:`scalesync._campaign._spec`), or ``"example1"`` /
+        ``"example2"``.
+    out : path
+        The results folder (created); its store makes reruns resume.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``"tcp://host:8786"``); default: a
+        ``LocalCluster`` on this machine.
+    n_workers : int, optional
+        Workers of the local cluster (default: one per core, one thread each).
+    max_worker_deaths : int, default 3
+        A run whose workers die this many times is stored as ``failed`` (quarantined).
+    progress : bool
+        Show runs done, failed and remaining.
+    runner : callable
+        The function that executes one :class:`RunTask` (default: the real run; tests
+        pass an instrumented one).
+
+    Returns
+    -------
+    Campaign
+    """
+    spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign(campaign)
+    folder = Path(out)
+    traj_dir = folder / "trajectories"
+    if spec.trajectories:
+        traj_dir.mkdir(parents=True, exist_ok=True)
+    tasks = spec.tasks(trajectory_dir=str(traj_dir))
+    with Store(folder) as store:
+        store.set_meta(
+            {
+                "name": spec.name,
+                "campaign_file": spec.source_text,
+                "campaign_path": spec.source_path,
+                "versions": versions() | _dask_versions(),
+                "n_runs": len(tasks),
+            }
+        )
+        done = store.done()
+        todo = [t for t in tasks if (t.key, t.config_hash) not in done]
+        if todo:
+            _execute(todo, store, scheduler, n_workers, max_worker_deaths, progress, runner,
+                     already=len(tasks) - len(todo), total=len(tasks))
+        records = store.records(keys={(t.key, t.config_hash) for t in tasks})
+    return Campaign(folder=folder, spec=spec, n_runs=len(tasks), counts=_counts(records))
+
+
+def _dask_versions() -> dict[str, str]:
+    import dask
+    import distributed
+
+    return {"dask": dask.__version__, "distributed": distributed.__version__}
+
+
+def _execute(
+    todo: list[RunTask],
+    store: Store,
+    scheduler: str | None,
+    n_workers: int | None,
+    max_worker_deaths: int,
+    progress: bool,
+    runner: Callable[[RunTask], dict[str, Any]],
+    *,
+    already: int,
+    total: int,
+) -> None:
+    from distributed import as_completed
+    from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
+    from tqdm.auto import tqdm
+
+    failed = 0
+    with _client(scheduler, n_workers, max_worker_deaths) as client:
+        futures = {
+            client.submit(runner, task, key=f"run-{task.config_hash}-{task.key}", pure=False): task
+            for task in todo
+        }
+        bar = tqdm(total=total, initial=already, desc=f"sweep", unit="run", disable=not progress)
+        try:
+            for future in as_completed(futures):
+                task = futures[future]
+                try:
+                    record = future.result()
+                except KilledWorker as exc:
+                    record = _quarantined(task, f"quarantined: its worker died {max_worker_deaths} times ({exc})")
+                except FutureCancelledError as exc:  # pragma: no cover - cluster shut down
+                    record = _quarantined(task, f"cancelled: {exc}")
+                store.put(record)
+                failed += record["status"] not in ("synchronized", "finished")
+                bar.update(1)
+                bar.set_postfix_str(
+                    f"done {bar.n}, failed {failed}, remaining {total - bar.n}", refresh=False
+                )
+        finally:
+            bar.close()
+
+
+def _quarantined(task: RunTask, message: str) -> dict[str, Any]:
+    from ._run import RECORD_FIELDS
+
+    record = {f: None for f in RECORD_FIELDS}
+    record.update(
+        key=task.key,
+        config_hash=task.config_hash,
+        family=task.family,
+        n_agents=task.n_agents,
+        ic_magnitude=task.ic_magnitude,
+        rho=task.rho,
+        rep=task.rep,
+        status="failed",
+        converged=False,
+        settling_time=math.inf,
+        message=message,
+    )
+    return record
+
+
+def open_campaign(folder: str | Path) -> Campaign:
+    """The campaign stored in ``folder`` (its campaign file is read back from the store)."""
+    from ._spec import parse_campaign
+
+    with Store(folder) as store:
+        meta = store.meta()
+        if "campaign_file" not in meta:
+            raise FileNotFoundError(f"{folder} holds no campaign store ({Store.FILENAME})")
+        spec = parse_campaign(meta["campaign_file"], meta.get("campaign_path", "campaign.toml"))
+        tasks = spec.tasks()
+        records = store.records(keys={(t.key, t.config_hash) for t in tasks})
+    return Campaign(folder=Path(folder), spec=spec, n_runs=len(tasks), counts=_counts(records))
