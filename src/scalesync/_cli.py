@@ -199,9 +199,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("campaign", help="campaign file (TOML) or a built-in name: example1, example2")
     sw.add_argument("--out", required=True, help="results folder (its store makes reruns resume)")
     sw.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://host:8786")
-    sw.add_argument("--workers", type=int, help="workers of the local cluster (default: one per core)")
-    sw.add_argument("--max-worker-deaths", type=int, default=3,
-                    help="a run whose worker dies this many times is stored as failed (default 3)")
+    sw.add_argument(
+        "--workers", type=int, help="workers of the local cluster (default: one per core)"
+    )
+    sw.add_argument(
+        "--max-worker-deaths",
+        type=int,
+        default=3,
+        help="a run whose worker dies this many times is stored as failed (default 3)",
+    )
     sw.add_argument("--parquet", action="store_true", help="also export the table to runs.parquet")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)

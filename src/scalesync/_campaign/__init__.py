@@ -1,8 +1,8 @@
 """Scale-free verification campaigns on Dask (needs ``pip install 'scalesync[sweep]'``)."""
 
 from ._families import FAMILIES
-from ._spec import BUILTIN, CampaignSpec, RunTask, load_campaign
 from ._report import report
+from ._spec import BUILTIN, CampaignSpec, RunTask, load_campaign
 from ._sweep import Campaign, open_campaign, sweep
 
 __all__ = [

@@ -29,13 +29,13 @@ def _paper(N: int, seed: np.random.SeedSequence, p: dict[str, Any]) -> Network:
 
 
 def _tree(N: int, seed: np.random.SeedSequence, p: dict[str, Any]) -> Network:
-    extra = int(round(float(p.get("extra_edges_per_agent", 1.0)) * N))
+    extra = round(float(p.get("extra_edges_per_agent", 1.0)) * N)
     return networks.random_tree(N, extra_edges=extra, seed=seed)
 
 
 def _forest(N: int, seed: np.random.SeedSequence, p: dict[str, Any]) -> Network:
     roots = max(1, min(N, int(p.get("n_roots", 3))))
-    extra = int(round(float(p.get("extra_edges_per_agent", 0.5)) * N))
+    extra = round(float(p.get("extra_edges_per_agent", 0.5)) * N)
     return networks.forest(N, n_roots=roots, extra_edges=extra, seed=seed)
 
 

@@ -37,8 +37,9 @@ def _fig_settling_vs_n(records: list[dict[str, Any]], path: Path) -> Path:
     """One panel per initial-condition magnitude: median and range per family, and the floor."""
     plt = _pyplot()
     mags = sorted({float(r["ic_magnitude"]) for r in records}) or [1.0]
-    fig, axes = plt.subplots(1, len(mags), figsize=(4.2 * len(mags) + 1, 4.2), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(mags), figsize=(4.2 * len(mags) + 1, 4.2), squeeze=False, sharey=True
+    )
     for ax, M in zip(axes[0], mags, strict=True):
         sel = [r for r in records if float(r["ic_magnitude"]) == M]
         by_family: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
@@ -52,8 +53,13 @@ def _fig_settling_vs_n(records: list[dict[str, Any]], path: Path) -> Path:
             Ns = sorted(by_n)
             med = [float(np.median(by_n[N])) for N in Ns]
             line = ax.plot(Ns, med, "o-", label=family)[0]
-            ax.fill_between(Ns, [min(by_n[N]) for N in Ns], [max(by_n[N]) for N in Ns],
-                            color=line.get_color(), alpha=0.15)
+            ax.fill_between(
+                Ns,
+                [min(by_n[N]) for N in Ns],
+                [max(by_n[N]) for N in Ns],
+                color=line.get_color(),
+                alpha=0.15,
+            )
         if floors:
             Ns = sorted(floors)
             ax.plot(Ns, [float(np.median(floors[N])) for N in Ns], "k--", label="network floor")
@@ -100,7 +106,9 @@ def _fig_distribution(records: list[dict[str, Any]], path: Path) -> Path:
         lo, hi = max(min(values), 1e-3), max(values)
         bins = np.logspace(np.log10(lo), np.log10(hi * 1.0001), 30) if hi > lo else 10
         for family in sorted({r["family"] for r in records}):
-            fam = _finite([r["settling_time"] for r in records if r["converged"] and r["family"] == family])
+            fam = _finite(
+                [r["settling_time"] for r in records if r["converged"] and r["family"] == family]
+            )
             if fam:
                 ax.hist(fam, bins=bins, alpha=0.5, label=family)
         ax.set_xscale("log")
@@ -118,6 +126,16 @@ def _save(fig: Any, path: Path) -> Path:
         fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
     return path
+
+
+_FAMILY_HEADER = [
+    "family",
+    "runs",
+    "converged",
+    "median settling time",
+    "worst settling time",
+    "sizes N",
+]
 
 
 def _family_rows(records: list[dict[str, Any]]) -> list[list[str]]:
@@ -141,7 +159,9 @@ def _family_rows(records: list[dict[str, Any]]) -> list[list[str]]:
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows
+    )
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -160,9 +180,18 @@ def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) ->
     folder = Path(out) if out is not None else camp.folder / "report"
     folder.mkdir(parents=True, exist_ok=True)
     figures = [
-        ("Settling time against N", _fig_settling_vs_n(records, folder / "settling_time_vs_n.png")),
-        ("Success rate per family and initial-condition magnitude", _fig_success(records, folder / "success_rate.png")),
-        ("Distribution of settling times", _fig_distribution(records, folder / "settling_time_distribution.png")),
+        (
+            "Settling time against N",
+            _fig_settling_vs_n(records, folder / "settling_time_vs_n.png"),
+        ),
+        (
+            "Success rate per family and initial-condition magnitude",
+            _fig_success(records, folder / "success_rate.png"),
+        ),
+        (
+            "Distribution of settling times",
+            _fig_distribution(records, folder / "settling_time_distribution.png"),
+        ),
     ]
     failed = [r for r in records if not r["converged"]]
     images = "".join(
@@ -187,14 +216,15 @@ figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }}
 Tolerance {camp.spec.simulation["tol"]:g} on the relative synchronization error; initial
 entries ±U(M/10, M) for magnitude M; ρ ∈ {{{", ".join(f"{r:g}" for r in camp.spec.rhos)}}}.</p>
 <h2>Per family</h2>
-{_table(["family", "runs", "converged", "median settling time", "worst settling time", "sizes N"], _family_rows(records))}
+{_table(_FAMILY_HEADER, _family_rows(records))}
 <h2>Figures</h2>
 {images}
 <h2>Runs that did not converge ({len(failed)})</h2>
 {_table(["run", "status", "message"], fail_rows) if fail_rows else "<p>None.</p>"}
 <script>
 window.addEventListener("load", function () {{
-  var shown = Array.prototype.filter.call(document.images, function (i) {{ return i.naturalWidth > 0; }});
+  var shown = Array.prototype.filter.call(document.images,
+    function (i) {{ return i.naturalWidth > 0; }});
   document.body.setAttribute("data-figures-shown", String(shown.length));
 }});
 </script>

@@ -24,10 +24,30 @@ __all__ = ["RECORD_FIELDS", "run_task"]
 
 #: Columns of a run's record, in store order.
 RECORD_FIELDS: tuple[str, ...] = (
-    "key", "config_hash", "family", "n_agents", "n_edges", "ic_magnitude", "rho", "rep",
-    "status", "converged", "final_error", "peak_error", "settling_time", "floor",
-    "saturated_fraction", "sim_time", "n_steps", "nfev", "njev", "wall_time", "message",
-    "traceback", "worker", "trajectory",
+    "key",
+    "config_hash",
+    "family",
+    "n_agents",
+    "n_edges",
+    "ic_magnitude",
+    "rho",
+    "rep",
+    "status",
+    "converged",
+    "final_error",
+    "peak_error",
+    "settling_time",
+    "floor",
+    "saturated_fraction",
+    "sim_time",
+    "n_steps",
+    "nfev",
+    "njev",
+    "wall_time",
+    "message",
+    "traceback",
+    "worker",
+    "trajectory",
 )
 
 
@@ -37,10 +57,11 @@ def _design(agent_json: str, design_json: str, rho: float) -> Any:
     from .._design import design
 
     agent = json.loads(agent_json)
-    options = json.loads(design_json)
-    gains = {k: np.asarray(v) for k, v in options.items() if k in ("P", "K", "Gamma_x", "P_d", "F")}
-    rest = {k: v for k, v in options.items() if k not in gains}
-    return design(Agent(agent["A"], agent["B"], agent["C"]), rho=rho, **rest, **gains)
+    options: dict[str, Any] = {
+        k: np.asarray(v) if k in ("P", "K", "Gamma_x", "P_d", "F") else v
+        for k, v in json.loads(design_json).items()
+    }
+    return design(Agent(agent["A"], agent["B"], agent["C"]), rho=rho, **options)
 
 
 def _floor(net: Any, tol: float) -> float | None:
@@ -70,7 +91,11 @@ def run_task(task: RunTask) -> dict[str, Any]:
     try:
         sim_opts = dict(task.simulation)
         tol = float(sim_opts.pop("tol"))
-        d = _design(json.dumps(task.agent, sort_keys=True), json.dumps(task.design, sort_keys=True), task.rho)
+        d = _design(
+            json.dumps(task.agent, sort_keys=True),
+            json.dumps(task.design, sort_keys=True),
+            task.rho,
+        )
         net_seed, ic_seed = task.seeds()
         net = FAMILIES[task.family].build(task.n_agents, net_seed, task.family_params)
         M = task.ic_magnitude
@@ -101,11 +126,17 @@ def run_task(task: RunTask) -> dict[str, Any]:
             traceback=None,
         )
         if task.trajectory_dir is not None:
-            path = Path(task.trajectory_dir) / (task.key.replace("/", "__") + f"__{task.config_hash}.h5")
+            path = Path(task.trajectory_dir) / (
+                task.key.replace("/", "__") + f"__{task.config_hash}.h5"
+            )
             sim.save(path)  # atomic: a temporary file renamed into place
             record["trajectory"] = str(path)
     except Exception as exc:  # a problem of this run: record it, keep the campaign going
-        record.update(status="error", converged=False, message=f"{type(exc).__name__}: {exc}",
-                      traceback=traceback.format_exc())
+        record.update(
+            status="error",
+            converged=False,
+            message=f"{type(exc).__name__}: {exc}",
+            traceback=traceback.format_exc(),
+        )
     record["wall_time"] = time.perf_counter() - start
     return {k: record.get(k) for k in RECORD_FIELDS}

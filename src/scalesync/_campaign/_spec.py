@@ -56,12 +56,30 @@ __all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
 _KEYS: dict[str, tuple[str, ...]] = {
     "campaign": ("name", "seed", "trajectories"),
     "agent": ("example", "A", "B", "C"),
-    "design": ("coupling", "gains", "kind", "P", "K", "Gamma_x", "P_d", "F",
-               "observer_decay", "target_decay"),
+    "design": (
+        "coupling",
+        "gains",
+        "kind",
+        "P",
+        "K",
+        "Gamma_x",
+        "P_d",
+        "F",
+        "observer_decay",
+        "target_decay",
+    ),
     "sweep": ("families", "sizes", "seeds", "ic_magnitudes", "rho"),
     "families": ("*",),
-    "simulation": ("t_final", "tol", "rtol", "method", "max_steps", "max_wall_time",
-                   "max_points", "saturation"),
+    "simulation": (
+        "t_final",
+        "tol",
+        "rtol",
+        "method",
+        "max_steps",
+        "max_wall_time",
+        "max_points",
+        "saturation",
+    ),
 }
 
 #: Built-in campaigns, by name (files shipped with scalesync).
@@ -183,7 +201,11 @@ def _positive_list(src: Source, data: dict[str, Any], key: str, kind: type) -> t
     if not isinstance(value, list) or not value:
         raise src.error("sweep", key, "must be a non-empty list")
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, int | float) or (kind is int and not isinstance(v, int)):
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or (kind is int and not isinstance(v, int))
+        ):
             raise src.error("sweep", key, f"entries must be {kind.__name__}s; got {v!r}")
         if not v > 0 or not np.isfinite(v):
             raise src.error("sweep", key, f"entries must be > 0; got {v!r}")
@@ -198,8 +220,11 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
     name = camp.get("name", p.stem)
     seed = camp.get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise src.error("campaign", "seed" if "seed" in camp else None,
-                        f"needs `seed = <non-negative int>`; got {seed!r}")
+        raise src.error(
+            "campaign",
+            "seed" if "seed" in camp else None,
+            f"needs `seed = <non-negative int>`; got {seed!r}",
+        )
     agent, number = parse_agent(data, src)
     agent_spec = {"A": agent.A.tolist(), "B": agent.B.tolist(), "C": agent.C.tolist()}
     design_spec = dict(data.get("design", {}))
@@ -219,29 +244,44 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         raise ScenarioError(f"{p}: missing table [sweep]")
     families = data["sweep"].get("families")
     if not isinstance(families, list) or not families:
-        raise src.error("sweep", "families" if families is not None else None,
-                        f"`families` must be a non-empty list of {sorted(FAMILIES)}")
+        raise src.error(
+            "sweep",
+            "families" if families is not None else None,
+            f"`families` must be a non-empty list of {sorted(FAMILIES)}",
+        )
     params = data.get("families", {})
     fam: dict[str, dict[str, Any]] = {}
     for f in families:
         if f not in FAMILIES:
-            raise src.error("sweep", "families", f"unknown family {f!r}; choose from {sorted(FAMILIES)}")
+            raise src.error(
+                "sweep", "families", f"unknown family {f!r}; choose from {sorted(FAMILIES)}"
+            )
         given = dict(params.get(f, {}))
         allowed = FAMILIES[f].params
         for k in given:
             if k not in allowed:
-                raise src.error(f"families.{f}", k, f"not a parameter of {f!r} (it takes {', '.join(allowed) or 'none'})")
+                raise src.error(
+                    f"families.{f}",
+                    k,
+                    f"not a parameter of {f!r} (it takes {', '.join(allowed) or 'none'})",
+                )
         fam[f] = given
     for f in params:
         if f not in fam:
-            raise src.error(f"families.{f}", None, f"family {f!r} is not listed in [sweep] families")
+            raise src.error(
+                f"families.{f}", None, f"family {f!r} is not listed in [sweep] families"
+            )
     sizes = _positive_list(src, data, "sizes", int)
     for f in fam:
         allowed_sizes = FAMILIES[f].sizes
         if allowed_sizes is not None:
             bad = [N for N in sizes if N not in allowed_sizes]
             if bad:
-                raise src.error("sweep", "sizes", f"family {f!r} exists only for sizes {allowed_sizes}; got {bad}")
+                raise src.error(
+                    "sweep",
+                    "sizes",
+                    f"family {f!r} exists only for sizes {allowed_sizes}; got {bad}",
+                )
     seeds = data["sweep"].get("seeds", 1)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise src.error("sweep", "seeds", f"must be an integer >= 1; got {seeds!r}")
@@ -274,7 +314,11 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
 
 def load_campaign(path_or_name: str | Path) -> CampaignSpec:
     """Read a campaign file, or a built-in campaign by name (:data:`BUILTIN`)."""
-    if isinstance(path_or_name, str) and path_or_name in BUILTIN and not Path(path_or_name).exists():
+    if (
+        isinstance(path_or_name, str)
+        and path_or_name in BUILTIN
+        and not Path(path_or_name).exists()
+    ):
         text = resources.files(__package__).joinpath(f"builtin/{path_or_name}.toml").read_text()
         return parse_campaign(text, f"builtin:{path_or_name}.toml")
     p = Path(path_or_name)

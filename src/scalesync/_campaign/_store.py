@@ -20,10 +20,22 @@ from ._run import RECORD_FIELDS
 __all__ = ["Store"]
 
 _TYPES = {
-    "n_agents": "INTEGER", "n_edges": "INTEGER", "rep": "INTEGER", "converged": "INTEGER",
-    "n_steps": "INTEGER", "nfev": "INTEGER", "njev": "INTEGER", "ic_magnitude": "REAL",
-    "rho": "REAL", "final_error": "REAL", "peak_error": "REAL", "settling_time": "REAL",
-    "floor": "REAL", "saturated_fraction": "REAL", "sim_time": "REAL", "wall_time": "REAL",
+    "n_agents": "INTEGER",
+    "n_edges": "INTEGER",
+    "rep": "INTEGER",
+    "converged": "INTEGER",
+    "n_steps": "INTEGER",
+    "nfev": "INTEGER",
+    "njev": "INTEGER",
+    "ic_magnitude": "REAL",
+    "rho": "REAL",
+    "final_error": "REAL",
+    "peak_error": "REAL",
+    "settling_time": "REAL",
+    "floor": "REAL",
+    "saturated_fraction": "REAL",
+    "sim_time": "REAL",
+    "wall_time": "REAL",
 }
 
 

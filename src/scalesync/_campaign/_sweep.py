@@ -83,8 +83,10 @@ class Campaign:
         return target
 
     def summary(self) -> str:
+        """Runs stored, by status."""
         parts = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
-        return f"campaign {self.spec.name!r}: {sum(self.counts.values())}/{self.n_runs} runs stored ({parts})"
+        stored = sum(self.counts.values())
+        return f"campaign {self.spec.name!r}: {stored}/{self.n_runs} runs stored ({parts})"
 
 
 def _counts(records: list[dict[str, Any]]) -> dict[str, int]:
@@ -173,8 +175,17 @@ def sweep(
         done = store.done()
         todo = [t for t in tasks if (t.key, t.config_hash) not in done]
         if todo:
-            _execute(todo, store, scheduler, n_workers, max_worker_deaths, progress, runner,
-                     already=len(tasks) - len(todo), total=len(tasks))
+            _execute(
+                todo,
+                store,
+                scheduler,
+                n_workers,
+                max_worker_deaths,
+                progress,
+                runner,
+                already=len(tasks) - len(todo),
+                total=len(tasks),
+            )
         records = store.records(keys={(t.key, t.config_hash) for t in tasks})
     return Campaign(folder=folder, spec=spec, n_runs=len(tasks), counts=_counts(records))
 
@@ -209,14 +220,16 @@ def _execute(
             client.submit(runner, task, key=f"run-{task.config_hash}-{task.key}", pure=False): task
             for task in todo
         }
-        bar = tqdm(total=total, initial=already, desc=f"sweep", unit="run", disable=not progress)
+        bar = tqdm(total=total, initial=already, desc="sweep", unit="run", disable=not progress)
         try:
             for future in as_completed(futures):
                 task = futures[future]
                 try:
                     record = future.result()
                 except KilledWorker as exc:
-                    record = _quarantined(task, f"quarantined: its worker died {max_worker_deaths} times ({exc})")
+                    record = _quarantined(
+                        task, f"quarantined: its worker died {max_worker_deaths} times ({exc})"
+                    )
                 except FutureCancelledError as exc:  # pragma: no cover - cluster shut down
                     record = _quarantined(task, f"cancelled: {exc}")
                 store.put(record)
@@ -232,7 +245,7 @@ def _execute(
 def _quarantined(task: RunTask, message: str) -> dict[str, Any]:
     from ._run import RECORD_FIELDS
 
-    record = {f: None for f in RECORD_FIELDS}
+    record: dict[str, Any] = dict.fromkeys(RECORD_FIELDS)
     record.update(
         key=task.key,
         config_hash=task.config_hash,

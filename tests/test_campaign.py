@@ -1,0 +1,303 @@
+"""Campaigns: specs, reproducible seeds, the store, faults, resuming, reports."""
+
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+import campaign_faults
+from scalesync._campaign import (
+    BUILTIN,
+    load_campaign,
+    open_campaign,
+    report,
+    sweep,
+)
+from scalesync._campaign._run import run_task
+from scalesync._campaign._spec import parse_campaign
+from scalesync._cli import main
+from scalesync._toml import ScenarioError
+
+SMALL = """
+[campaign]
+name = "small"
+seed = 11
+
+[agent]
+example = 1
+
+[design]
+gains = "paper"
+
+[sweep]
+families = ["paper", "random_tree"]
+sizes = [3]
+seeds = 2
+ic_magnitudes = [1, 10]
+rho = [1.0]
+
+[simulation]
+t_final = 5000.0
+tol = 1e-2
+"""
+
+VOLATILE = ("wall_time", "worker", "trajectory")
+
+
+def _stable(records):
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in records]
+
+
+def _write(tmp_path, text, name="campaign.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_tasks_keys_hashes_and_seeds():
+    spec = parse_campaign(SMALL, "small.toml")
+    tasks = spec.tasks()
+    assert len(tasks) == 2 * 1 * 2 * 1 * 2
+    assert tasks[0].key == "paper/N=3/ic=1/rho=1/rep=0"
+    assert len({t.key for t in tasks}) == len(tasks)
+    # the config hash changes with what determines a result, and only then
+    other = parse_campaign(SMALL.replace("tol = 1e-2", "tol = 1e-3"), "small.toml")
+    assert {t.config_hash for t in tasks}.isdisjoint({t.config_hash for t in other.tasks()})
+    same = parse_campaign(SMALL.replace('name = "small"', 'name = "renamed"'), "x.toml")
+    assert [t.config_hash for t in same.tasks()] == [t.config_hash for t in tasks]
+    a, b = tasks[0].seeds(), tasks[1].seeds()
+    assert a[0].generate_state(2).tolist() != b[0].generate_state(2).tolist()
+
+
+def test_a_retried_run_reproduces_its_result_exactly():
+    task = parse_campaign(SMALL, "small.toml").tasks()[5]
+    first, second = run_task(task), run_task(task)
+    assert first["status"] == "synchronized"
+    assert _stable([first]) == _stable([second])
+
+
+def test_run_errors_and_budgets_are_records_not_exceptions():
+    spec = parse_campaign(SMALL.replace("[simulation]", "[simulation]\nmax_steps = 3"), "s.toml")
+    rec = run_task(spec.tasks()[0])
+    assert rec["status"] == "budget" and not rec["converged"] and "step budget" in rec["message"]
+    broken = parse_campaign(
+        SMALL.replace('"random_tree"]', '"scale_free"]') + "\n[families.scale_free]\nm = 0\n",
+        "s.toml",
+    )
+    rec = run_task(broken.tasks()[-1])
+    assert rec["status"] == "error" and "`m` must be >= 1" in rec["message"]
+    assert "Traceback" in rec["traceback"]
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (
+            '"random_tree"]',
+            '"spiral"]',
+            r"small\.toml:13: \[sweep\] families: unknown family 'spiral'",
+        ),
+        (
+            "sizes = [3]",
+            "sizes = [3, 100]",
+            r"\[sweep\] sizes: family 'paper' exists only for sizes \(3, 10\)",
+        ),
+        ("seed = 11", "seed = -1", r":4: \[campaign\] seed: needs `seed"),
+        ("rho = [1.0]", "rho = [0.0]", r"\[sweep\] rho: entries must be > 0"),
+        ("seeds = 2", "seeds = 0", r"\[sweep\] seeds: must be an integer >= 1"),
+        ("tol = 1e-2", "tol = -1", r"\[simulation\] tol: must be a number > 0"),
+        (
+            "[simulation]",
+            "[families.ring]\nm = 2\n[simulation]",
+            r"\[families\.ring\]: family 'ring' is not listed",
+        ),
+        (
+            "[simulation]",
+            "[families.random_tree]\nm = 2\n[simulation]",
+            r"\[families\.random_tree\] m: not a parameter",
+        ),
+    ],
+)
+def test_campaign_file_errors_name_key_and_line(old, new, match):
+    with pytest.raises(ScenarioError, match=match):
+        parse_campaign(SMALL.replace(old, new), "small.toml")
+
+
+def test_builtin_campaigns_parse():
+    for name in BUILTIN:
+        spec = load_campaign(name)
+        assert spec.tasks() and spec.name == name
+
+
+@pytest.fixture(scope="module")
+def small_results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("small")
+    path = out / "small.toml"
+    path.write_text(SMALL)
+    campaign = sweep(path, out=out / "results", progress=False)
+    return campaign
+
+
+def test_sweep_stores_every_run_with_its_provenance(small_results):
+    c = small_results
+    assert c.complete and c.counts == {"synchronized": 8}
+    records = c.records()
+    assert len(records) == 8 and all(r["converged"] for r in records)
+    for r in records:
+        assert r["settling_time"] > 0 and r["floor"] > 0 and r["n_steps"] > 0
+        assert 0 < r["saturated_fraction"] <= 1 or r["ic_magnitude"] == 1
+    with sqlite3.connect(c.folder / "campaign.sqlite") as db:
+        assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        meta = dict(db.execute("SELECT k, v FROM meta").fetchall())
+    assert "scalesync" in meta["versions"] and "distributed" in meta["versions"]
+    assert 'name = "small"' in meta["campaign_file"]
+
+
+def test_rerun_skips_what_is_stored(small_results):
+    c = small_results
+    with sqlite3.connect(c.folder / "campaign.sqlite") as db:
+        before = db.execute("SELECT key, finished_at FROM runs ORDER BY key").fetchall()
+    again = sweep(c.spec, out=c.folder, progress=False)
+    with sqlite3.connect(c.folder / "campaign.sqlite") as db:
+        after = db.execute("SELECT key, finished_at FROM runs ORDER BY key").fetchall()
+    assert again.complete and before == after
+
+
+def test_parquet_export(small_results):
+    import pandas as pd
+
+    path = small_results.to_parquet()
+    table = pd.read_parquet(path)
+    assert len(table) == 8 and {"key", "settling_time", "status"} <= set(table.columns)
+
+
+def test_report_html_renders_with_its_figures(small_results, tmp_path):
+    html = report(small_results, out=tmp_path / "report")
+    assert {p.name for p in (tmp_path / "report").glob("*.png")} == {
+        "settling_time_vs_n.png",
+        "success_rate.png",
+        "settling_time_distribution.png",
+    }
+    chromium = "/usr/bin/chromium"
+    assert Path(chromium).exists(), "Chromium is installed by `make test` (see Makefile)"
+    dom = subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tmp_path / 'chromium'}",
+            "--dump-dom",
+            html.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
+    assert 'data-figures-shown="3"' in dom
+    assert "Campaign small" in dom
+
+
+def _fault_campaign(tmp_path):
+    return _write(tmp_path, SMALL.replace("seeds = 2", "seeds = 1"))
+
+
+def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCALESYNC_FAULT_DIR", str(tmp_path))
+    c = sweep(
+        _fault_campaign(tmp_path),
+        out=tmp_path / "r",
+        progress=False,
+        runner=campaign_faults.kill_worker_once,
+    )
+    assert (tmp_path / "killed-once").exists()  # the worker really was killed
+    assert c.complete and c.counts == {"synchronized": 4}
+    victim = next(r for r in c.records() if r["key"] == campaign_faults.VICTIM)
+    assert victim["worker"].split(":")[1] != (tmp_path / "killed-once").read_text()
+
+
+def test_a_run_that_always_kills_its_worker_is_quarantined(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCALESYNC_FAULT_DIR", str(tmp_path))
+    c = sweep(
+        _fault_campaign(tmp_path),
+        out=tmp_path / "r",
+        progress=False,
+        max_worker_deaths=2,
+        runner=campaign_faults.kill_worker_always,
+    )
+    assert c.counts == {"synchronized": 3, "failed": 1}
+    victim = next(r for r in c.records() if r["key"] == campaign_faults.VICTIM)
+    assert victim["status"] == "failed" and "quarantined" in victim["message"]
+    assert math.isinf(victim["settling_time"])
+    deaths = (tmp_path / "deaths").read_text().split()
+    assert len(deaths) == 2 and len(set(deaths)) == 2
+
+
+def test_a_killed_driver_resumes_with_identical_results(tmp_path):
+    text = SMALL.replace("seeds = 2", "seeds = 3")
+    path = _write(tmp_path, text)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "scalesync",
+            "sweep",
+            str(path),
+            "--out",
+            str(out),
+            "--quiet",
+            "--workers",
+            "1",
+        ],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    store = out / "campaign.sqlite"
+    deadline = time.monotonic() + 120
+    stored = 0
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if store.exists():
+                with sqlite3.connect(store, timeout=10) as db:
+                    stored = db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+                if stored >= 3:
+                    break
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert 3 <= stored < 12, f"the driver was to be killed mid-campaign ({stored} stored)"
+    with sqlite3.connect(store) as db:
+        first_pass = {k for (k,) in db.execute("SELECT key FROM runs")}
+    resumed = sweep(path, out=out, progress=False)
+    assert resumed.complete and resumed.n_runs == 12
+    fresh = sweep(path, out=tmp_path / "fresh", progress=False)
+    assert _stable(resumed.records()) == _stable(fresh.records())
+    assert first_pass < {r["key"] for r in resumed.records()}
+
+
+def test_cli_sweep_and_report(tmp_path, capsys):
+    path = _write(tmp_path, SMALL.replace("seeds = 2", "seeds = 1").replace('"paper", ', ""))
+    out = tmp_path / "cli"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--parquet"]) == 0
+    text = capsys.readouterr().out
+    assert "2/2 runs stored" in text and (out / "runs.parquet").exists()
+    assert main(["report", str(out)]) == 0
+    assert (out / "report" / "report.html").exists()
+    assert open_campaign(out).complete
+    assert main(["report", str(tmp_path / "nothing")]) == 2
