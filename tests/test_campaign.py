@@ -13,17 +13,17 @@ from pathlib import Path
 import pytest
 
 import campaign_faults
-from scalesync._campaign import (
+from scalesync._campaign._run import run_task
+from scalesync._campaign._spec import parse_campaign
+from scalesync._cli import main
+from scalesync._toml import ScenarioError
+from scalesync.campaigns import (
     BUILTIN,
     load_campaign,
     open_campaign,
     report,
     sweep,
 )
-from scalesync._campaign._run import run_task
-from scalesync._campaign._spec import parse_campaign
-from scalesync._cli import main
-from scalesync._toml import ScenarioError
 
 SMALL = """
 [campaign]
