@@ -40,21 +40,23 @@ from ._toml import ScenarioError, Source, call, read_toml
 __all__ = ["Scenario", "ScenarioError", "load_model", "load_scenario"]
 
 
+AGENT_KEYS: tuple[str, ...] = ("example", "A", "B", "C")
+DESIGN_KEYS: tuple[str, ...] = (
+    "coupling",
+    "gains",
+    "kind",
+    "P",
+    "K",
+    "Gamma_x",
+    "P_d",
+    "F",
+    "observer_decay",
+    "target_decay",
+)
+
 _KEYS: dict[str, tuple[str, ...]] = {
-    "agent": ("example", "A", "B", "C"),
-    "design": (
-        "coupling",
-        "rho",
-        "gains",
-        "kind",
-        "P",
-        "K",
-        "Gamma_x",
-        "P_d",
-        "F",
-        "observer_decay",
-        "target_decay",
-    ),
+    "agent": AGENT_KEYS,
+    "design": (*DESIGN_KEYS, "rho"),
     "network": (
         "generator",
         "number",
@@ -117,10 +119,14 @@ def _agent(data: dict[str, Any], src: Source) -> tuple[Agent, int | None]:
     return call(src, "agent", None, Agent, spec["A"], spec["B"], spec.get("C")), None
 
 
-def _design(data: dict[str, Any], src: Source, agent: Agent, number: int | None) -> Design:
-    spec = dict(data.get("design", {}))
-    gains_mode = spec.pop("gains", "designed")
-    kwargs: dict[str, Any] = {k: v for k, v in spec.items()}
+def design_options(data: dict[str, Any], src: Source, number: int | None) -> dict[str, Any]:
+    """The keyword arguments of :func:`scalesync.design` that ``[design]`` asks for.
+
+    ``gains = "paper"`` (examples only) adds the paper's gains and partial-state coupling;
+    ``gains = "designed"`` (the default) leaves every gain to the design.
+    """
+    kwargs = dict(data.get("design", {}))
+    gains_mode = kwargs.pop("gains", "designed")
     if gains_mode == "paper":
         if number is None:
             raise src.error("design", "gains", "'paper' needs [agent] example = 1 or 2")
@@ -129,6 +135,11 @@ def _design(data: dict[str, Any], src: Source, agent: Agent, number: int | None)
         kwargs.setdefault("coupling", "partial")
     elif gains_mode != "designed":
         raise src.error("design", "gains", f"must be 'paper' or 'designed'; got {gains_mode!r}")
+    return kwargs
+
+
+def _design(data: dict[str, Any], src: Source, agent: Agent, number: int | None) -> Design:
+    kwargs = design_options(data, src, number)
     try:
         return design(agent, **kwargs)
     except (ValueError, TypeError) as exc:

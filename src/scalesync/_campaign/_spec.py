@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
 from .._toml import ScenarioError, Source, parse_toml
 from ._families import FAMILIES
@@ -55,19 +56,8 @@ __all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "campaign": ("name", "seed", "trajectories"),
-    "agent": ("example", "A", "B", "C"),
-    "design": (
-        "coupling",
-        "gains",
-        "kind",
-        "P",
-        "K",
-        "Gamma_x",
-        "P_d",
-        "F",
-        "observer_decay",
-        "target_decay",
-    ),
+    "agent": AGENT_KEYS,
+    "design": DESIGN_KEYS,
     "sweep": ("families", "sizes", "seeds", "ic_magnitudes", "rho"),
     "families": ("*",),
     "simulation": (
@@ -227,19 +217,10 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         )
     agent, number = parse_agent(data, src)
     agent_spec = {"A": agent.A.tolist(), "B": agent.B.tolist(), "C": agent.C.tolist()}
-    design_spec = dict(data.get("design", {}))
-    gains = design_spec.get("gains", "designed")
-    if gains == "paper":
-        if number is None:
-            raise src.error("design", "gains", "'paper' needs [agent] example = 1 or 2")
-        from .._examples import example
-
-        for k, v in example(number).gains.items():
-            design_spec.setdefault(k, np.asarray(v).tolist())
-        design_spec.setdefault("coupling", "partial")
-    elif gains != "designed":
-        raise src.error("design", "gains", f"must be 'paper' or 'designed'; got {gains!r}")
-    design_spec.pop("gains", None)
+    design_spec = {
+        k: np.asarray(v).tolist() if k in ("P", "K", "Gamma_x", "P_d", "F") else v
+        for k, v in design_options(data, src, number).items()
+    }
     if "sweep" not in data:
         raise ScenarioError(f"{p}: missing table [sweep]")
     families = data["sweep"].get("families")
