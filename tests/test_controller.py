@@ -9,6 +9,7 @@ The test evaluates one step of the networked system using only ``Controller`` ob
 agent by agent, and checks both identities.
 """
 
+import dataclasses
 import json
 
 import numpy as np
@@ -37,9 +38,11 @@ def _network_derivatives(design, net, x, xr, xc):
     return dx, A @ xr, dxc, Lbar
 
 
+@pytest.mark.parametrize("c", [1.0, 2.5])
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
-def test_controller_obeys_the_error_dynamics(designs, number, kind, coupling):
-    d = designs[number]
+def test_controller_obeys_the_error_dynamics(designs, number, kind, coupling, c):
+    """With a coupling gain c: ė = (I⊗A - c L̄⊗I) e (+ c ē); c = 1 is the paper's protocol."""
+    d = dataclasses.replace(designs[number], coupling_gain=c)
     n = d.agent.n
     net = ss.networks.forest(6, n_roots=2, extra_edges=5, seed=1)
     rng = np.random.default_rng(number)
@@ -54,12 +57,12 @@ def test_controller_obeys_the_error_dynamics(designs, number, kind, coupling):
     xt, dxt = x - xr, dx - dxr
     e, de = xt - chi, dxt - dchi
     A = d.agent.A
-    expected = e @ A.T - Lbar @ e
+    expected = e @ A.T - c * Lbar @ e
     if coupling == "partial":
         xhat, dxhat = xc[:, :n], dxc[:, :n]
         ebar = Lbar @ xt - xhat
         debar = Lbar @ dxt - dxhat
-        expected = expected + ebar
+        expected = expected + c * ebar
         AF = A - d.gains.F @ d.agent.C
         np.testing.assert_allclose(debar, ebar @ AF.T, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(de, expected, rtol=1e-10, atol=1e-9)

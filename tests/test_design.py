@@ -270,3 +270,12 @@ def test_gains_are_frozen_and_named():
     with pytest.raises(KeyError, match="'P' is not part of this protocol"):
         d.gains["P"]
     assert "Protocol 4" in d.summary()
+
+
+def test_coupling_gain_is_validated_and_kept():
+    agent = ss.example(1).agent
+    d = ss.design(agent, coupling_gain=3.0)
+    assert d.coupling_gain == 3.0 and "coupling gain c = 3" in d.summary()
+    np.testing.assert_allclose(d.controller().D_c[2:, :2], -3.0 * np.eye(2))
+    with pytest.raises(ValueError, match=r"`coupling_gain` must be a finite number > 0"):
+        ss.design(agent, coupling_gain=0.0)

@@ -20,6 +20,7 @@ def _assembled_matrix(design, net):
     """
     A, B, C = design.agent.A, design.agent.B, design.agent.C
     K = design.feedback
+    c = design.coupling_gain
     N, n = net.n_agents, design.agent.n
     L = net.laplacian().toarray()
     D = np.diag(net.iota)
@@ -31,14 +32,14 @@ def _assembled_matrix(design, net):
     IA, IBK = np.kron(I_N, A), np.kron(I_N, B @ K)
     exo = np.hstack([np.zeros((n, N * n))] * (2 if design.coupling == "full" else 3) + [A])
     if design.coupling == "full":
-        # χ' = Aχ + Bσ + ζ̄ - ζ̂ - ιχ, ζ̄ = (L̄ ⊗ I)(x - 1⊗x_r), ζ̂ = (L ⊗ I)χ
+        # χ' = Aχ + Bσ + c(ζ̄ - ζ̂ - ιχ), ζ̄ = (L̄ ⊗ I)(x - 1⊗x_r), ζ̂ = (L ⊗ I)χ
         rows = [
             np.hstack([IA, IBK, zr]),
             np.hstack(
                 [
-                    np.kron(Lbar, I_n),
-                    IA + IBK - np.kron(L, I_n) - np.kron(D, I_n),
-                    -np.kron(Lbar, I_n) @ one,
+                    c * np.kron(Lbar, I_n),
+                    IA + IBK - c * np.kron(L, I_n) - c * np.kron(D, I_n),
+                    -c * np.kron(Lbar, I_n) @ one,
                 ]
             ),
             exo,
@@ -51,15 +52,18 @@ def _assembled_matrix(design, net):
             np.hstack(
                 [FC, np.kron(I_N, A - F @ C), np.kron(L, B @ K) + np.kron(D, B @ K), -FC @ one]
             ),
-            np.hstack([Z, np.eye(N * n), IA + IBK - np.kron(L, I_n) - np.kron(D, I_n), zr]),
+            np.hstack(
+                [Z, c * np.eye(N * n), IA + IBK - c * np.kron(L, I_n) - c * np.kron(D, I_n), zr]
+            ),
             exo,
         ]
     return np.vstack(rows)
 
 
+@pytest.mark.parametrize("coupling_gain", [1.0, 4.0])
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
-def test_linear_regime_matches_expm(designs, number, kind, coupling):
-    d = designs[number]
+def test_linear_regime_matches_expm(designs, number, kind, coupling, coupling_gain):
+    d = dataclasses.replace(designs[number], coupling_gain=coupling_gain)
     net = ss.networks.forest(5, n_roots=2, extra_edges=4, seed=number)
     loop = ClosedLoop(d, net)
     M = _assembled_matrix(d, net)

@@ -89,6 +89,7 @@ def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
         g.attrs["kind"] = d.protocol.kind
         g.attrs["coupling"] = d.protocol.coupling
         g.attrs["rho"] = d.rho
+        g.attrs["coupling_gain"] = d.coupling_gain
         g.attrs["choices"] = json.dumps(d.choices)
         for name in ("A", "B", "C"):
             g.create_dataset(name, data=getattr(d.agent, name))
@@ -133,6 +134,7 @@ def load_simulation(path: str | os.PathLike[str]) -> Any:
             coupling=str(g.attrs["coupling"]),
             rho=float(g.attrs["rho"]),
             kind=str(g.attrs["kind"]),
+            coupling_gain=float(g.attrs.get("coupling_gain", 1.0)),
             **gains,
         )
         n = f["network"]

@@ -129,20 +129,25 @@ def build_controller(
     F: Matrix | None,
     feedback: Matrix,
     root: bool,
+    coupling_gain: float = 1.0,
 ) -> Controller:
-    """Assemble the general form of ``protocol`` for one agent (``feedback`` includes ρ)."""
+    """Assemble the general form of ``protocol`` for one agent (``feedback`` includes ρ).
+
+    ``coupling_gain`` ``c`` multiplies the network terms of the χ equation (1 in the paper).
+    """
     n, m = B.shape
     iota = 1.0 if root else 0.0
+    c = coupling_gain
     I, Z = np.eye(n), np.zeros((n, n))
     if protocol.coupling == "full":
-        # χ' = Aχ + Bσ(u) + ζ̄ - ζ̂ - ιχ,  ξ = χ
+        # χ' = Aχ + Bσ(u) + c(ζ̄ - ζ̂ - ιχ),  ξ = χ
         return Controller(
             protocol=protocol,
             root=root,
-            A_c=A - iota * I,
+            A_c=A - c * iota * I,
             B_c=B,
-            C_c=I,
-            D_c=-I,
+            C_c=c * I,
+            D_c=-c * I,
             F_c=feedback,
             H_c=I,
             E_c=np.zeros((n, m)),
@@ -151,11 +156,11 @@ def build_controller(
         )
     assert F is not None
     p = C.shape[0]
-    # x̂' = A x̂ + B ζ̂2 + F(ζ̄ - C x̂) + ι B σ(u);  χ' = Aχ + Bσ(u) + x̂ - ζ̂1 - ιχ
-    A_c = np.block([[A - F @ C, Z], [I, A - iota * I]])
+    # x̂' = A x̂ + B ζ̂2 + F(ζ̄ - C x̂) + ι B σ(u);  χ' = Aχ + Bσ(u) + c(x̂ - ζ̂1 - ιχ)
+    A_c = np.block([[A - F @ C, Z], [c * I, A - c * iota * I]])
     B_c = np.vstack([iota * B, B])
     C_c = np.vstack([F, np.zeros((n, p))])
-    D_c = np.block([[np.zeros((n, n)), B], [-I, np.zeros((n, m))]])
+    D_c = np.block([[np.zeros((n, n)), B], [-c * I, np.zeros((n, m))]])
     H_c = np.block([[Z, I], [np.zeros((m, n)), np.zeros((m, n))]])
     E_c = np.vstack([np.zeros((n, m)), np.eye(m)])
     return Controller(

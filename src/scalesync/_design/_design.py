@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,6 +51,13 @@ class Design:
         Every condition of the protocol, evaluated on the gains, with its margin.
     choices : dict
         How each gain was obtained (``"supplied"`` or the design rule used).
+    coupling_gain : float
+        ``c`` in ``χ' = Aχ + Bσ(u) + c(ζ̄ - ζ̂ - ιχ)`` (partial-state: ``c(x̂ - ζ̂₁ - ιχ)``);
+        1 is the paper's protocol. Any constant ``c > 0`` keeps every theorem: the
+        estimation error obeys ``ė = (I⊗A - c L̄⊗I) e (+ c ē)`` and ``A - c λ`` is Hurwitz
+        for every eigenvalue ``λ`` of ``L̄``, whatever the graph.
+    tuning : Tuning or None
+        What :func:`scalesync.tune` optimised, when the design came from it.
     """
 
     agent: Agent
@@ -59,6 +67,8 @@ class Design:
     feedback: Matrix = field(repr=False)
     checks: tuple[Check, ...] = field(repr=False)
     choices: dict[str, str] = field(repr=False)
+    coupling_gain: float = 1.0
+    tuning: Any = field(default=None, repr=False)
 
     @property
     def coupling(self) -> str:
@@ -98,11 +108,14 @@ class Design:
             F=self.gains.F,
             feedback=self.feedback,
             root=root,
+            coupling_gain=self.coupling_gain,
         )
 
     def summary(self) -> str:
         """The protocol, its gains, how they were chosen, and every check."""
         lines = [self.protocol.name, f"  control law: {self.protocol.feedback}, ρ = {self.rho:g}"]
+        if self.coupling_gain != 1.0:
+            lines.append(f"  coupling gain c = {self.coupling_gain:g} (1 in the paper)")
         with np.printoptions(precision=4, suppress=True, linewidth=100):
             for name, value in self.gains.as_dict().items():
                 text = np.array2string(value, prefix="      ")
@@ -151,6 +164,7 @@ def design(
     F: ArrayLike | None = None,
     observer_decay: float = 0.5,
     target_decay: float = 0.5,
+    coupling_gain: float = 1.0,
 ) -> Design:
     """Design (or check) the protocol for ``agent``: Protocol 1 to 6.
 
@@ -180,6 +194,9 @@ def design(
     target_decay : float, default 0.5
         Mixed class: the slowest decay rate sought for the linear-regime loop
         ``A + B K Γ_x`` (at ``ρ = 1``) while keeping its fastest eigenvalue small.
+    coupling_gain : float, default 1
+        A constant ``c > 0`` on the network terms of the χ equation (an extension of the
+        paper's protocols, which have ``c = 1``; see :attr:`Design.coupling_gain`).
 
     Returns
     -------
@@ -211,6 +228,7 @@ def design(
     rho = as_positive_float(rho, "rho")
     observer_decay = as_positive_float(observer_decay, "observer_decay")
     target_decay = as_positive_float(target_decay, "target_decay")
+    coupling_gain = as_positive_float(coupling_gain, "coupling_gain")
     if coupling is None:
         coupling = "full" if agent.full_state else "partial"
     if coupling not in COUPLINGS:
@@ -267,4 +285,5 @@ def design(
         feedback=feedback,
         checks=tuple(checks),
         choices=choices,
+        coupling_gain=coupling_gain,
     )

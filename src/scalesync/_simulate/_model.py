@@ -9,10 +9,11 @@ Right-hand side, with ``σ = sat(χ Kᵀ)`` row-wise and ``L̄`` sparse:
 
     x'   = x Aᵀ + σ Bᵀ
     x̂'   = x̂ (A - FC)ᵀ + (L̄ σ) Bᵀ + (L̄ (y - y_r)) Fᵀ            (partial-state)
-    χ'   = χ Aᵀ + σ Bᵀ + L̄ (x - x_r - χ)                         (full-state)
-    χ'   = χ Aᵀ + σ Bᵀ + x̂ - L̄ χ                                 (partial-state)
+    χ'   = χ Aᵀ + σ Bᵀ + c L̄ (x - x_r - χ)                       (full-state)
+    χ'   = χ Aᵀ + σ Bᵀ + c (x̂ - L̄ χ)                             (partial-state)
     x_r' = A x_r
 
+with ``c`` the design's coupling gain (1 in the paper; see :func:`scalesync.design`).
 These are Protocols 1-6 with ``ζ̂_i + ι_i χ_i = Σ_j ℓ̄_ij χ_j`` (and the same for σ): one
 evaluation costs ``O(edges·(n + m + p) + N·n²)`` and has no loop over agents or edges.
 """
@@ -115,6 +116,7 @@ class ClosedLoop:
         N, n = self.n_agents, self.n
         k = N * n
         Lbar = self._Lbar  # type: ignore[attr-defined]
+        c = d.coupling_gain
         x = z[:k].reshape(N, n)
         xr = z[-n:]
         out = np.empty_like(z)
@@ -131,9 +133,9 @@ class ClosedLoop:
             assert F is not None
             zeta_bar = Lbar @ ((x - xr) @ C.T)
             out[k : 2 * k] = (xhat @ (A - F @ C).T + (Lbar @ sat) @ B.T + zeta_bar @ F.T).ravel()
-            out[2 * k : 3 * k] = (chi @ A.T + Bs + xhat - Lbar @ chi).ravel()
+            out[2 * k : 3 * k] = (chi @ A.T + Bs + c * (xhat - Lbar @ chi)).ravel()
         else:
-            out[k : 2 * k] = (chi @ A.T + Bs + Lbar @ (x - xr - chi)).ravel()
+            out[k : 2 * k] = (chi @ A.T + Bs + c * (Lbar @ (x - xr - chi))).ravel()
         out[-n:] = A @ xr
         return out
 
@@ -161,8 +163,9 @@ class ClosedLoop:
         Bblk = kron(I_N, sparse.csr_array(B))
         dBs = Bblk @ dsat  # d(σ Bᵀ)/dχ, (N n × N n)
         IA = kron(I_N, sparse.csr_array(A))
+        c = d.coupling_gain
         Ln = kron(Lbar, sparse.identity(n))
-        xr_col = -Ln @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n)))
+        xr_col = -c * Ln @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n)))
         Z = None
         if self.partial:
             F = d.gains.F
@@ -176,13 +179,13 @@ class ClosedLoop:
                     kron(Lbar, sparse.csr_array(B)) @ dsat,
                     -LC @ sparse.csr_array(np.kron(np.ones((N, 1)), np.eye(n))),
                 ],
-                [Z, sparse.identity(N * n), IA + dBs - Ln, Z],
+                [Z, c * sparse.identity(N * n), IA + dBs - c * Ln, Z],
                 [Z, Z, Z, sparse.csr_array(A)],
             ]
         else:
             blocks = [
                 [IA, dBs, Z],
-                [Ln, IA + dBs - Ln, xr_col],
+                [c * Ln, IA + dBs - c * Ln, xr_col],
                 [Z, Z, sparse.csr_array(A)],
             ]
         return sparse.csr_array(sparse.block_array(blocks, format="csr"))

@@ -42,15 +42,15 @@ def stiffness_rate(loop: ClosedLoop) -> float:
     """Bound on the fastest linear-regime rate of the networked loop.
 
     The largest of: the fastest eigenvalue of the agent loop ``A + B·feedback``, of the
-    observer ``A - FC``, and the coupling ``L̄`` (at most twice the largest weighted
-    in-degree plus one, by Gershgorin).
+    observer ``A - FC``, and the coupling ``c L̄`` (at most ``c`` times twice the largest
+    weighted in-degree plus one, by Gershgorin).
     """
     d = loop.design
     rates = [float(np.abs(d.linear_loop_eigenvalues).max())]
     obs = d.observer_eigenvalues
     if obs is not None:
         rates.append(float(np.abs(obs).max()))
-    rates.append(2.0 * float(loop.network.in_degree.max()) + 1.0)
+    rates.append(d.coupling_gain * (2.0 * float(loop.network.in_degree.max()) + 1.0))
     return max(rates)
 
 
