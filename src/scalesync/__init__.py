@@ -14,6 +14,8 @@ Networks
 Design
     :func:`design`, :class:`Design`, :class:`Gains`, :class:`Controller`,
     :data:`PROTOCOLS`, :class:`ProtocolSpec`
+Tuning
+    :func:`tune`, :class:`Tuning` (also ``design(..., tune="fast")``)
 Simulation
     :func:`simulate`, :class:`Simulation`, :class:`ClosedLoop`, :data:`ENGINES`
 The paper
@@ -32,6 +34,7 @@ from ._examples import PaperExample, example
 from ._network import Network
 from ._saturation import saturate
 from ._simulate import ENGINES, ClosedLoop, Simulation, StiffnessWarning, simulate
+from ._tuning import Tuning, tune
 
 __version__ = "0.1.0"
 
@@ -57,10 +60,12 @@ __all__ = [
     "Simulation",
     "StiffnessWarning",
     "Tolerances",
+    "Tuning",
     "classify",
     "design",
     "example",
     "networks",
     "saturate",
     "simulate",
+    "tune",
 ]

@@ -52,6 +52,7 @@ DESIGN_KEYS: tuple[str, ...] = (
     "F",
     "observer_decay",
     "target_decay",
+    "coupling_gain",
 )
 
 _KEYS: dict[str, tuple[str, ...]] = {

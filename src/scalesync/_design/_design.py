@@ -165,6 +165,8 @@ def design(
     observer_decay: float = 0.5,
     target_decay: float = 0.5,
     coupling_gain: float = 1.0,
+    tune: str | None = None,
+    seed: int = 0,
 ) -> Design:
     """Design (or check) the protocol for ``agent``: Protocol 1 to 6.
 
@@ -197,6 +199,11 @@ def design(
     coupling_gain : float, default 1
         A constant ``c > 0`` on the network terms of the χ equation (an extension of the
         paper's protocols, which have ``c = 1``; see :attr:`Design.coupling_gain`).
+    tune : {"fast"}, optional
+        Tune the free parameters for fast synchronization from large initial conditions
+        (:func:`scalesync.tune`, minutes of simulation); supplied gains are not allowed.
+    seed : int, default 0
+        Seed of the tuning (its training networks and initial conditions).
 
     Returns
     -------
@@ -225,6 +232,19 @@ def design(
     """
     if not isinstance(agent, Agent):
         raise TypeError(f"`agent` must be a scalesync.Agent; got {type(agent).__name__}")
+    if tune is not None:
+        if tune != "fast":
+            raise ValueError(f"`tune` must be 'fast' or None; got {tune!r}")
+        given = [
+            k
+            for k, v in {"P": P, "K": K, "Gamma_x": Gamma_x, "P_d": P_d, "F": F}.items()
+            if v is not None
+        ]
+        if given:
+            raise ValueError(f"`tune='fast'` chooses the gains itself; do not pass {given}")
+        from .._tuning import tune as run_tuning  # tuning simulates: imported only when asked
+
+        return run_tuning(agent, coupling=coupling, seed=seed)
     rho = as_positive_float(rho, "rho")
     observer_decay = as_positive_float(observer_decay, "observer_decay")
     target_decay = as_positive_float(target_decay, "target_decay")

@@ -1,0 +1,284 @@
+"""``tune``: choose the free parameters of a protocol for fast global synchronization.
+
+The paper's theorems hold for every gain in the family its conditions define, on every
+network, so the free parameters can be chosen for speed without losing scale-freeness.
+The tuner searches only inside the family: every candidate is built by
+:func:`scalesync.design` and passes its checks. What is searched, per class:
+
+* double integrator: ``K1 = -a I``, ``K2 = -b I`` (``a, b > 0``);
+* mixed: ``ρ`` on the default ``K Γ_x`` (the direction chosen by the default design);
+* neutrally stable: ``ρ`` on the default ``P``;
+* every class: the coupling gain ``c`` of the χ equation (any constant ``c > 0`` keeps the
+  theorems; see :func:`scalesync.design`) and, for partial-state coupling, the observer
+  decay.
+
+The objective stands for global behaviour and not for one graph: the geometric mean of
+the settling times (relative synchronization error ``tol``) from initial entries of
+several magnitudes (default 10 and 100, entries ``±U(M/10, M)``) on a small set of
+training networks of different families (a cycle, a random tree, a scale-free graph and a
+forest with two roots). A run that does not settle by the cap counts as twice the cap. The
+search is Nelder-Mead in the logarithms of the parameters from the default design; it is
+deterministic for a given ``seed``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import optimize
+
+from . import _network as networks
+from ._agent import Agent
+from ._design import Design, design
+from ._network import Network
+from ._simulate import simulate
+
+__all__ = ["Tuning", "training_networks", "tune"]
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """What :func:`tune` optimised, on what, and what it reached.
+
+    Attributes
+    ----------
+    objective : str
+        The objective, in words.
+    parameters, start : dict
+        Tuned and initial values of the searched parameters.
+    training_networks : tuple of str
+        Names of the networks the objective was measured on.
+    magnitudes : tuple of float
+        Initial-condition magnitudes used.
+    tol : float
+        Relative synchronization error that defines settling.
+    baseline, value : float
+        Objective (geometric-mean settling time) at the start and at the end.
+    evaluations : int
+        Objective evaluations spent.
+    seed : int
+    wall_time : float
+        Seconds the tuning took.
+    history : tuple
+        ``(parameters, objective)`` of every evaluation.
+    """
+
+    objective: str
+    parameters: dict[str, float]
+    start: dict[str, float]
+    training_networks: tuple[str, ...]
+    magnitudes: tuple[float, ...]
+    tol: float
+    baseline: float
+    value: float
+    evaluations: int
+    seed: int
+    wall_time: float
+    history: tuple[tuple[dict[str, float], float], ...] = field(repr=False)
+
+    @property
+    def speedup(self) -> float:
+        """``baseline / value`` on the training set."""
+        return self.baseline / self.value
+
+
+def training_networks(seed: int = 0) -> list[Network]:
+    """The default training set: four small networks of different families."""
+    ss = np.random.SeedSequence(seed).spawn(3)
+    return [
+        networks.paper_network(1),
+        networks.random_tree(10, extra_edges=10, seed=ss[0]),
+        networks.scale_free(10, m=2, seed=ss[1]),
+        networks.forest(12, n_roots=2, extra_edges=6, seed=ss[2]),
+    ]
+
+
+def _names(kind: str, coupling: str) -> tuple[str, ...]:
+    gains = ("a", "b") if kind == "double_integrator" else ("rho",)
+    return (*gains, "coupling_gain", *(("observer_decay",) if coupling == "partial" else ()))
+
+
+def _candidate(base: Design, values: dict[str, float]) -> Design:
+    g = base.gains
+    kwargs: dict[str, Any] = {
+        "coupling": base.coupling,
+        "kind": base.protocol.kind,
+        "coupling_gain": values["coupling_gain"],
+    }
+    if "observer_decay" in values:
+        kwargs["observer_decay"] = values["observer_decay"]
+    m = base.agent.m
+    if base.protocol.kind == "double_integrator":
+        K = np.hstack([-values["a"] * np.eye(m), -values["b"] * np.eye(m)])
+        return design(base.agent, K=K, Gamma_x=g.Gamma_x, rho=1.0, **kwargs)
+    if base.protocol.kind == "mixed":
+        return design(base.agent, K=g.K, Gamma_x=g.Gamma_x, P_d=g.P_d, rho=values["rho"], **kwargs)
+    return design(base.agent, P=g.P, rho=values["rho"], **kwargs)
+
+
+def _start(base: Design) -> dict[str, float]:
+    values: dict[str, float] = {"coupling_gain": base.coupling_gain}
+    if base.protocol.kind == "double_integrator":
+        K = base.gains.K
+        assert K is not None
+        m = base.agent.m
+        values["a"] = float(-np.mean(np.diag(K[:, :m]))) * base.rho
+        values["b"] = float(-np.mean(np.diag(K[:, m:]))) * base.rho
+    else:
+        values["rho"] = base.rho
+    if base.coupling == "partial":
+        obs = base.observer_eigenvalues
+        assert obs is not None
+        values["observer_decay"] = 0.5
+    return values
+
+
+def settling_times(
+    d: Design,
+    nets: Sequence[Network],
+    magnitudes: Sequence[float],
+    *,
+    seed: int,
+    tol: float,
+    t_cap: float,
+    max_wall_time: float | None = None,
+) -> list[float]:
+    """Settling time of ``d`` on each network and magnitude (``inf`` when not settled)."""
+    out = []
+    seeds = np.random.SeedSequence(seed).spawn(len(nets) * len(magnitudes))
+    k = 0
+    for net in nets:
+        for M in magnitudes:
+            sim = simulate(
+                d,
+                net,
+                t_final=t_cap,
+                until=tol,
+                seed=seeds[k],
+                ic_size=(M / 10.0, M),
+                max_points=200,
+                max_wall_time=max_wall_time,
+                progress=False,
+            )
+            k += 1
+            out.append(float(sim.t[-1]) if sim.status == "synchronized" else math.inf)
+    return out
+
+
+def _geomean(times: list[float], cap: float) -> float:
+    return float(np.exp(np.mean([math.log(t if math.isfinite(t) else 2.0 * cap) for t in times])))
+
+
+def tune(
+    agent: Agent,
+    *,
+    coupling: str | None = None,
+    seed: int = 0,
+    magnitudes: Sequence[float] = (10.0, 100.0),
+    training: Sequence[Network] | None = None,
+    evaluations: int = 40,
+    tol: float = 1e-3,
+    t_cap: float = 1e5,
+    progress: bool = True,
+) -> Design:
+    """A design of ``agent``'s protocol tuned for fast synchronization from large states.
+
+    Parameters
+    ----------
+    agent : Agent
+    coupling : {"full", "partial"}, optional
+        As in :func:`scalesync.design`.
+    seed : int, default 0
+        Seeds the training networks and initial conditions: the result is reproducible.
+    magnitudes : sequence of float, default (10, 100)
+        Initial-condition magnitudes of the objective (entries ``±U(M/10, M)``).
+    training : sequence of Network, optional
+        Training networks (default: :func:`training_networks`).
+    evaluations : int, default 40
+        Budget of objective evaluations (each is one simulation per network and magnitude).
+    tol : float, default 1e-3
+        Relative synchronization error that defines settling.
+    t_cap : float, default 1e5
+        Horizon of the baseline runs; later candidates are capped at 3× the baseline's
+        slowest settling time.
+    progress : bool, default True
+        Show a progress bar over evaluations.
+
+    Returns
+    -------
+    Design
+        The tuned design (it passed every check of :func:`scalesync.design`), with
+        :attr:`Design.tuning` saying what was optimised and what it reached.
+    """
+    from tqdm.auto import tqdm
+
+    start_time = time.perf_counter()
+    base = design(agent, coupling=coupling)
+    nets = list(training) if training is not None else training_networks(seed)
+    names = _names(base.protocol.kind, base.coupling)
+    start = _start(base)
+    x0 = np.log([start[n] for n in names])
+    history: list[tuple[dict[str, float], float]] = []
+    cap = {"t": float(t_cap)}
+    bar = tqdm(total=evaluations, desc="tune", unit="eval", disable=not progress)
+
+    def objective(x: np.ndarray) -> float:
+        values = {n: float(np.exp(v)) for n, v in zip(names, np.clip(x, -7.0, 7.0), strict=True)}
+        try:
+            d = _candidate(base, values)
+        except ValueError:
+            value = math.inf
+        else:
+            times = settling_times(d, nets, magnitudes, seed=seed, tol=tol, t_cap=cap["t"])
+            value = _geomean(times, cap["t"])
+            if not history and all(math.isfinite(t) for t in times):
+                cap["t"] = 3.0 * max(times)
+        history.append((values, value))
+        bar.update(1)
+        bar.set_postfix_str(f"best {min(h[1] for h in history):.4g}", refresh=False)
+        return value
+
+    try:
+        baseline = objective(x0)
+        simplex = np.vstack([x0, x0 + 0.7 * np.eye(len(names))])
+        optimize.minimize(
+            objective,
+            x0,
+            method="Nelder-Mead",
+            options={
+                "maxfev": max(evaluations - 1, 1),
+                "initial_simplex": simplex,
+                "xatol": 1e-2,
+                "fatol": 1e-3,
+            },
+        )
+    finally:
+        bar.close()
+    best_values, best = min(history, key=lambda h: h[1])
+    tuned = _candidate(base, best_values)
+    info = Tuning(
+        objective=(
+            f"geometric mean of settling times to relative sync error {tol:g} from initial "
+            f"entries of magnitudes {tuple(float(m) for m in magnitudes)} on "
+            f"{len(nets)} training networks"
+        ),
+        parameters=best_values,
+        start=start,
+        training_networks=tuple(net.name for net in nets),
+        magnitudes=tuple(float(m) for m in magnitudes),
+        tol=tol,
+        baseline=baseline,
+        value=best,
+        evaluations=len(history),
+        seed=seed,
+        wall_time=time.perf_counter() - start_time,
+        history=tuple(history),
+    )
+    import dataclasses
+
+    return dataclasses.replace(tuned, tuning=info)
