@@ -301,3 +301,34 @@ def test_cli_sweep_and_report(tmp_path, capsys):
     assert (out / "report" / "report.html").exists()
     assert open_campaign(out).complete
     assert main(["report", str(tmp_path / "nothing")]) == 2
+
+
+def test_runs_that_differ_only_in_rho_share_network_and_initial_conditions():
+    spec = parse_campaign(SMALL.replace("rho = [1.0]", "rho = [0.1, 10.0]"), "s.toml")
+    by_rho = {}
+    for t in spec.tasks():
+        by_rho.setdefault(t.key.replace("rho=0.1/", "").replace("rho=10/", ""), []).append(t)
+    for pair in by_rho.values():
+        a, b = pair
+        assert a.rho != b.rho and a.spawn_key == b.spawn_key and a.key != b.key
+
+
+def test_campaign_of_an_existing_design_round_trips():
+    import scalesync as ss
+    from scalesync.campaigns import campaign_for
+
+    d = ss.design(ss.example(1).agent, rho=2.0, coupling_gain=3.0, observer_decay=1.0)
+    spec = campaign_for(
+        d,
+        name="mine",
+        seed=4,
+        families={"forest": {"n_roots": 2}},
+        sizes=(5,),
+        seeds=1,
+        ic_magnitudes=(1.0,),
+    )
+    task = spec.tasks()[0]
+    assert task.rho == 2.0 and task.design["coupling_gain"] == 3.0
+    assert task.family_params == {"n_roots": 2}
+    record = run_task(task)
+    assert record["status"] == "synchronized", record["message"]

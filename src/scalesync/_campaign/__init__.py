@@ -2,7 +2,7 @@
 
 from ._families import FAMILIES
 from ._report import report
-from ._spec import BUILTIN, CampaignSpec, RunTask, load_campaign
+from ._spec import BUILTIN, CampaignSpec, RunTask, campaign_for, load_campaign
 from ._sweep import Campaign, open_campaign, sweep
 
 __all__ = [
@@ -11,6 +11,7 @@ __all__ = [
     "Campaign",
     "CampaignSpec",
     "RunTask",
+    "campaign_for",
     "load_campaign",
     "open_campaign",
     "report",

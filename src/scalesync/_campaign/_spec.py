@@ -30,7 +30,10 @@
     max_steps = 200000
     max_wall_time = 120.0
 
-A run's key is ``family/N=../ic=../rho=../rep=..``; together with a hash of everything that
+A run's seeds derive from the campaign seed and its key without ρ, so runs that differ only
+in ρ — and the same run of two campaigns with the same seed, e.g. two designs — see the
+same network and initial conditions. A run's key is ``family/N=../ic=../rho=../rep=..``;
+together with a hash of everything that
 determines its result (model, design options, family parameters, simulation settings and
 the campaign seed) it identifies the run in the store, so rerunning a campaign skips what is
 stored and a changed setting reruns exactly the runs it affects.
@@ -154,6 +157,7 @@ class CampaignSpec:
                 for M in self.ic_magnitudes:
                     for rho in self.rhos:
                         for rep in range(self.seeds):
+                            draw = f"{family}/N={N}/ic={M:g}/rep={rep}"
                             key = f"{family}/N={N}/ic={M:g}/rho={rho:g}/rep={rep}"
                             config = {
                                 "agent": self.agent,
@@ -177,7 +181,7 @@ class CampaignSpec:
                                     design=self.design,
                                     simulation=self.simulation,
                                     seed_entropy=self.seed,
-                                    spawn_key=_spawn_key(key),
+                                    spawn_key=_spawn_key(draw),
                                     trajectory_dir=trajectory_dir if self.trajectories else None,
                                 )
                             )
@@ -310,3 +314,75 @@ def load_campaign(path_or_name: str | Path) -> CampaignSpec:
             f"cannot read campaign {p}: {exc.strerror} (built-in campaigns: {', '.join(BUILTIN)})"
         ) from exc
     return parse_campaign(text, p)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return json.dumps(value)
+
+
+def spec_to_toml(spec: CampaignSpec) -> str:
+    """A campaign file that :func:`parse_campaign` reads back as ``spec``."""
+    lines = [
+        "[campaign]",
+        f"name = {_toml_value(spec.name)}",
+        f"seed = {spec.seed}",
+        f"trajectories = {_toml_value(spec.trajectories)}",
+        "",
+        "[agent]",
+    ]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.agent.items()]
+    lines += ["", "[design]", 'gains = "designed"']
+    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.design.items()]
+    lines += [
+        "",
+        "[sweep]",
+        f"families = {_toml_value(list(spec.families))}",
+        f"sizes = {_toml_value(list(spec.sizes))}",
+        f"seeds = {spec.seeds}",
+        f"ic_magnitudes = {_toml_value(list(spec.ic_magnitudes))}",
+        f"rho = {_toml_value(list(spec.rhos))}",
+    ]
+    for family, params in spec.families.items():
+        if params:
+            lines += ["", f"[families.{family}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in params.items()]
+    lines += ["", "[simulation]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.simulation.items()]
+    return "\n".join(lines) + "\n"
+
+
+def campaign_for(
+    design: Any,
+    *,
+    name: str,
+    seed: int,
+    families: dict[str, dict[str, Any]],
+    sizes: tuple[int, ...],
+    seeds: int,
+    ic_magnitudes: tuple[float, ...],
+    simulation: dict[str, Any] | None = None,
+) -> CampaignSpec:
+    """A campaign of one existing :class:`~scalesync.Design` (its gains, c, ρ) from Python."""
+    g = design.gains.as_dict()
+    options: dict[str, Any] = {k: np.asarray(v).tolist() for k, v in g.items()}
+    options.update(
+        coupling=design.coupling, kind=design.protocol.kind, coupling_gain=design.coupling_gain
+    )
+    agent = {k: getattr(design.agent, k).tolist() for k in ("A", "B", "C")}
+    sim = dict(_SIM_DEFAULTS) | dict(simulation or {})
+    spec = CampaignSpec(
+        name=name,
+        seed=seed,
+        agent=agent,
+        design=options,
+        families=families,
+        sizes=tuple(sizes),
+        seeds=seeds,
+        ic_magnitudes=tuple(float(m) for m in ic_magnitudes),
+        rhos=(float(design.rho),),
+        simulation=sim,
+    )
+    text = spec_to_toml(spec)
+    return parse_campaign(text, f"{name}.toml")
