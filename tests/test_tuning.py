@@ -39,7 +39,7 @@ def test_tuned_design_is_in_the_family_and_no_slower(tuned):
 
 def test_objective_is_the_geometric_mean_of_settling_times(tuned):
     info = tuned.tuning
-    times = settling_times(tuned, TRAIN, (10.0,), seed=0, tol=1e-3, t_cap=2e4)
+    times = settling_times(tuned, TRAIN, (10.0,), seed=0, tol=1e-3, t_cap=2e4, rtol=1e-4)
     assert math.exp(np.mean(np.log(times))) == pytest.approx(info.value, rel=1e-9)
 
 
@@ -64,8 +64,14 @@ def test_mixed_and_neutral_classes_tune_rho():
         t_cap=2e3,
         progress=False,
     )
-    assert set(d.tuning.parameters) == {"rho", "coupling_gain", "observer_decay"}
+    assert set(d.tuning.parameters) == {"r", "p", "rho", "coupling_gain", "observer_decay"}
     assert all(c.passed for c in d.checks)
+    # the start (r = p = ρ = c = 1) reproduces the default design's K exactly
+    from scalesync._tuning import _candidate, _start
+
+    base = ss.design(ss.example(2).agent)
+    again = _candidate(base, _start(base))
+    np.testing.assert_allclose(again.gains.K, base.gains.K, atol=1e-10)
     neutral = ss.Agent([[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]])  # full-state oscillator
     d = ss.tune(
         neutral, evaluations=2, training=TRAIN[:1], magnitudes=(1.0,), t_cap=2e3, progress=False

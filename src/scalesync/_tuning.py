@@ -6,7 +6,11 @@ The tuner searches only inside the family: every candidate is built by
 :func:`scalesync.design` and passes its checks. What is searched, per class:
 
 * double integrator: ``K1 = -a I``, ``K2 = -b I`` (``a, b > 0``);
-* mixed: ``ρ`` on the default ``K Γ_x`` (the direction chosen by the default design);
+* mixed: with ``Γ_x`` of the default design, ``P_d = p·P_d⁰`` and
+  ``sym(K B̃) = -r·R⁰`` (``p, r > 0``; ``R⁰``, ``P_d⁰`` and the skew part of the default
+  design), and ``ρ``. ``r`` is what matters most under saturation: the Lyapunov function
+  decreases by ``ρ σ(u)ᵀ(K B̃ + B̃ᵀKᵀ)σ(u)`` while inputs saturate, so a larger ``r``
+  shortens the saturated phase — at the price of a faster, stiffer linear loop;
 * neutrally stable: ``ρ`` on the default ``P``;
 * every class: the coupling gain ``c`` of the χ equation (any constant ``c > 0`` keeps the
   theorems; see :func:`scalesync.design`) and, for partial-state coupling, the observer
@@ -30,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import optimize
 
 from . import _network as networks
@@ -98,9 +103,37 @@ def training_networks(seed: int = 0) -> list[Network]:
     ]
 
 
+_GAINS = {
+    "double_integrator": ("a", "b"),
+    "mixed": ("r", "p", "rho"),
+    "neutrally_stable": ("rho",),
+}
+
+
 def _names(kind: str, coupling: str) -> tuple[str, ...]:
-    gains = ("a", "b") if kind == "double_integrator" else ("rho",)
-    return (*gains, "coupling_gain", *(("observer_decay",) if coupling == "partial" else ()))
+    partial = ("observer_decay",) if coupling == "partial" else ()
+    return (*_GAINS[kind], "coupling_gain", *partial)
+
+
+def _mixed_parts(base: Design) -> tuple[Any, NDArray[np.float64], NDArray[np.float64]]:
+    """The default design's block form, ``R⁰`` and ``S⁰`` (``sym``/``skew`` of ``K B̃``)."""
+    from ._design._mixed import zero_block_count
+    from ._design._structure import block_form, mixed_form_from_gamma
+
+    agent, g = base.agent, base.gains
+    assert g.K is not None and g.Gamma_x is not None
+    q = zero_block_count(agent.A, rtol=agent.report.tolerances.rank)
+    form = mixed_form_from_gamma(agent.A, agent.B, g.Gamma_x, q=q)
+    KB = g.K @ form.B_tilde
+    w = form.slices["omega"]
+    skew_w = np.zeros_like(KB)
+    if form.n_omega:
+        A_w = block_form(form.A_tilde, q, form.m)[w, w]
+        B_w = form.B_tilde[w]
+        skew_w = -B_w.T @ np.linalg.inv(A_w) @ B_w
+    R0 = -0.5 * (KB + KB.T)
+    S0 = 0.5 * (KB - KB.T) - 0.5 * (skew_w - skew_w.T)
+    return form, R0, S0
 
 
 def _candidate(base: Design, values: dict[str, float]) -> Design:
@@ -117,7 +150,13 @@ def _candidate(base: Design, values: dict[str, float]) -> Design:
         K = np.hstack([-values["a"] * np.eye(m), -values["b"] * np.eye(m)])
         return design(base.agent, K=K, Gamma_x=g.Gamma_x, rho=1.0, **kwargs)
     if base.protocol.kind == "mixed":
-        return design(base.agent, K=g.K, Gamma_x=g.Gamma_x, P_d=g.P_d, rho=values["rho"], **kwargs)
+        from ._design._mixed import gains_from_family
+
+        form, R0, S0 = _mixed_parts(base)
+        assert g.P_d is not None
+        P_d = values["p"] * g.P_d
+        K = gains_from_family(form, P_d, values["r"] * R0, S0)
+        return design(base.agent, K=K, Gamma_x=g.Gamma_x, P_d=P_d, rho=values["rho"], **kwargs)
     return design(base.agent, P=g.P, rho=values["rho"], **kwargs)
 
 
@@ -131,6 +170,8 @@ def _start(base: Design) -> dict[str, float]:
         values["b"] = float(-np.mean(np.diag(K[:, m:]))) * base.rho
     else:
         values["rho"] = base.rho
+    if base.protocol.kind == "mixed":
+        values["r"] = values["p"] = 1.0
     if base.coupling == "partial":
         obs = base.observer_eigenvalues
         assert obs is not None
@@ -146,6 +187,7 @@ def settling_times(
     seed: int,
     tol: float,
     t_cap: float,
+    rtol: float = 1e-6,
     max_wall_time: float | None = None,
 ) -> list[float]:
     """Settling time of ``d`` on each network and magnitude (``inf`` when not settled)."""
@@ -162,6 +204,7 @@ def settling_times(
                 seed=seeds[k],
                 ic_size=(M / 10.0, M),
                 max_points=200,
+                rtol=rtol,
                 max_wall_time=max_wall_time,
                 progress=False,
             )
@@ -184,6 +227,7 @@ def tune(
     evaluations: int = 40,
     tol: float = 1e-3,
     t_cap: float = 1e5,
+    rtol: float = 1e-4,
     progress: bool = True,
 ) -> Design:
     """A design of ``agent``'s protocol tuned for fast synchronization from large states.
@@ -206,6 +250,10 @@ def tune(
     t_cap : float, default 1e5
         Horizon of the baseline runs; later candidates are capped at 3× the baseline's
         slowest settling time.
+    rtol : float, default 1e-4
+        Solver tolerance of the objective's simulations. Settling times from large initial
+        conditions change by about 1 % between ``1e-4`` and ``1e-6`` (Example 2: 897 vs
+        890), while ``1e-4`` takes half the steps.
     progress : bool, default True
         Show a progress bar over evaluations.
 
@@ -234,7 +282,9 @@ def tune(
         except ValueError:
             value = math.inf
         else:
-            times = settling_times(d, nets, magnitudes, seed=seed, tol=tol, t_cap=cap["t"])
+            times = settling_times(
+                d, nets, magnitudes, seed=seed, tol=tol, t_cap=cap["t"], rtol=rtol
+            )
             value = _geomean(times, cap["t"])
             if not history and all(math.isfinite(t) for t in times):
                 cap["t"] = 3.0 * max(times)
@@ -245,7 +295,9 @@ def tune(
 
     try:
         baseline = objective(x0)
-        simplex = np.vstack([x0, x0 + 0.7 * np.eye(len(names))])
+        # a factor 2 per parameter, 10 for r (the default sits far from fast saturated decay)
+        steps = np.array([np.log(10.0) if n == "r" else np.log(2.0) for n in names])
+        simplex = np.vstack([x0, x0 + np.diag(steps)])
         optimize.minimize(
             objective,
             x0,
