@@ -174,3 +174,15 @@ def test_a_million_agents_sparse_throughout():
     assert sparse.issparse(Lbar) and Lbar.nnz == net.n_edges + 10**6
     with pytest.raises(ValueError, match="too large"):
         net.eigenvalues()
+
+
+def test_settling_floor():
+    net = networks.paper_network(2)
+    lam = net.eigenvalues().real.min()
+    assert net.settling_floor(1e-3) == pytest.approx(np.log(1e3) / lam)
+    assert net.settling_floor(1e-3) == pytest.approx(90, abs=1)  # the floor of the notes
+    with pytest.raises(ValueError, match=r"`tol` must lie in \(0, 1\)"):
+        net.settling_floor(2.0)
+    big = networks.random_tree(6000, extra_edges=6000, seed=0)
+    floor = big.settling_floor(1e-3)
+    assert floor is None or floor > 0

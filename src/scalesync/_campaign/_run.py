@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import socket
 import time
@@ -64,14 +63,6 @@ def _design(agent_json: str, design_json: str, rho: float) -> Any:
     return design(Agent(agent["A"], agent["B"], agent["C"]), rho=rho, **options)
 
 
-def _floor(net: Any, tol: float) -> float | None:
-    """``ln(1/tol) / min Re λ(L̄)``: no gain makes the estimation error decay faster."""
-    if net.n_agents > 3000:
-        return None
-    lam = float(net.eigenvalues().real.min())
-    return math.log(1.0 / tol) / lam if lam > 0 else None
-
-
 def run_task(task: RunTask) -> dict[str, Any]:
     """Run one task and return its record (see :data:`RECORD_FIELDS`)."""
     from .._simulate import simulate
@@ -116,7 +107,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
             final_error=float(rel[-1]),
             peak_error=float(rel.max()),
             settling_time=sim.settling_time(tol),
-            floor=_floor(net, tol),
+            floor=net.settling_floor(tol) if net.n_agents <= 5000 else None,
             saturated_fraction=sim.saturated_fraction(),
             sim_time=float(sim.t[-1]),
             n_steps=sim.stats["n_steps"],

@@ -275,6 +275,34 @@ class Network:
             )
         return np.linalg.eigvals(self.expanded_laplacian().toarray())
 
+    def settling_floor(self, tol: float = 1e-3) -> float | None:
+        """``ln(1/tol) / min Re λ(L̄)``: a settling time no protocol gain can beat.
+
+        The estimation error ``e = x̃ - χ`` obeys ``ė = (I⊗A - L̄⊗I) e (+ ē)`` whatever the
+        gains, so it decays no faster than ``min Re λ(L̄)`` allows (with a coupling gain
+        ``c``, divide by ``c``). ``None`` when the eigenvalue cannot be computed cheaply
+        (N > 5000 and ARPACK does not converge).
+        """
+        if not 0 < tol < 1:
+            raise ValueError(f"`tol` must lie in (0, 1); got {tol!r}")
+        if self.n_agents <= 5000:
+            lam = float(self.eigenvalues().real.min())
+        else:
+            from scipy.sparse.linalg import ArpackNoConvergence, eigs
+
+            try:
+                vals = eigs(
+                    self.expanded_laplacian(),
+                    k=1,
+                    which="SR",
+                    return_eigenvectors=False,
+                    maxiter=5000,
+                )
+            except ArpackNoConvergence:
+                return None
+            lam = float(np.real(vals).min())
+        return float(np.log(1.0 / tol) / lam)
+
     def to_networkx(self) -> Any:
         """A ``networkx.DiGraph`` with edges ``j -> i`` carrying ``weight = a_ij``."""
         import networkx as nx

@@ -146,9 +146,14 @@ class Simulation:
     def summary(self) -> str:
         """One paragraph: what ran, how it ended, the synchronization reached."""
         rel = self.sync_error(relative=True)
+        floor = self.network.settling_floor(1e-3) if self.network.n_agents <= 2000 else None
+        floor_text = (
+            "" if floor is None else f" (network floor {floor / self.design.coupling_gain:.4g})"
+        )
         return (
             f"{self.design.protocol.name} on {self.network!r}: {self.status} "
             f"({self.message}); t = {self.t[-1]:.6g}, relative sync error {rel[-1]:.3e} "
-            f"(peak {rel.max():.3g}), settling time (1e-3) {self.settling_time(1e-3):.6g}, "
-            f"{self.stats.get('n_steps', 0)} steps, {self.stats.get('wall_time', 0.0):.2f} s"
+            f"(peak {rel.max():.3g}), settling time (1e-3) {self.settling_time(1e-3):.6g}"
+            f"{floor_text}, {self.stats.get('n_steps', 0)} steps, "
+            f"{self.stats.get('wall_time', 0.0):.2f} s"
         )

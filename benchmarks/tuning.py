@@ -1,0 +1,193 @@
+"""Tuned designs against the paper's gains and the default design, on held-out networks.
+
+For each case (the paper's Example 1 and Example 2, partial-state, and a neutrally stable
+agent), three designs — the paper's gains (where the paper gives them), scalesync's default
+design and the tuned design (``ss.tune(agent, seed=0)``) — are run as campaigns on networks
+the tuner never saw: three families (random tree with extra edges, scale-free, forest with
+two roots), N = 3, 10, 100 (three seeds each) and N = 1000 (one seed each), initial entries
+of magnitudes 10 and 100, until the relative synchronization error is 1e-3. Every run also
+records the network's floor ``ln(1e3) / min Re λ(L̄)``.
+
+Runs that exhaust their budget count at the time they reached: the paper's medians are then
+lower bounds, and so are the speed-ups computed from them (marked ``≥``).
+
+    python benchmarks/tuning.py [OUT]      # default OUT: benchmarks/results/tuning
+
+Resumable: the campaigns' stores keep what is done, and the tuned parameters are kept in
+``OUT/tuned_<case>.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import scalesync as ss
+from scalesync._tuning import _candidate
+from scalesync.campaigns import campaign_for, sweep
+
+CASES = ("example1", "example2", "neutral")
+FAMILIES = {"random_tree": {}, "scale_free": {}, "forest": {"n_roots": 2}}
+MAGNITUDES = (10.0, 100.0)
+SEED = 777  # held-out: the tuner's training networks come from seed 0
+
+
+def neutral_agent() -> ss.Agent:
+    """An oscillator plus a defective, asymptotically stable pair; one input, one output."""
+    A = np.array([[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, -1, 1], [0, 0, 0, -1.0]])
+    B = np.array([[0.0], [1.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 1.0, 0.0]])
+    return ss.Agent(A, B, C)
+
+
+def designs(case: str, out: Path) -> dict[str, ss.Design]:
+    agent = ss.example(int(case[-1])).agent if case.startswith("example") else neutral_agent()
+    found: dict[str, ss.Design] = {}
+    if case.startswith("example"):
+        found["paper"] = ss.example(int(case[-1])).design()
+    base = ss.design(agent, coupling="partial")
+    found["default"] = base
+    cache = out / f"tuned_{case}.json"
+    if cache.exists():
+        info = json.loads(cache.read_text())
+        found["tuned"] = _candidate(base, info["parameters"])
+    else:
+        tuned = ss.tune(agent, coupling="partial", seed=0)
+        t = tuned.tuning
+        cache.write_text(
+            json.dumps(
+                {
+                    "parameters": t.parameters,
+                    "start": t.start,
+                    "baseline": t.baseline,
+                    "value": t.value,
+                    "evaluations": t.evaluations,
+                    "wall_time": t.wall_time,
+                    "training_networks": t.training_networks,
+                    "objective": t.objective,
+                },
+                indent=2,
+            )
+        )
+        found["tuned"] = tuned
+    return found
+
+
+def run_case(case: str, out: Path) -> dict[str, list[dict]]:
+    results = {}
+    for label, d in designs(case, out).items():
+        budget = 60.0 if label == "paper" else 600.0
+        records = []
+        for part, sizes, seeds in (("small", (3, 10, 100), 3), ("large", (1000,), 1)):
+            spec = campaign_for(
+                d,
+                name=f"{case}-{label}-{part}",
+                seed=SEED,
+                families=FAMILIES,
+                sizes=sizes,
+                seeds=seeds,
+                ic_magnitudes=MAGNITUDES,
+                simulation={
+                    "t_final": 2e5,
+                    "tol": 1e-3,
+                    "max_wall_time": budget,
+                    "max_steps": 10**7,
+                },
+            )
+            campaign = sweep(spec, out=out / f"{case}-{label}-{part}", progress=True)
+            records += campaign.records()
+        results[label] = records
+    return results
+
+
+def _time(r: dict) -> float:
+    if r["converged"]:
+        return float(r["settling_time"])
+    return float(r["sim_time"]) if r["sim_time"] is not None else math.inf
+
+
+def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lines = [
+        f"### {case}",
+        "",
+        "| magnitude | design | runs | converged | median settling "
+        "| worst | median floor | median / floor |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    fig, axes = plt.subplots(1, len(MAGNITUDES), figsize=(11, 4.2), sharey=True)
+    for ax, M in zip(axes, MAGNITUDES, strict=True):
+        medians = {}
+        for label, recs in results.items():
+            sel = [r for r in recs if float(r["ic_magnitude"]) == M]
+            times = [_time(r) for r in sel]
+            ok = sum(r["converged"] for r in sel)
+            floors = [r["floor"] for r in sel if r["floor"]]
+            med = float(np.median(times))
+            medians[label] = (med, ok == len(sel))
+            bound = "" if ok == len(sel) else "≥ "
+            floor = float(np.median(floors))
+            lines.append(
+                f"| {M:g} | {label} | {len(sel)} | {ok} | {bound}{med:.4g} "
+                f"| {bound}{max(times):.4g} | {floor:.3g} | {bound}{med / floor:.3g} |"
+            )
+            Ns = sorted({r["n_agents"] for r in sel})
+            ax.plot(
+                Ns,
+                [np.median([_time(r) for r in sel if r["n_agents"] == N]) for N in Ns],
+                "o-",
+                label=label + ("" if ok == len(sel) else " (lower bound)"),
+            )
+        sel = [r for r in results["tuned"] if float(r["ic_magnitude"]) == M and r["floor"]]
+        Ns = sorted({r["n_agents"] for r in sel})
+        ax.plot(
+            Ns,
+            [np.median([r["floor"] for r in sel if r["n_agents"] == N]) for N in Ns],
+            "k--",
+            label="network floor",
+        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("N")
+        ax.set_title(f"{case}, initial magnitude {M:g}")
+        ax.grid(alpha=0.3, which="both")
+        if "paper" in medians:
+            (p, p_ok), (t, _) = medians["paper"], medians["tuned"]
+            lines.append(
+                f"| {M:g} | paper / tuned | | | {'' if p_ok else '≥ '}{p / t:.3g}× | | | |"
+            )
+        (d0, _), (t, _) = medians["default"], medians["tuned"]
+        lines.append(f"| {M:g} | default / tuned | | | {d0 / t:.3g}× | | | |")
+    axes[0].set_ylabel("median settling time (rel. error 1e-3)")
+    axes[-1].legend(fontsize="small")
+    fig.tight_layout()
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figs / f"{case}_settling_vs_n.png", dpi=100)
+    plt.close(fig)
+    return [*lines, "", f"![{case}](figures/{case}_settling_vs_n.png)", ""]
+
+
+def main() -> None:
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("benchmarks/results/tuning")
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    report = ["## Tuning on held-out networks", ""]
+    for case in CASES:
+        report += summarise(case, run_case(case, out), out)
+    report.append(f"Total wall time {time.perf_counter() - start:.0f} s.")
+    (out / "summary.md").write_text("\n".join(report) + "\n")
+    print("\n".join(report))
+
+
+if __name__ == "__main__":
+    main()
