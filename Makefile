@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck venv browser clean
+.PHONY: demo test bench lint typecheck venv browser clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,9 +19,13 @@ demo: $(STAMP)
 	$(BIN)/scalesync sweep example1 --out output/campaign-example1
 	$(BIN)/scalesync report output/campaign-example1
 
+# Long (tens of minutes on 2 cores), resumable: see benchmarks/README.md.
+bench: $(STAMP)
+	$(BIN)/python benchmarks/tuning.py benchmarks/results/tuning
+
 lint: $(STAMP)
-	$(BIN)/ruff format --check src tests examples
-	$(BIN)/ruff check src tests examples
+	$(BIN)/ruff format --check src tests examples benchmarks
+	$(BIN)/ruff check src tests examples benchmarks
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

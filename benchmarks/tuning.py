@@ -99,7 +99,7 @@ def run_case(case: str, out: Path) -> dict[str, list[dict]]:
                     "max_steps": 10**7,
                 },
             )
-            campaign = sweep(spec, out=out / f"{case}-{label}-{part}", progress=True)
+            campaign = sweep(spec, out=out / "stores" / f"{case}-{label}-{part}", progress=True)
             records += campaign.records()
         results[label] = records
     return results

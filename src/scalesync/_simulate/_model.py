@@ -31,6 +31,9 @@ from .._network import Network
 
 __all__ = ["ClosedLoop"]
 
+#: Networks up to this size use a dense L̄ in the right-hand side.
+_DENSE_MAX = 64
+
 Vector = NDArray[np.float64]
 
 
@@ -57,7 +60,14 @@ class ClosedLoop:
         if not np.all(np.isfinite(level)) or np.any(level <= 0):
             raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
         object.__setattr__(self, "saturation", level)
-        object.__setattr__(self, "_Lbar", self.network.expanded_laplacian())
+        Lbar = self.network.expanded_laplacian()
+        object.__setattr__(self, "_Lbar", Lbar)
+        F = self.design.gains.F
+        if F is not None:
+            object.__setattr__(self, "_AFC_T", (self.design.agent.A - F @ self.design.agent.C).T)
+        # Small networks: a dense L̄ avoids the fixed cost of a sparse product (~10 µs).
+        op = Lbar.toarray() if Lbar.shape[0] <= _DENSE_MAX else Lbar
+        object.__setattr__(self, "_Lop", op)
 
     # ------------------------------------------------------------------ layout
     @property
@@ -115,7 +125,7 @@ class ClosedLoop:
         A, B, C = d.agent.A, d.agent.B, d.agent.C
         N, n = self.n_agents, self.n
         k = N * n
-        Lbar = self._Lbar  # type: ignore[attr-defined]
+        Lbar = self._Lop  # type: ignore[attr-defined]
         c = d.coupling_gain
         x = z[:k].reshape(N, n)
         xr = z[-n:]
@@ -131,9 +141,12 @@ class ClosedLoop:
         if self.partial:
             F = d.gains.F
             assert F is not None
-            zeta_bar = Lbar @ ((x - xr) @ C.T)
-            out[k : 2 * k] = (xhat @ (A - F @ C).T + (Lbar @ sat) @ B.T + zeta_bar @ F.T).ravel()
-            out[2 * k : 3 * k] = (chi @ A.T + Bs + c * (xhat - Lbar @ chi)).ravel()
+            p, m = C.shape[0], sat.shape[1]
+            # one product with L̄ for the three network signals: ζ̄, Σ ℓ̄ σ and Σ ℓ̄ χ
+            net = Lbar @ np.hstack([(x - xr) @ C.T, sat, chi])
+            zeta_bar, L_sat, L_chi = net[:, :p], net[:, p : p + m], net[:, p + m :]
+            out[k : 2 * k] = (xhat @ self._AFC_T + L_sat @ B.T + zeta_bar @ F.T).ravel()  # type: ignore[attr-defined]
+            out[2 * k : 3 * k] = (chi @ A.T + Bs + c * (xhat - L_chi)).ravel()
         else:
             out[k : 2 * k] = (chi @ A.T + Bs + c * (Lbar @ (x - xr - chi))).ravel()
         out[-n:] = A @ xr
