@@ -11,7 +11,7 @@ records the network's floor ``ln(1e3) / min Re λ(L̄)``.
 Runs that exhaust their budget count at the time they reached: the paper's medians are then
 lower bounds, and so are the speed-ups computed from them (marked ``≥``).
 
-    python benchmarks/tuning.py [OUT]      # default OUT: benchmarks/results/tuning
+    python benchmarks/tuning.py [OUT [CASE ...]]   # default: benchmarks/results/tuning, all
 
 Resumable: the campaigns' stores keep what is done, and the tuned parameters are kept in
 ``OUT/tuned_<case>.json``.
@@ -177,12 +177,24 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
     return [*lines, "", f"![{case}](figures/{case}_settling_vs_n.png)", ""]
 
 
+def _machine() -> str:
+    import os
+    import platform
+
+    return (
+        f"Measured with scalesync {ss.__version__} on {platform.machine()} "
+        f"({os.cpu_count()} cores), Python {platform.python_version()}, "
+        f"{time.strftime('%Y-%m-%d')}."
+    )
+
+
 def main() -> None:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("benchmarks/results/tuning")
+    cases = sys.argv[2:] or list(CASES)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    report = ["## Tuning on held-out networks", ""]
-    for case in CASES:
+    report = ["## Tuning on held-out networks", "", _machine(), ""]
+    for case in cases:
         report += summarise(case, run_case(case, out), out)
     report.append(f"Total wall time {time.perf_counter() - start:.0f} s.")
     (out / "summary.md").write_text("\n".join(report) + "\n")
