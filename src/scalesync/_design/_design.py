@@ -301,7 +301,7 @@ def design(
         agent=agent,
         protocol=spec,
         rho=rho,
-        gains=Gains(**gains, provenance=dict(choices)),
+        gains=Gains(**gains),
         feedback=feedback,
         checks=tuple(checks),
         choices=choices,

@@ -9,7 +9,7 @@ designer from the agent's class and runs it; it never needs to know a class's de
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -92,7 +92,6 @@ class Gains:
     Gamma_x: Matrix | None = None
     P_d: Matrix | None = None
     F: Matrix | None = None
-    provenance: dict[str, str] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         for name in GAIN_NAMES:
