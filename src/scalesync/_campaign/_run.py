@@ -107,7 +107,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
             final_error=float(rel[-1]),
             peak_error=float(rel.max()),
             settling_time=sim.settling_time(tol),
-            floor=net.settling_floor(tol) if net.n_agents <= 5000 else None,
+            floor=net.settling_floor(tol),
             saturated_fraction=sim.saturated_fraction(),
             sim_time=float(sim.t[-1]),
             n_steps=sim.stats["n_steps"],

@@ -233,7 +233,7 @@ def _execute(
                 except FutureCancelledError as exc:  # pragma: no cover - cluster shut down
                     record = _quarantined(task, f"cancelled: {exc}")
                 store.put(record)
-                failed += record["status"] not in ("synchronized", "finished")
+                failed += record["status"] in ("failed", "error", "diverged")
                 bar.update(1)
                 bar.set_postfix_str(
                     f"done {bar.n}, failed {failed}, remaining {total - bar.n}", refresh=False

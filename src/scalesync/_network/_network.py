@@ -281,11 +281,11 @@ class Network:
         The estimation error ``e = x̃ - χ`` obeys ``ė = (I⊗A - L̄⊗I) e (+ ē)`` whatever the
         gains, so it decays no faster than ``min Re λ(L̄)`` allows (with a coupling gain
         ``c``, divide by ``c``). ``None`` when the eigenvalue cannot be computed cheaply
-        (N > 5000 and ARPACK does not converge).
+        (N > 2000 and ARPACK does not converge).
         """
         if not 0 < tol < 1:
             raise ValueError(f"`tol` must lie in (0, 1); got {tol!r}")
-        if self.n_agents <= 5000:
+        if self.n_agents <= 2000:
             lam = float(self.eigenvalues().real.min())
         else:
             from scipy.sparse.linalg import ArpackNoConvergence, eigs

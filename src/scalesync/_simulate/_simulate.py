@@ -119,7 +119,8 @@ def simulate(
         Size range of drawn initial entries.
     until : float, optional
         Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
-        first falls to ``until`` (the horizon ``t_final`` still caps the run).
+        first falls to ``until`` (the horizon ``t_final`` still caps the run; a run that
+        starts below ``until`` goes on to ``t_final``).
     engine : {"scipy"}
         The simulation engine (``"scipy"``: SciPy's ODE solvers, the reference).
     method : str, default "auto"
