@@ -27,7 +27,8 @@ def test_tuned_design_is_in_the_family_and_no_slower(tuned):
     assert tuned.protocol.number == 4 and all(c.passed for c in tuned.checks)
     info = tuned.tuning
     assert info.evaluations == 6 and len(info.history) == 6
-    assert info.value <= info.baseline and info.speedup >= 1.0
+    assert info.objective_value <= 1.0 and all(s >= 1.0 for s in info.speedup.values())
+    assert set(info.value) == {10.0}
     assert set(info.parameters) == {"a", "b", "coupling_gain", "observer_decay"}
     assert info.start == {"a": 1.0, "b": 2.0, "coupling_gain": 1.0, "observer_decay": 0.5}
     assert info.training_networks == tuple(n.name for n in TRAIN)
@@ -37,10 +38,14 @@ def test_tuned_design_is_in_the_family_and_no_slower(tuned):
     assert -tuned.observer_eigenvalues.real.max() >= info.parameters["observer_decay"] - 1e-6
 
 
-def test_objective_is_the_geometric_mean_of_settling_times(tuned):
+def test_objective_is_the_worst_ratio_of_geometric_mean_settling_times(tuned):
     info = tuned.tuning
     times = settling_times(tuned, TRAIN, (10.0,), seed=0, tol=1e-3, t_cap=2e4, rtol=1e-4)
-    assert math.exp(np.mean(np.log(times))) == pytest.approx(info.value, rel=1e-9)
+    assert math.exp(np.mean(np.log(times))) == pytest.approx(info.value[10.0], rel=1e-9)
+    base = ss.design(ss.example(1).agent)
+    start = settling_times(base, TRAIN, (10.0,), seed=0, tol=1e-3, t_cap=2e4, rtol=1e-4)
+    assert math.exp(np.mean(np.log(start))) == pytest.approx(info.baseline[10.0], rel=1e-9)
+    assert info.objective_value == pytest.approx(info.value[10.0] / info.baseline[10.0])
 
 
 def test_tuning_is_reproducible(tuned):

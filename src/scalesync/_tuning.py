@@ -16,13 +16,17 @@ The tuner searches only inside the family: every candidate is built by
   theorems; see :func:`scalesync.design`) and, for partial-state coupling, the observer
   decay.
 
-The objective stands for global behaviour and not for one graph: the geometric mean of
-the settling times (relative synchronization error ``tol``) from initial entries of
-several magnitudes (default 10 and 100, entries ``±U(M/10, M)``) on a small set of
-training networks of different families (a cycle, a random tree, a scale-free graph and a
-forest with two roots). A run that does not settle by the cap counts as twice the cap. The
-search is Nelder-Mead in the logarithms of the parameters from the default design; it is
-deterministic for a given ``seed``.
+The objective stands for global behaviour and not for one graph. For each initial-condition
+magnitude (default 10 and 100, entries ``±U(M/10, M)``) it takes the geometric mean of the
+settling times (relative synchronization error ``tol``) on a small set of training
+networks of different families (a cycle, a random tree, a scale-free graph and a forest
+with two roots), divided by the same mean for the default design; the objective is the
+largest of these ratios. Minimising the worst ratio makes the design faster at every
+magnitude, instead of trading small initial conditions against large ones (the gains that
+shorten a long saturated phase are not those that finish a short one fastest). A run
+that does not settle by the cap counts as twice the cap. The search is Nelder-Mead in the
+logarithms of the parameters from the default design; it is deterministic for a given
+``seed``.
 """
 
 from __future__ import annotations
@@ -62,8 +66,10 @@ class Tuning:
         Initial-condition magnitudes used.
     tol : float
         Relative synchronization error that defines settling.
-    baseline, value : float
-        Objective (geometric-mean settling time) at the start and at the end.
+    baseline, value : dict
+        Geometric-mean settling time per magnitude, at the start and at the end.
+    objective_value : float
+        The objective at the end: the largest ratio ``value[M] / baseline[M]``.
     evaluations : int
         Objective evaluations spent.
     seed : int
@@ -79,17 +85,18 @@ class Tuning:
     training_networks: tuple[str, ...]
     magnitudes: tuple[float, ...]
     tol: float
-    baseline: float
-    value: float
+    baseline: dict[float, float]
+    value: dict[float, float]
+    objective_value: float
     evaluations: int
     seed: int
     wall_time: float
     history: tuple[tuple[dict[str, float], float], ...] = field(repr=False)
 
     @property
-    def speedup(self) -> float:
-        """``baseline / value`` on the training set."""
-        return self.baseline / self.value
+    def speedup(self) -> dict[float, float]:
+        """``baseline / value`` per magnitude, on the training set."""
+        return {m: self.baseline[m] / self.value[m] for m in self.value}
 
 
 def training_networks(seed: int = 0) -> list[Network]:
@@ -272,7 +279,9 @@ def tune(
     start = _start(base)
     x0 = np.log([start[n] for n in names])
     history: list[tuple[dict[str, float], float]] = []
+    means: list[dict[float, float]] = []
     cap = {"t": float(t_cap)}
+    mags = tuple(float(m) for m in magnitudes)
     bar = tqdm(total=evaluations, desc="tune", unit="eval", disable=not progress)
 
     def objective(x: np.ndarray) -> float:
@@ -280,21 +289,25 @@ def tune(
         try:
             d = _candidate(base, values)
         except ValueError:
-            value = math.inf
+            value, per = math.inf, dict.fromkeys(mags, math.inf)
         else:
-            times = settling_times(
-                d, nets, magnitudes, seed=seed, tol=tol, t_cap=cap["t"], rtol=rtol
-            )
-            value = _geomean(times, cap["t"])
-            if not history and all(math.isfinite(t) for t in times):
-                cap["t"] = 3.0 * max(times)
+            times = settling_times(d, nets, mags, seed=seed, tol=tol, t_cap=cap["t"], rtol=rtol)
+            # times are ordered network by network, magnitude by magnitude
+            per = {m: _geomean(times[k :: len(mags)], cap["t"]) for k, m in enumerate(mags)}
+            if not means:
+                value = 1.0
+                if all(math.isfinite(t) for t in times):
+                    cap["t"] = 3.0 * max(times)
+            else:
+                value = max(per[m] / means[0][m] for m in mags)
+        means.append(per)
         history.append((values, value))
         bar.update(1)
         bar.set_postfix_str(f"best {min(h[1] for h in history):.4g}", refresh=False)
         return value
 
     try:
-        baseline = objective(x0)
+        objective(x0)
         # a factor 2 per parameter, 10 for r (the default sits far from fast saturated decay)
         steps = np.array([np.log(10.0) if n == "r" else np.log(2.0) for n in names])
         simplex = np.vstack([x0, x0 + np.diag(steps)])
@@ -311,21 +324,23 @@ def tune(
         )
     finally:
         bar.close()
-    best_values, best = min(history, key=lambda h: h[1])
+    best_index = min(range(len(history)), key=lambda k: history[k][1])
+    best_values, best = history[best_index]
     tuned = _candidate(base, best_values)
     info = Tuning(
         objective=(
-            f"geometric mean of settling times to relative sync error {tol:g} from initial "
-            f"entries of magnitudes {tuple(float(m) for m in magnitudes)} on "
-            f"{len(nets)} training networks"
+            f"largest, over initial magnitudes {mags}, ratio of the geometric-mean settling "
+            f"time (relative sync error {tol:g}) on {len(nets)} training networks to the "
+            "default design's"
         ),
         parameters=best_values,
         start=start,
         training_networks=tuple(net.name for net in nets),
         magnitudes=tuple(float(m) for m in magnitudes),
         tol=tol,
-        baseline=baseline,
-        value=best,
+        baseline=means[0],
+        value=means[best_index],
+        objective_value=best,
         evaluations=len(history),
         seed=seed,
         wall_time=time.perf_counter() - start_time,
