@@ -155,3 +155,27 @@ def test_help_explains_every_option(command, capsys):
             "--out",
         ):
             assert option in text
+
+
+def test_scenario_with_explicit_initial_conditions(tmp_path):
+    path = _write(
+        tmp_path,
+        """
+        [agent]
+        example = 1
+        [network]
+        generator = "paper"
+        number = 1
+        [simulation]
+        t_final = 1.0
+        x0 = [[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]
+        xr0 = [0.0, 1.0]
+        controller0 = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
+    """,
+    )
+    sim = load_scenario(path).run(progress=False)
+    assert sim.x[0].tolist() == [[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]
+    bad = path.read_text().replace("xr0 = [0.0, 1.0]", "xr0 = [0.0, 1.0, 2.0]")
+    path.write_text(bad)
+    with pytest.raises(ScenarioError, match=r":10: \[simulation\] xr0: `xr0` must have shape"):
+        load_scenario(path).run(progress=False)

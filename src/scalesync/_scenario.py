@@ -85,6 +85,9 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "max_points",
         "max_steps",
         "max_wall_time",
+        "x0",
+        "xr0",
+        "controller0",
     ),
 }
 
@@ -242,8 +245,14 @@ def load_scenario(path: str | Path) -> Scenario:
     if "simulation" not in data:
         raise ScenarioError(f"{src.path}: missing table [simulation] (it needs at least `seed`)")
     options = dict(data["simulation"])
-    if "seed" not in options:
-        raise src.error("simulation", None, "missing `seed = <int>`: initial conditions are drawn")
+    given = all(k in options for k in ("x0", "xr0", "controller0"))
+    if "seed" not in options and not given:
+        raise src.error(
+            "simulation",
+            None,
+            "missing `seed = <int>`: initial conditions are drawn (or give x0, xr0 and "
+            "controller0)",
+        )
     if "ic_size" in options:
         options["ic_size"] = tuple(options["ic_size"])
     return Scenario(d, net, options, Path(path), src)
