@@ -2,7 +2,8 @@
 
 For each case (the paper's Example 1 and Example 2, partial-state, and a neutrally stable
 agent), three designs — the paper's gains (where the paper gives them), scalesync's default
-design and the tuned design (``ss.tune(agent, seed=0)``) — are run as campaigns on networks
+design and the tuned design (``ss.tune(agent, seed=0, evaluations=80)``) — are run as
+campaigns on networks
 the tuner never saw: three families (random tree with extra edges, scale-free, forest with
 two roots), N = 3, 10, 100 (three seeds each) and N = 1000 (one seed each), initial entries
 of magnitudes 10 and 100, until the relative synchronization error is 1e-3. Every run also
@@ -35,6 +36,7 @@ CASES = ("example1", "example2", "neutral")
 FAMILIES = {"random_tree": {}, "scale_free": {}, "forest": {"n_roots": 2}}
 MAGNITUDES = (10.0, 100.0)
 SEED = 777  # held-out: the tuner's training networks come from seed 0
+EVALUATIONS = 80
 
 
 def neutral_agent() -> ss.Agent:
@@ -57,7 +59,7 @@ def designs(case: str, out: Path) -> dict[str, ss.Design]:
         info = json.loads(cache.read_text())
         found["tuned"] = _candidate(base, info["parameters"])
     else:
-        tuned = ss.tune(agent, coupling="partial", seed=0)
+        tuned = ss.tune(agent, coupling="partial", seed=0, evaluations=EVALUATIONS)
         t = tuned.tuning
         cache.write_text(
             json.dumps(
@@ -174,7 +176,13 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
     figs.mkdir(parents=True, exist_ok=True)
     fig.savefig(figs / f"{case}_settling_vs_n.png", dpi=100)
     plt.close(fig)
-    return [*lines, "", f"![{case}](figures/{case}_settling_vs_n.png)", ""]
+    info = json.loads((out / f"tuned_{case}.json").read_text())
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in info["parameters"].items())
+    tuned = (
+        f"Tuned with {info['evaluations']} evaluations in {info['wall_time']:.0f} s "
+        f"(objective: {info['objective']}): {params}."
+    )
+    return [*lines, "", tuned, "", f"![{case}](figures/{case}_settling_vs_n.png)", ""]
 
 
 def _machine() -> str:
