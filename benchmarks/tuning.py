@@ -12,7 +12,7 @@ records the network's floor ``ln(1e3) / min Re λ(L̄)``.
 Runs that exhaust their budget count at the time they reached: the paper's medians are then
 lower bounds, and so are the speed-ups computed from them (marked ``≥``).
 
-    python benchmarks/tuning.py [OUT [CASE ...]]   # default: benchmarks/results/tuning, all
+    python benchmarks/tuning.py [OUT [CASE ...] [--small]]   # --small: N <= 100 only
 
 Resumable: the campaigns' stores keep what is done, and the tuned parameters are kept in
 ``OUT/tuned_<case>.json``.
@@ -80,12 +80,16 @@ def designs(case: str, out: Path) -> dict[str, ss.Design]:
     return found
 
 
-def run_case(case: str, out: Path) -> dict[str, list[dict]]:
+PARTS = {"small": ((3, 10, 100), 3), "large": ((1000,), 1)}
+
+
+def run_case(case: str, out: Path, parts: tuple[str, ...]) -> dict[str, list[dict]]:
     results = {}
     for label, d in designs(case, out).items():
         budget = 60.0 if label == "paper" else 600.0
         records = []
-        for part, sizes, seeds in (("small", (3, 10, 100), 3), ("large", (1000,), 1)):
+        for part in parts:
+            sizes, seeds = PARTS[part]
             spec = campaign_for(
                 d,
                 name=f"{case}-{label}-{part}",
@@ -109,7 +113,9 @@ def run_case(case: str, out: Path) -> dict[str, list[dict]]:
 
 def _time(r: dict) -> float:
     if r["converged"]:
-        return float(r["settling_time"])
+        # records of version 0.1.0 could hold inf for a run stopped a hair above tol
+        st = float(r["settling_time"])
+        return st if math.isfinite(st) else float(r["sim_time"])
     return float(r["sim_time"]) if r["sim_time"] is not None else math.inf
 
 
@@ -198,12 +204,16 @@ def _machine() -> str:
 
 def main() -> None:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("benchmarks/results/tuning")
-    cases = sys.argv[2:] or list(CASES)
+    args = sys.argv[2:]
+    parts = ("small",) if "--small" in args else ("small", "large")
+    cases = [a for a in args if a != "--small"] or list(CASES)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     report = ["## Tuning on held-out networks", "", _machine(), ""]
+    if parts == ("small",):
+        report += ["N = 3, 10 and 100 only (`--small`).", ""]
     for case in cases:
-        report += summarise(case, run_case(case, out), out)
+        report += summarise(case, run_case(case, out, parts), out)
     report.append(f"Total wall time {time.perf_counter() - start:.0f} s.")
     (out / "summary.md").write_text("\n".join(report) + "\n")
     print("\n".join(report))

@@ -360,3 +360,21 @@ def test_recording_is_thinned_but_keeps_the_ends():
     )
     assert sim.t.size <= 51 and sim.t[0] == 0.0 and sim.t[-1] == pytest.approx(300.0)
     assert sim.stats["n_steps"] > 100
+
+
+def test_settling_time_of_a_synchronized_run_is_its_event_time():
+    # a long saturated run: the located event may sit a hair above the tolerance
+    d = ss.example(1).design()
+    sim = ss.simulate(
+        d,
+        ss.networks.paper_network(1),
+        t_final=5e4,
+        until=1e-3,
+        seed=3,
+        ic_size=(10.0, 100.0),
+        rtol=1e-4,
+        progress=False,
+    )
+    assert sim.status == "synchronized"
+    assert sim.settling_time(1e-3) == pytest.approx(sim.t[-1], rel=1e-6)
+    assert sim.settling_time(1e-2) < sim.t[-1]

@@ -98,9 +98,12 @@ class Simulation:
 
         Returns ``inf`` when the error is above ``tol`` at the last recorded time.
         """
-        err = self.sync_error(relative=relative)
-        # the `until` event stops within root-finding accuracy of the tolerance
-        above = np.nonzero(err > tol * (1.0 + 1e-6))[0]
+        err = self.sync_error(relative=relative).copy()
+        until = self.settings.get("until")
+        if relative and self.status == "synchronized" and until is not None and tol >= until:
+            # the run stopped where the error reached `until` (to root-finding accuracy)
+            err[-1] = min(err[-1], until)
+        above = np.nonzero(err > tol)[0]
         if above.size == 0:
             return 0.0
         last = int(above[-1])
