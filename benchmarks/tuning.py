@@ -149,12 +149,18 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
                 f"| {bound}{max(times):.4g} | {floor:.3g} | {bound}{med / floor:.3g} |"
             )
             Ns = sorted({r["n_agents"] for r in sel})
-            ax.plot(
-                Ns,
-                [np.median([_time(r) for r in sel if r["n_agents"] == N]) for N in Ns],
-                "o-",
-                label=label + ("" if ok == len(sel) else " (lower bound)"),
-            )
+            ys = [np.median([_time(r) for r in sel if r["n_agents"] == N]) for N in Ns]
+            line = ax.plot(Ns, ys, "-", label=label)[0]
+            for N, y in zip(Ns, ys, strict=True):
+                done = all(r["converged"] for r in sel if r["n_agents"] == N)
+                # a filled circle: every run settled; an open triangle: a lower bound
+                ax.plot(
+                    [N],
+                    [y],
+                    "o" if done else "^",
+                    color=line.get_color(),
+                    markerfacecolor=line.get_color() if done else "none",
+                )
         sel = [r for r in results["tuned"] if float(r["ic_magnitude"]) == M and r["floor"]]
         Ns = sorted({r["n_agents"] for r in sel})
         ax.plot(
@@ -175,7 +181,7 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             )
         (d0, _), (t, _) = medians["default"], medians["tuned"]
         lines.append(f"| {M:g} | default / tuned | | | {d0 / t:.3g}× | | | |")
-    axes[0].set_ylabel("median settling time (rel. error 1e-3)")
+    axes[0].set_ylabel("median settling time (rel. error 1e-3); △ = lower bound")
     axes[-1].legend(fontsize="small")
     fig.tight_layout()
     figs = out / "figures"
