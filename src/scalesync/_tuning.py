@@ -31,6 +31,7 @@ logarithms of the parameters from the default design; it is deterministic for a 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -180,9 +181,7 @@ def _start(base: Design) -> dict[str, float]:
     if base.protocol.kind == "mixed":
         values["r"] = values["p"] = 1.0
     if base.coupling == "partial":
-        obs = base.observer_eigenvalues
-        assert obs is not None
-        values["observer_decay"] = 0.5
+        values["observer_decay"] = 0.5  # the default of design()
     return values
 
 
@@ -346,6 +345,4 @@ def tune(
         wall_time=time.perf_counter() - start_time,
         history=tuple(history),
     )
-    import dataclasses
-
     return dataclasses.replace(tuned, tuning=info)
