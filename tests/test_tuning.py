@@ -90,3 +90,5 @@ def test_design_tune_option_is_validated():
         ss.design(agent, tune="slow")
     with pytest.raises(ValueError, match=r"chooses the gains itself; do not pass \['K'\]"):
         ss.design(agent, tune="fast", K=[[-1.0, -2.0]])
+    with pytest.raises(ValueError, match=r"do not pass \['rho'\]"):
+        ss.design(agent, tune="fast", rho=2.0)

@@ -240,6 +240,14 @@ def design(
             for k, v in {"P": P, "K": K, "Gamma_x": Gamma_x, "P_d": P_d, "F": F}.items()
             if v is not None
         ]
+        fixed = {
+            "rho": rho != 1.0,
+            "kind": kind is not None,
+            "coupling_gain": coupling_gain != 1.0,
+            "observer_decay": observer_decay != 0.5,
+            "target_decay": target_decay != 0.5,
+        }
+        given += [k for k, v in fixed.items() if v]
         if given:
             raise ValueError(f"`tune='fast'` chooses the gains itself; do not pass {given}")
         from .._tuning import tune as run_tuning  # tuning simulates: imported only when asked
