@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import versions
-from ._run import run_task
+from ._run import RECORD_FIELDS, run_task
 from ._spec import CampaignSpec, RunTask, load_campaign
 from ._store import Store
 
@@ -243,8 +243,6 @@ def _execute(
 
 
 def _quarantined(task: RunTask, message: str) -> dict[str, Any]:
-    from ._run import RECORD_FIELDS
-
     record: dict[str, Any] = dict.fromkeys(RECORD_FIELDS)
     record.update(
         key=task.key,
