@@ -17,7 +17,8 @@ Design
 Tuning
     :func:`tune`, :class:`Tuning` (also ``design(..., tune="fast")``)
 Simulation
-    :func:`simulate`, :class:`Simulation`, :class:`ClosedLoop`, :data:`ENGINES`
+    :func:`simulate`, :class:`Simulation`, :func:`simulate_batch`, :class:`Batch`,
+    :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -33,7 +34,15 @@ from ._errors import AssumptionError, DimensionError, GainError, NetworkError, S
 from ._examples import PaperExample, example
 from ._network import Network
 from ._saturation import saturate
-from ._simulate import ENGINES, ClosedLoop, Simulation, StiffnessWarning, simulate
+from ._simulate import (
+    ENGINES,
+    Batch,
+    ClosedLoop,
+    Simulation,
+    StiffnessWarning,
+    simulate,
+    simulate_batch,
+)
 from ._tuning import Tuning, tune
 
 __version__ = "0.1.0"
@@ -44,6 +53,7 @@ __all__ = [
     "PROTOCOLS",
     "Agent",
     "AssumptionError",
+    "Batch",
     "Check",
     "ClassificationReport",
     "ClosedLoop",
@@ -67,5 +77,6 @@ __all__ = [
     "networks",
     "saturate",
     "simulate",
+    "simulate_batch",
     "tune",
 ]

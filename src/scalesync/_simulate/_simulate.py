@@ -9,12 +9,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import linalg
 
 from .._design import Design
 from .._errors import DimensionError
 from .._network import Network
 from .._validation import as_positive_float
-from ._driver import IMPLICIT, METHODS, integrate_loop
+from ._driver import IMPLICIT, METHODS, Outcome, integrate_loop
+from ._fast import from_error, integrate_fast, to_error
 from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._result import Simulation
@@ -26,8 +28,14 @@ class StiffnessWarning(UserWarning):
     """The network or the gains make the problem stiff for the chosen solver."""
 
 
-#: Registered simulation engines; ``"scipy"`` (SciPy's ODE solvers) is the reference.
-ENGINES: tuple[str, ...] = ("scipy",)
+#: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
+#: default) and ``"scipy"`` (SciPy's ODE solvers, the reference).
+ENGINES: tuple[str, ...] = ("numba", "scipy")
+#: Methods of the compiled engine (Dormand-Prince 5(4), as SciPy's RK45).
+FAST_METHODS: tuple[str, ...] = ("RK45",)
+#: The compiled engine keeps recorded trajectories under about this many bytes by
+#: recording fewer points (``max_points``) on large networks.
+RECORD_BYTES = 256 * 2**20
 
 #: Above this linear-regime rate the default method is implicit (BDF). The saturated
 #: transients of these protocols need steps of about 0.05-0.1 time units for accuracy;
@@ -60,6 +68,20 @@ def choose_method(loop: ClosedLoop) -> str:
     return "BDF" if stiff and loop.size <= _IMPLICIT_MAX_SIZE else "RK45"
 
 
+def choose_engine(loop: ClosedLoop, method: str) -> tuple[str, str]:
+    """The engine and method ``simulate(engine="auto", method=method)`` uses.
+
+    The compiled engine runs explicit Dormand-Prince; a stiff loop small enough for a
+    sparse LU goes to SciPy's BDF, and a SciPy method asked for by name to SciPy.
+    """
+    if method not in ("auto", *FAST_METHODS):
+        return "scipy", method
+    chosen = choose_method(loop) if method == "auto" else method
+    if chosen in FAST_METHODS:
+        return "numba", chosen
+    return "scipy", chosen
+
+
 def _block(
     value: ArrayLike | None, shape: tuple[int, ...], name: str
 ) -> NDArray[np.float64] | None:
@@ -84,7 +106,7 @@ def simulate(
     seed: int | np.random.SeedSequence | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     until: float | None = None,
-    engine: str = "scipy",
+    engine: str = "auto",
     method: str = "auto",
     rtol: float = 1e-6,
     atol: float | None = None,
@@ -121,19 +143,23 @@ def simulate(
         Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
         first falls to ``until`` (the horizon ``t_final`` still caps the run; a run that
         starts below ``until`` goes on to ``t_final``).
-    engine : {"scipy"}
-        The simulation engine (``"scipy"``: SciPy's ODE solvers, the reference).
+    engine : {"auto", "numba", "scipy"}
+        ``"numba"``: Dormand-Prince 5(4) compiled for this system, in error coordinates
+        (see docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference;
+        ``"auto"`` (default): ``"numba"``, or ``"scipy"`` for a method only it has and for
+        stiff loops small enough for its implicit BDF.
     method : str, default "auto"
-        ``"RK45"``, ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` or
-        ``"auto"`` (RK45, or BDF with the exact sparse Jacobian when the network or gains
-        make the problem stiff).
+        ``"RK45"`` (both engines), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``,
+        ``"LSODA"`` (``"scipy"``) or ``"auto"`` (RK45, or BDF with the exact sparse
+        Jacobian when the network or gains make the problem stiff).
     rtol, atol : float
         Solver tolerances; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
         Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
         for accurate trajectories.
     t_eval : array_like, optional
         Record at these times; default: every accepted step, thinned by halves beyond
-        ``max_points`` points.
+        ``max_points`` points (the compiled engine lowers ``max_points`` so that the
+        record stays under about 256 MB).
     max_steps, max_wall_time : optional
         Budgets; a run that exhausts one ends with ``status="budget"``.
     saturation : float or array of shape (m,), default 1
@@ -159,10 +185,17 @@ def simulate(
         raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
     if not isinstance(network, Network):
         raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; registered engines: {list(ENGINES)}")
+    if engine != "auto" and engine not in ENGINES:
+        raise ValueError(
+            f"unknown engine {engine!r}; choose 'auto' or a registered engine: {list(ENGINES)}"
+        )
     if method != "auto" and method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {list(METHODS)}")
+    if engine == "numba" and method not in ("auto", *FAST_METHODS):
+        raise ValueError(
+            f"engine 'numba' has methods {list(FAST_METHODS)}; got method={method!r}: pass "
+            "engine='scipy' for SciPy's methods"
+        )
     t_final = as_positive_float(t_final, "t_final")
     rtol = as_positive_float(rtol, "rtol")
     if until is not None:
@@ -185,8 +218,12 @@ def simulate(
         c0_ = drawn[2] if c0_ is None else c0_
     assert x0_ is not None and xr0_ is not None and c0_ is not None
     z0 = loop.pack(x0_, c0_, xr0_)
-    if method == "auto":
-        method = choose_method(loop)
+    requested = method
+    if engine == "auto":
+        engine, method = choose_engine(loop, method)
+    elif method == "auto":
+        method = choose_method(loop) if engine == "scipy" else "RK45"
+    if requested == "auto":
         rate = stiffness_rate(loop)
         if rate > _STIFF_RATE and method == "RK45":
             warnings.warn(
@@ -201,34 +238,40 @@ def simulate(
         atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
     atol = as_positive_float(atol, "atol")
 
-    event = None
-    if until is not None:
-        err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
-        scale = err0 if err0 > 0 else 1.0
-        k = N * n
-        level = until
-
-        def event(z: NDArray[np.float64]) -> float:
-            x, xr = z[:k].reshape(N, n), z[-n:]
-            return float(np.linalg.norm(x - xr, axis=1).max()) / scale - level
-
     start = time.perf_counter()
-    out = integrate_loop(
-        loop.rhs,
-        z0,
-        t_final,
-        method=method,
-        rtol=rtol,
-        atol=atol,
-        jac=loop.jacobian if method in IMPLICIT else None,
-        t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
-        max_points=max_points,
-        event=event,
-        event_label=None if until is None else (lambda g: f"rel. error {g + until:.2e}"),
-        max_steps=max_steps,
-        max_wall_time=max_wall_time,
-        progress=progress,
-    )
+    if engine == "numba":
+        out = _integrate_numba(
+            loop,
+            x0_,
+            c0_,
+            xr0_,
+            t_final=t_final,
+            rtol=rtol,
+            atol=atol,
+            t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
+            max_points=max_points,
+            until=until,
+            max_steps=max_steps,
+            max_wall_time=max_wall_time,
+            progress=progress,
+        )
+    else:
+        out = _integrate_scipy(
+            loop,
+            z0,
+            x0_,
+            xr0_,
+            t_final=t_final,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
+            max_points=max_points,
+            until=until,
+            max_steps=max_steps,
+            max_wall_time=max_wall_time,
+            progress=progress,
+        )
     wall = time.perf_counter() - start
     x, xc, xr = loop.unpack(out.z.T)
     x = np.moveaxis(x, -1, 0)
@@ -261,4 +304,110 @@ def simulate(
         status=out.status,
         message=out.message,
         stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall},
+    )
+
+
+def _integrate_scipy(
+    loop: ClosedLoop,
+    z0: NDArray[np.float64],
+    x0_: NDArray[np.float64],
+    xr0_: NDArray[np.float64],
+    *,
+    t_final: float,
+    method: str,
+    rtol: float,
+    atol: float,
+    t_eval: ArrayLike | None,
+    max_points: int,
+    until: float | None,
+    max_steps: int | None,
+    max_wall_time: float | None,
+    progress: bool,
+) -> Outcome:
+    N, n = loop.n_agents, loop.n
+    event = None
+    if until is not None:
+        err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
+        scale = err0 if err0 > 0 else 1.0
+        k = N * n
+        level = until
+
+        def event(z: NDArray[np.float64]) -> float:
+            x, xr = z[:k].reshape(N, n), z[-n:]
+            return float(np.linalg.norm(x - xr, axis=1).max()) / scale - level
+
+    return integrate_loop(
+        loop.rhs,
+        z0,
+        t_final,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        jac=loop.jacobian if method in IMPLICIT else None,
+        t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
+        max_points=max_points,
+        event=event,
+        event_label=None if until is None else (lambda g: f"rel. error {g + until:.2e}"),
+        max_steps=max_steps,
+        max_wall_time=max_wall_time,
+        progress=progress,
+    )
+
+
+def _integrate_numba(
+    loop: ClosedLoop,
+    x0_: NDArray[np.float64],
+    c0_: NDArray[np.float64],
+    xr0_: NDArray[np.float64],
+    *,
+    t_final: float,
+    rtol: float,
+    atol: float,
+    t_eval: NDArray[np.float64] | None,
+    max_points: int,
+    until: float | None,
+    max_steps: int | None,
+    max_wall_time: float | None,
+    progress: bool,
+) -> Outcome:
+    N = loop.n_agents
+    Lbar = loop.network.expanded_laplacian()
+    W0 = to_error(x0_, c0_, xr0_, Lbar, loop.partial)
+    err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
+    points = max(2, min(max_points, RECORD_BYTES // (8 * W0.size)))
+    out = integrate_fast(
+        loop.design,
+        Lbar,
+        W0,
+        gstart=np.array([0, N], dtype=np.int64),
+        scale=np.array([err0 if err0 > 0 else 1.0]),
+        roots=np.asarray(loop.network.roots, dtype=np.int64),
+        t_final=t_final,
+        rtol=rtol,
+        atol=atol,
+        saturation=loop.saturation,
+        records=t_eval,
+        max_points=points,
+        record_states=True,
+        until=until,
+        max_steps=max_steps,
+        max_wall_time=max_wall_time,
+        progress=progress,
+    )
+    assert out.W is not None
+    A = loop.design.agent.A
+    z = np.empty((out.t.size, loop.size))
+    for r, (tr, Wr) in enumerate(zip(out.t, out.W, strict=True)):
+        xr = linalg.expm(A * tr) @ xr0_
+        x, xc = from_error(Wr, xr, Lbar, loop.partial)
+        z[r] = loop.pack(x, xc, xr)
+    return Outcome(
+        t=out.t,
+        z=z,
+        status=out.status,
+        message=out.message,
+        n_steps=out.n_steps,
+        nfev=out.nfev,
+        njev=0,
+        t_event=None if until is None or np.isnan(out.t_event[0]) else float(out.t_event[0]),
     )

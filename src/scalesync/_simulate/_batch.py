@@ -1,0 +1,292 @@
+"""``simulate_batch``: many independent networks in one compiled integration."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import linalg, sparse
+
+from .._design import Design
+from .._network import Network
+from .._validation import as_positive_float
+from ._fast import from_error, integrate_each, to_error
+from ._initial import draw_entries
+
+_CODES = {0: "finished", 1: "synchronized", 2: "budget", 3: "failed", 4: "diverged"}
+
+__all__ = ["Batch", "simulate_batch"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Batch:
+    """Results of :func:`simulate_batch`: one row per network, the time axis last.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Recorded times, shared by every network.
+    sync_error : ndarray, shape (B, T)
+        Relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)`` of each
+        network at the recorded times.
+    t_event : ndarray, shape (B,)
+        First time each network's relative error reached ``until`` (NaN: not reached,
+        or no ``until``), located on the dense output.
+    x0, x_final : list of ndarray, shape (N_b, n)
+        Each network's agent states at 0 and at the end.
+    xr0, xr_final : ndarray, shape (B, n)
+        Each network's exosystem state at 0 and at the end.
+    t_end : ndarray, shape (B,)
+        Where each network's integration ended (its event, or the horizon).
+    statuses : ndarray of str, shape (B,)
+        Each network's status, as :attr:`Simulation.status`.
+    status, message : str
+        Over all networks: ``"synchronized"`` when every one did, ``"finished"`` when all
+        reached the horizon or their event, else the first network's failure.
+    settings, stats : dict
+    """
+
+    t: Array
+    sync_error: Array
+    t_event: Array
+    t_end: Array
+    statuses: NDArray[np.str_]
+    x0: list[Array] = field(repr=False)
+    x_final: list[Array] = field(repr=False)
+    xr0: Array = field(repr=False)
+    xr_final: Array = field(repr=False)
+    status: str = "finished"
+    message: str = ""
+    settings: dict[str, Any] = field(default_factory=dict, repr=False)
+    stats: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __len__(self) -> int:
+        return int(self.sync_error.shape[0])
+
+    @property
+    def success(self) -> bool:
+        return self.status in ("finished", "synchronized")
+
+    def settling_times(self, tol: float = 1e-3) -> Array:
+        """Each network's settling time to relative error ``tol`` (``inf``: not reached).
+
+        The event time where ``tol`` is the ``until`` level, else the last recorded
+        crossing, interpolated in log-error as :meth:`Simulation.settling_time`.
+        """
+        until = self.settings.get("until")
+        out = np.empty(len(self))
+        for b, err in enumerate(self.sync_error):
+            if until is not None and tol == until and not math.isnan(self.t_event[b]):
+                out[b] = self.t_event[b]
+                continue
+            above = np.nonzero(err > tol)[0]
+            if above.size == 0:
+                out[b] = 0.0
+            elif above[-1] == err.size - 1:
+                out[b] = math.inf
+            else:
+                k = int(above[-1])
+                e1, e2 = err[k], err[k + 1]
+                s = 1.0 if e2 <= 0 else (math.log(e1 / tol)) / math.log(e1 / e2)
+                out[b] = self.t[k] + s * (self.t[k + 1] - self.t[k])
+        return out
+
+
+def simulate_batch(
+    design: Design,
+    networks: Sequence[Network],
+    *,
+    t_final: float = 200.0,
+    seed: int | np.random.SeedSequence | None = None,
+    initial: Sequence[tuple[Array, Array, Array]] | None = None,
+    ic_size: Sequence[float] = (1.0, 10.0),
+    until: float | None = None,
+    rtol: float = 1e-6,
+    atol: float | None = None,
+    t_eval: Array | None = None,
+    max_points: int = 4000,
+    saturation: float | Array = 1.0,
+) -> Batch:
+    """Simulate ``design`` on many independent networks at once (the compiled engine).
+
+    One compiled call integrates the networks one after the other, each with its own
+    Dormand-Prince step sizes (as :func:`simulate` with ``engine="numba"`` would, without
+    the per-run Python overhead), so each gets the accuracy it would get alone.
+
+    Parameters
+    ----------
+    design : Design
+    networks : sequence of Network
+        Any sizes and structures.
+    t_final : float, default 200
+        Horizon; with ``until`` each network stops at its event.
+    seed : int or SeedSequence, optional
+        Network ``b`` draws its initial conditions exactly as
+        ``simulate(design, networks[b], seed=SeedSequence(seed).spawn(B)[b])`` does.
+    initial : sequence of (x0, xr0, controller0), optional
+        Explicit initial conditions, one triple per network (instead of ``seed``).
+    ic_size, until, rtol, atol, saturation
+        As in :func:`scalesync.simulate` (``atol`` defaults from the largest initial
+        entry of all networks).
+    t_eval : array_like, optional
+        Record times shared by all networks; default ``min(max_points, 1001)`` points
+        evenly spaced on ``[0, t_final]``.
+
+    Returns
+    -------
+    Batch
+
+    Examples
+    --------
+    >>> import scalesync as ss
+    >>> d = ss.design(ss.example(1).agent)
+    >>> nets = [ss.networks.random_tree(10, seed=s) for s in range(3)]
+    >>> b = ss.simulate_batch(d, nets, t_final=50, seed=0)
+    >>> b.sync_error.shape[0], b.success
+    (3, True)
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
+    nets = list(networks)
+    if not nets:
+        raise ValueError("`networks` is empty: pass at least one Network")
+    for k, net in enumerate(nets):
+        if not isinstance(net, Network):
+            raise TypeError(
+                f"`networks[{k}]` must be a scalesync.Network; got {type(net).__name__}"
+            )
+    t_final = as_positive_float(t_final, "t_final")
+    rtol = as_positive_float(rtol, "rtol")
+    if until is not None:
+        until = as_positive_float(until, "until")
+    level = np.broadcast_to(np.asarray(saturation, dtype=np.float64), (design.agent.m,)).copy()
+    if not np.all(np.isfinite(level)) or np.any(level <= 0):
+        raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
+    n = design.agent.n
+    partial = design.coupling == "partial"
+    nc = 2 * n if partial else n
+    B = len(nets)
+    if initial is None:
+        if seed is None:
+            raise ValueError("pass `seed=` (an int) or `initial=` (one triple per network)")
+        children = (
+            np.random.SeedSequence(seed).spawn(B) if isinstance(seed, int) else seed.spawn(B)
+        )
+        initial = []
+        for net, child in zip(nets, children, strict=True):
+            rng = np.random.default_rng(child)
+            N = net.n_agents
+            initial.append(tuple(draw_entries(rng, s, ic_size) for s in ((N, n), (n,), (N, nc))))  # type: ignore[arg-type]
+    elif len(initial) != B:
+        raise ValueError(f"`initial` has {len(initial)} triples for {B} networks; give one each")
+    laps = [net.expanded_laplacian() for net in nets]
+    rows, scales, xr0s, x0s = [], [], [], []
+    for b, (net, (x0, xr0, c0)) in enumerate(zip(nets, initial, strict=True)):
+        N = net.n_agents
+        x0 = np.asarray(x0, dtype=np.float64)
+        xr0 = np.asarray(xr0, dtype=np.float64)
+        c0 = np.asarray(c0, dtype=np.float64)
+        for name, arr, shape in (
+            ("x0", x0, (N, n)),
+            ("xr0", xr0, (n,)),
+            ("controller0", c0, (N, nc)),
+        ):
+            if arr.shape != shape:
+                raise ValueError(
+                    f"`initial[{b}]`: {name} must have shape {shape}; got {arr.shape}"
+                )
+        rows.append(to_error(x0, c0, xr0, laps[b], partial))
+        err0 = float(np.linalg.norm(x0 - xr0, axis=1).max())
+        scales.append(err0 if err0 > 0 else 1.0)
+        xr0s.append(xr0)
+        x0s.append(x0)
+    W0 = np.vstack(rows)
+    sizes = np.array([net.n_agents for net in nets], dtype=np.int64)
+    gstart = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    Lbar = sparse.csr_array(sparse.block_diag(laps, format="csr"))
+    if atol is None:
+        biggest = max(
+            float(np.abs(np.concatenate([x.ravel(), np.ravel(r)])).max())
+            for x, r in zip(x0s, xr0s, strict=True)
+        )
+        atol = 1e-3 * rtol * max(1.0, biggest)
+    atol = as_positive_float(atol, "atol")
+    grid = (
+        np.linspace(0.0, t_final, max(2, min(max_points, 1001)))
+        if t_eval is None
+        else np.asarray(t_eval, dtype=np.float64)
+    )
+    start = time.perf_counter()
+    out = integrate_each(
+        design,
+        Lbar,
+        W0,
+        gstart=gstart,
+        scale=np.asarray(scales),
+        t_final=t_final,
+        rtol=rtol,
+        atol=atol,
+        saturation=level,
+        records=grid,
+        until=until,
+    )
+    wall = time.perf_counter() - start
+    statuses = np.array([_CODES[int(c)] for c in out.codes])
+    x_final, xr_final = [], []
+    for b in range(B):
+        xr = linalg.expm(design.agent.A * out.t_end[b]) @ xr0s[b]
+        block = out.final[gstart[b] : gstart[b + 1]]
+        x_final.append(from_error(block, xr, laps[b], partial)[0])
+        xr_final.append(xr)
+    bad = np.nonzero(~np.isin(statuses, ("finished", "synchronized")))[0]
+    if bad.size:
+        status = str(statuses[bad[0]])
+        message = f"{bad.size} of {B} networks did not finish (first: network {bad[0]}, {status})"
+    elif until is not None and np.all(statuses == "synchronized"):
+        status, message = (
+            "synchronized",
+            f"every network synchronized by t = {out.t_end.max():.6g}",
+        )
+    else:
+        status = "finished"
+        message = f"reached t_final = {t_final:g}"
+        if until is not None:
+            message += f"; {int(np.sum(statuses == 'synchronized'))} of {B} networks synchronized"
+    settings: dict[str, Any] = {
+        "engine": "numba",
+        "t_final": t_final,
+        "method": "RK45",
+        "rtol": rtol,
+        "atol": atol,
+        "until": until,
+        "seed": None if seed is None else str(seed),
+        "ic_size": [float(v) for v in ic_size],
+        "saturation": level.tolist(),
+    }
+    return Batch(
+        t=grid,
+        sync_error=out.error,
+        t_event=out.t_event,
+        t_end=out.t_end,
+        statuses=statuses,
+        x0=x0s,
+        x_final=x_final,
+        xr0=np.array(xr0s),
+        xr_final=np.array(xr_final),
+        status=status,
+        message=message,
+        settings=settings,
+        stats={
+            "n_steps": out.steps,
+            "wall_time": wall,
+            "n_networks": B,
+            "n_agents": int(gstart[-1]),
+        },
+    )
