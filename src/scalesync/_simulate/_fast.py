@@ -9,8 +9,8 @@ and each network has its own ``until`` event.
 from __future__ import annotations
 
 import time
-from typing import Any
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -142,6 +142,8 @@ def integrate_fast(
     gstart: NDArray[np.int64],
     scale: Array,
     roots: NDArray[np.int64] | None = None,
+    method: str = "RK45",
+    rho: float = 0.0,
     t_final: float,
     rtol: float,
     atol: float,
@@ -161,8 +163,12 @@ def integrate_fast(
     ``records`` are the times at which the relative errors (and, with ``record_states``,
     the rows) are recorded on the dense output; ``None`` records every accepted step,
     thinned by halves beyond ``max_points``. ``scale[b]`` is network ``b``'s initial
-    synchronization error.
+    synchronization error. ``method`` is ``"RK45"`` (Dormand-Prince 5(4)) or ``"RKC"``
+    (Runge-Kutta-Chebyshev, for one network; ``rho`` bounds the Jacobian's spectral
+    radius).
     """
+    if method == "RKC" and gstart.size != 2:
+        raise ValueError("method 'RKC' integrates one network at a time")
     kernel = kernel_for(design, saturation)
     mod = kernel.module
     csr = sparse.csr_array(Lbar)
@@ -212,7 +218,10 @@ def integrate_fast(
     g_now = g_now / safe - level
     t_event = np.full(B, np.nan)
     done = np.zeros(B, dtype=np.int64)
-    state = np.array([0.0, h, 0.0, 0.0, 0.0, float(np.abs(W).max()), 0.0])
+    state = np.array([0.0, h, 0.0, 0.0, 0.0, float(np.abs(W).max()), 0.0, 0.0])
+    if method == "RKC":
+        Ybuf, F1 = np.empty((3, N, S)), np.empty_like(W)
+        F0 = np.ascontiguousarray(K[0])
     bound = divergence * (1.0 + float(np.abs(W0).max()))
     tab = (integrate.RK45.A, integrate.RK45.B, integrate.RK45.E, integrate.RK45.P)
     start = time.perf_counter()
@@ -226,14 +235,23 @@ def integrate_fast(
             if max_steps is not None:
                 limit = min(limit, max_steps - int(state[2]))
             t_before, c0 = state[0], time.perf_counter()
-            code = int(
-                mod.advance(
-                    W, Y, K, slot, G, indptr, indices, data, gstart, atol, rtol,
-                    *tab, state, t_final, limit, adaptive,
-                    safe, level, g_now, t_event, done, stop_all,
-                    rec_t, rec_err, rec_states, rec_next, buf,
-                )
-            )  # fmt: skip
+            if method == "RKC":
+                code = int(
+                    mod.advance_rkc(
+                        W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
+                        state, t_final, limit, adaptive, safe, level, g_now, t_event,
+                        rec_t, rec_err, rec_states, rec_next, buf,
+                    )
+                )  # fmt: skip
+            else:
+                code = int(
+                    mod.advance(
+                        W, Y, K, slot, G, indptr, indices, data, gstart, atol, rtol,
+                        *tab, state, t_final, limit, adaptive,
+                        safe, level, g_now, t_event, done, stop_all,
+                        rec_t, rec_err, rec_states, rec_next, buf,
+                    )
+                )  # fmt: skip
             elapsed = time.perf_counter() - c0
             if bar is not None:
                 bar.update(state[0] - t_before)
@@ -309,7 +327,7 @@ def integrate_fast(
         message=message,
         n_steps=n_acc,
         n_rejected=n_rej,
-        nfev=nfev + 6 * (n_acc + n_rej),
+        nfev=nfev + (int(state[4]) if method == "RKC" else 6 * (n_acc + n_rej)),
     )
 
 

@@ -137,7 +137,7 @@ def _source(design: Design, levels: NDArray[np.float64]) -> str:
         .replace("@@GATHER@@", gather)
         .replace("@@RHS@@", indent("\n".join(rhs_lines), 4))
     )
-    return header + body + stages
+    return header + body + stages + _chebyshev_stage(width, load, local_rhs, gather)
 
 
 def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> str:
@@ -196,6 +196,32 @@ def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> s
         tail += ["    status[0] = big", "    status[1] = 0.0 if big < 1e300 else 1.0"]
         chunks.append(head + "\n".join(body) + "\n" + "\n".join(tail) + "\n")
     return "".join(chunks)
+
+
+def _chebyshev_stage(width: int, load: list[str], local_rhs: list[str], gather: str) -> str:
+    """``rkc_stage``: one stage of Runge-Kutta-Chebyshev, fused with its derivative.
+
+    ``Yj = (1 - mu - nu) Y0 + mu Yj1 + nu Yj2 + mut h f(Yj1) + gt h F0`` row by row, with
+    ``f(Yj1)`` gathered from ``Gin`` and the exchange of ``Yj`` written to ``Gout``.
+    """
+    pad = " " * 8
+    body = ["    " + gather.replace("G[j", "Gin[j").replace("\n", "\n    ")]
+    body += [pad + line.replace("Y[i", "Yj1[i") for line in load]
+    body += [pad + line for line in local_rhs]
+    for q in range(width):
+        body.append(
+            f"{pad}    Yj[i, {q}] = w0 * Y0[i, {q}] + mu * y{q} + nu * Yj2[i, {q}]"
+            f" + mut * h * d{q} + gt * h * F0[i, {q}]"
+        )
+    body.append(f"{pad}    exchange_row(Yj, Gout, i)")
+    head = (
+        "\n\n@njit(cache=True)\n"
+        "def rkc_stage(Yj1, Gin, Yj2, Y0, F0, Yj, Gout, mu, nu, mut, gt, h, indptr, indices, "
+        "data):\n"
+        "    w0 = 1.0 - mu - nu\n"
+        "    for i in range(Y0.shape[0]):\n"
+    )
+    return head + "\n".join(body) + "\n"
 
 
 # The driver: the same for every system, written once; @@...@@ are filled in per system.
@@ -578,6 +604,154 @@ def advance_each(W_all, gstart, indptr, indices, data, atol, rtol,
         t_end[b] = state[0]
         t_event[b] = t_ev[0]
         steps[b] = state[2] + state[3]
+
+
+@njit(cache=True)
+def hermite(W, F0, Z, F1, h, x, out):
+    """Cubic Hermite interpolant of a step from (W, F0) to (Z, F1) at fraction x."""
+    N, S = W.shape
+    for i in range(N):
+        for q in range(S):
+            d = Z[i, q] - W[i, q]
+            out[i, q] = (W[i, q] + x * d + x * (x - 1.0) * ((1.0 - 2.0 * x) * d
+                         + (x - 1.0) * h * F0[i, q] + x * h * F1[i, q]))
+
+
+@njit(cache=True)
+def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
+                state, t_final, max_steps, adaptive, scale, level, g_now, t_event,
+                rec_t, rec_err, rec_states, rec_next, buf):
+    """Damped second-order Runge-Kutta-Chebyshev steps (Sommeijer, Shampine & Verwer
+    1997) for one network: s stages for a stability interval of about 0.65 s**2, chosen
+    each step from `rho`, a bound on the spectral radius of the Jacobian. Same codes and
+    state layout as `advance` (state[4]: function evaluations; state[7]: most stages)."""
+    N, S = W.shape
+    gstart = np.array([0, N])
+    t = state[0]
+    h = state[1]
+    steps = 0
+    g_new = np.empty(1)
+    code = 0
+    eps = 2.0 / 13.0
+    while True:
+        if t >= t_final:
+            code = 0
+            break
+        if steps >= max_steps:
+            code = 2
+            break
+        if h < 10.0 * abs(np.nextafter(t, np.inf) - t):
+            code = 3
+            break
+        h_use = min(h, t_final - t)
+        s = max(2, 1 + int(math.sqrt(1.0 + 1.54 * h_use * rho)))
+        w0 = 1.0 + eps / (s * s)
+        T = np.zeros(s + 1)
+        dT = np.zeros(s + 1)
+        ddT = np.zeros(s + 1)
+        T[0], T[1], dT[1] = 1.0, w0, 1.0
+        for j in range(2, s + 1):
+            T[j] = 2.0 * w0 * T[j - 1] - T[j - 2]
+            dT[j] = 2.0 * T[j - 1] + 2.0 * w0 * dT[j - 1] - dT[j - 2]
+            ddT[j] = 4.0 * dT[j - 1] + 2.0 * w0 * ddT[j - 1] - ddT[j - 2]
+        w1 = dT[s] / ddT[s]
+        b = np.zeros(s + 1)
+        for j in range(2, s + 1):
+            b[j] = ddT[j] / (dT[j] * dT[j])
+        b[0] = b[2]
+        b[1] = b[2]
+        # stage 1
+        Y1 = Ybuf[0]
+        mut1 = b[1] * w1
+        for i in range(N):
+            for q in range(S):
+                Y1[i, q] = W[i, q] + mut1 * h_use * F0[i, q]
+        exchange(Y1, G[0])
+        p2 = -1  # index of Y_{j-2} in Ybuf; -1: W
+        p1 = 0
+        g_in = 0
+        for j in range(2, s + 1):
+            mu = 2.0 * b[j] * w0 / b[j - 1]
+            nu = -b[j] / b[j - 2]
+            mut = 2.0 * b[j] * w1 / b[j - 1]
+            gt = -(1.0 - b[j - 1] * T[j - 1]) * mut
+            o = 0
+            while o == p1 or o == p2:
+                o += 1
+            Yj2 = W if p2 < 0 else Ybuf[p2]
+            rkc_stage(Ybuf[p1], G[g_in], Yj2, W, F0, Ybuf[o], G[1 - g_in], mu, nu, mut, gt,
+                      h_use, indptr, indices, data)
+            g_in = 1 - g_in
+            p2, p1 = p1, o
+        Z = Ybuf[p1]
+        derivative(Z, G[g_in], indptr, indices, data, F1)
+        state[4] += s + 1
+        if s > state[7]:
+            state[7] = s
+        acc = 0.0
+        big = 0.0
+        for i in range(N):
+            for q in range(S):
+                e = (12.0 * (W[i, q] - Z[i, q]) + 6.0 * h_use * (F0[i, q] + F1[i, q])) / 15.0
+                wn = abs(Z[i, q])
+                if not (wn <= big):
+                    big = wn
+                r = e / (atol + rtol * max(abs(W[i, q]), wn))
+                acc += r * r
+        if not (big < 1e300):
+            code = 4
+            break
+        err = math.sqrt(acc / (N * S))
+        if err <= 1.0:
+            t_old = t
+            t = t + h_use
+            if t_final - t < 1e-13 * max(1.0, abs(t_final)):
+                t = t_final
+            if adaptive and (t - rec_t[rec_next[0] - 1] >= state[6] or t >= t_final):
+                _record(Z, t, rec_next[0], gstart, scale, rec_t, rec_err, rec_states, g_new)
+                rec_next[0] += 1
+                if rec_next[0] == rec_t.size:
+                    _thin(rec_t, rec_err, rec_states, rec_next, state)
+            while not adaptive and rec_next[0] < rec_t.size and rec_t[rec_next[0]] <= t:
+                hermite(W, F0, Z, F1, h_use, (rec_t[rec_next[0]] - t_old) / h_use, buf)
+                _record(buf, rec_t[rec_next[0]], rec_next[0], gstart, scale, rec_t, rec_err,
+                        rec_states, g_new)
+                rec_next[0] += 1
+            fired = False
+            if level > 0.0:
+                sync_error(Z, gstart, g_new)
+                gn = g_new[0] / scale[0] - level
+                if g_now[0] > 0.0 >= gn:
+                    lo, hi = 0.0, 1.0
+                    for _ in range(50):
+                        mid = 0.5 * (lo + hi)
+                        hermite(W, F0, Z, F1, h_use, mid, buf)
+                        sync_error(buf, gstart, g_new)
+                        if g_new[0] / scale[0] > level:
+                            lo = mid
+                        else:
+                            hi = mid
+                    hermite(W, F0, Z, F1, h_use, hi, buf)
+                    t_event[0] = t_old + hi * h_use
+                    t = t_event[0]
+                    fired = True
+                g_now[0] = gn
+            state[2] += 1
+            state[5] = big
+            steps += 1
+            if fired:
+                W[:, :] = buf
+                code = 1
+                break
+            W[:, :] = Z
+            F0[:, :] = F1
+            h = h_use * min(10.0, max(0.1, 0.8 * max(err, 1e-10) ** (-1.0 / 3.0)))
+        else:
+            h = h_use * max(0.1, 0.8 * err ** (-1.0 / 3.0))
+            state[3] += 1
+    state[0] = t
+    state[1] = h
+    return code
 '''
 
 _lock = threading.Lock()

@@ -31,8 +31,10 @@ class StiffnessWarning(UserWarning):
 #: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
 #: default) and ``"scipy"`` (SciPy's ODE solvers, the reference).
 ENGINES: tuple[str, ...] = ("numba", "scipy")
-#: Methods of the compiled engine (Dormand-Prince 5(4), as SciPy's RK45).
-FAST_METHODS: tuple[str, ...] = ("RK45",)
+#: Methods of the compiled engine: Dormand-Prince 5(4) (as SciPy's RK45) and damped
+#: second-order Runge-Kutta-Chebyshev (explicit, with a stability interval that grows
+#: with the square of its stage count: for networks whose in-degrees make them stiff).
+FAST_METHODS: tuple[str, ...] = ("RK45", "RKC")
 #: The compiled engine keeps recorded trajectories under about this many bytes by
 #: recording fewer points (``max_points``) on large networks.
 RECORD_BYTES = 256 * 2**20
@@ -71,15 +73,19 @@ def choose_method(loop: ClosedLoop) -> str:
 def choose_engine(loop: ClosedLoop, method: str) -> tuple[str, str]:
     """The engine and method ``simulate(engine="auto", method=method)`` uses.
 
-    The compiled engine runs explicit Dormand-Prince; a stiff loop small enough for a
-    sparse LU goes to SciPy's BDF, and a SciPy method asked for by name to SciPy.
+    The compiled engine with Dormand-Prince; for a stiff loop, SciPy's BDF (exact sparse
+    Jacobian) while the state is small enough for its sparse LU, else the compiled
+    Runge-Kutta-Chebyshev; a SciPy method asked for by name goes to SciPy.
     """
     if method not in ("auto", *FAST_METHODS):
         return "scipy", method
-    chosen = choose_method(loop) if method == "auto" else method
-    if chosen in FAST_METHODS:
-        return "numba", chosen
-    return "scipy", chosen
+    if method != "auto":
+        return "numba", method
+    if stiffness_rate(loop) <= _STIFF_RATE:
+        return "numba", "RK45"
+    if loop.size <= _IMPLICIT_MAX_SIZE:
+        return "scipy", "BDF"
+    return "numba", "RKC"
 
 
 def _block(
@@ -144,14 +150,15 @@ def simulate(
         first falls to ``until`` (the horizon ``t_final`` still caps the run; a run that
         starts below ``until`` goes on to ``t_final``).
     engine : {"auto", "numba", "scipy"}
-        ``"numba"``: Dormand-Prince 5(4) compiled for this system, in error coordinates
-        (see docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference;
-        ``"auto"`` (default): ``"numba"``, or ``"scipy"`` for a method only it has and for
-        stiff loops small enough for its implicit BDF.
+        ``"numba"``: compiled for this system, in error coordinates (see
+        docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference; ``"auto"``
+        (default): ``"numba"``, or ``"scipy"`` for a method only it has and for stiff
+        loops small enough for its implicit BDF.
     method : str, default "auto"
-        ``"RK45"`` (both engines), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``,
-        ``"LSODA"`` (``"scipy"``) or ``"auto"`` (RK45, or BDF with the exact sparse
-        Jacobian when the network or gains make the problem stiff).
+        ``"RK45"`` (both engines), ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for
+        stiff networks), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"``
+        (``"scipy"``) or ``"auto"``: RK45, or when the network or gains make the problem
+        stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
     rtol, atol : float
         Solver tolerances; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
         Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
@@ -189,8 +196,13 @@ def simulate(
         raise ValueError(
             f"unknown engine {engine!r}; choose 'auto' or a registered engine: {list(ENGINES)}"
         )
-    if method != "auto" and method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {list(METHODS)}")
+    known = [*METHODS, *(m for m in FAST_METHODS if m not in METHODS)]
+    if method != "auto" and method not in known:
+        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {known}")
+    if engine == "scipy" and method not in ("auto", *METHODS):
+        raise ValueError(
+            f"method {method!r} belongs to the compiled engine: pass engine='numba' or 'auto'"
+        )
     if engine == "numba" and method not in ("auto", *FAST_METHODS):
         raise ValueError(
             f"engine 'numba' has methods {list(FAST_METHODS)}; got method={method!r}: pass "
@@ -222,10 +234,22 @@ def simulate(
     if engine == "auto":
         engine, method = choose_engine(loop, method)
     elif method == "auto":
-        method = choose_method(loop) if engine == "scipy" else "RK45"
+        stiff = stiffness_rate(loop) > _STIFF_RATE
+        method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "RK45")
     if requested == "auto":
         rate = stiffness_rate(loop)
-        if rate > _STIFF_RATE and method == "RK45":
+        if rate > _STIFF_RATE and method == "RKC":
+            stages = 1 + int(np.sqrt(1.0 + 1.54 * 0.1 * rate))
+            warnings.warn(
+                f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
+                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}): the "
+                f"compiled engine integrates it with Runge-Kutta-Chebyshev, whose stage count "
+                f"grows with the step (about {stages} stages at h = 0.1) instead of Dormand-"
+                f"Prince held to steps of about {3.0 / rate:.2g}",
+                StiffnessWarning,
+                stacklevel=2,
+            )
+        elif rate > _STIFF_RATE and method == "RK45":
             warnings.warn(
                 f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
                 f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and too "
@@ -248,6 +272,7 @@ def simulate(
             t_final=t_final,
             rtol=rtol,
             atol=atol,
+            method=method,
             t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
             max_points=max_points,
             until=until,
@@ -363,6 +388,7 @@ def _integrate_numba(
     t_final: float,
     rtol: float,
     atol: float,
+    method: str,
     t_eval: NDArray[np.float64] | None,
     max_points: int,
     until: float | None,
@@ -382,6 +408,8 @@ def _integrate_numba(
         gstart=np.array([0, N], dtype=np.int64),
         scale=np.array([err0 if err0 > 0 else 1.0]),
         roots=np.asarray(loop.network.roots, dtype=np.int64),
+        method=method,
+        rho=stiffness_rate(loop),
         t_final=t_final,
         rtol=rtol,
         atol=atol,
