@@ -324,8 +324,12 @@ def test_stiff_network_uses_the_implicit_solver_and_agrees():
 def test_stiff_and_large_warns():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.star(4001, direction="both")
+    with pytest.warns(ss.StiffnessWarning, match=r"in-degree of 4e\+03.*Runge-Kutta-Chebyshev"):
+        sim = ss.simulate(d, net, t_final=1e-3, seed=0, progress=False)
+    assert sim.settings["method"] == "RKC"
+    # the reference engine says what it does and how to force its implicit solver
     with pytest.warns(ss.StiffnessWarning, match=r"in-degree of 4e\+03.*method='BDF'"):
-        ss.simulate(d, net, t_final=1e-3, seed=0, progress=False)
+        ss.simulate(d, net, t_final=1e-3, seed=0, engine="scipy", progress=False)
 
 
 @pytest.mark.parametrize(
@@ -335,7 +339,7 @@ def test_stiff_and_large_warns():
         ({"xr0": [np.nan, 0.0], "seed": 0}, ValueError, r"`xr0` has NaN"),
         ({}, ValueError, r"pass `seed=`"),
         ({"seed": 0, "method": "Euler"}, ValueError, r"unknown method 'Euler'"),
-        ({"seed": 0, "engine": "warp"}, ValueError, r"unknown engine 'warp'; registered"),
+        ({"seed": 0, "engine": "warp"}, ValueError, r"unknown engine 'warp'; choose 'auto' or"),
         ({"seed": 0, "t_final": -1.0}, ValueError, r"`t_final` must be a finite number > 0"),
         ({"seed": 0, "until": 0.0}, ValueError, r"`until` must be"),
         ({"seed": 0, "ic_size": (3.0, 1.0)}, ValueError, r"`ic_size` must be"),

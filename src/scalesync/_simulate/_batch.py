@@ -108,7 +108,7 @@ def simulate_batch(
     initial: Sequence[tuple[Array, Array, Array]] | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     until: float | None = None,
-    rtol: float = 1e-6,
+    rtol: float = 1e-8,
     atol: float | None = None,
     t_eval: Array | None = None,
     max_points: int = 4000,

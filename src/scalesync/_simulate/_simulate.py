@@ -35,6 +35,8 @@ ENGINES: tuple[str, ...] = ("numba", "scipy")
 #: second-order Runge-Kutta-Chebyshev (explicit, with a stability interval that grows
 #: with the square of its stage count: for networks whose in-degrees make them stiff).
 FAST_METHODS: tuple[str, ...] = ("RK45", "RKC")
+#: Default relative tolerance of each engine.
+DEFAULT_RTOL = {"numba": 1e-8, "scipy": 1e-6}
 #: The compiled engine keeps recorded trajectories under about this many bytes by
 #: recording fewer points (``max_points``) on large networks.
 RECORD_BYTES = 256 * 2**20
@@ -114,7 +116,7 @@ def simulate(
     until: float | None = None,
     engine: str = "auto",
     method: str = "auto",
-    rtol: float = 1e-6,
+    rtol: float | None = None,
     atol: float | None = None,
     t_eval: ArrayLike | None = None,
     max_points: int = 4000,
@@ -160,7 +162,10 @@ def simulate(
         (``"scipy"``) or ``"auto"``: RK45, or when the network or gains make the problem
         stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
     rtol, atol : float
-        Solver tolerances; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
+        Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (its
+        trajectories then stay within 1e-3 of a tight reference, relative to the initial
+        synchronization error, on the test problems; 1e-6 does not under saturation) and
+        to ``1e-6`` with SciPy's; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
         Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
         for accurate trajectories.
     t_eval : array_like, optional
@@ -209,7 +214,8 @@ def simulate(
             "engine='scipy' for SciPy's methods"
         )
     t_final = as_positive_float(t_final, "t_final")
-    rtol = as_positive_float(rtol, "rtol")
+    if rtol is not None:
+        rtol = as_positive_float(rtol, "rtol")
     if until is not None:
         until = as_positive_float(until, "until")
     loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
@@ -258,6 +264,8 @@ def simulate(
                 StiffnessWarning,
                 stacklevel=2,
             )
+    if rtol is None:
+        rtol = DEFAULT_RTOL[engine]
     if atol is None:
         atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
     atol = as_positive_float(atol, "atol")

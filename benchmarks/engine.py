@@ -1,0 +1,360 @@
+"""Speed of the compiled engine, each figure beside a baseline run in the same session
+and beside the accuracy it reached.
+
+Cases (Example 1, partial-state, the default design, initial entries of size 1-10):
+
+- ``large-sf``, ``large-tree``: N = 10⁶ on a directed scale-free network (hubs send) and
+  on a random tree with 10⁶ extra edges, t in [0, 30], rtol 1e-3, end to end (network,
+  design, simulation) with the peak memory of the process; accuracy against the same run
+  at rtol 1e-6 (RMS of the final states over the initial synchronization error).
+- ``accurate``: N = 10⁵ (scale-free), the default tolerance (rtol 1e-6), against a run
+  at rtol 1e-10.
+- ``stiff``: N = 10⁵ on a scale-free network whose hubs *receive* (λ_max(L̄) ≈ max
+  in-degree ≈ 1400): what ``simulate`` picks (Runge-Kutta-Chebyshev) against the
+  baseline, Dormand-Prince held by stability to steps of about 3 / λ_max.
+- ``batch``: 10,000 independent 10-agent networks (random trees with 3 extra edges, each
+  its own seed), t in [0, 200], with ``simulate_batch``; the baseline is a loop of
+  one-at-a-time ``simulate(engine="scipy")`` runs on a subset, scaled to 10,000.
+- ``scaling``: time per step from 10³ to 10⁶ agents (scale-free), the fitted exponent
+  of time per step against edges.
+
+    python benchmarks/engine.py [OUT] [CASE ...]
+
+Each case runs in its own process (so its peak memory is its own); OUT (default
+``benchmarks/results/engine``) gets ``results.json``, ``summary.md`` and
+``scaling.png``. Cases already in ``results.json`` are kept unless named.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree")
+T_FINAL = 30.0
+
+
+def _peak_gib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+
+def _rms(a: np.ndarray, b: np.ndarray, scale: float) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)) / scale)
+
+
+def _run(design, net, **kw):
+    import scalesync as ss
+
+    t0 = time.perf_counter()
+    sim = ss.simulate(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
+                      progress=False, **kw)  # fmt: skip
+    return sim, time.perf_counter() - t0
+
+
+def _warm(design) -> None:
+    """Compile (or load) the kernel outside the timings."""
+    import scalesync as ss
+
+    for method in ("RK45", "RKC"):
+        ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
+                    engine="numba", method=method, progress=False)  # fmt: skip
+
+
+def case_large(family: str) -> dict:
+    start = time.perf_counter()
+    import scalesync as ss
+
+    N = 10**6
+    if family == "sf":
+        net = ss.networks.scale_free(N, m=2, seed=1)
+    else:
+        net = ss.networks.random_tree(N, extra_edges=N, seed=1)
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    _warm(design)
+    built = time.perf_counter() - start
+    sim, wall = _run(design, net, rtol=1e-3)
+    total = time.perf_counter() - start
+    peak = _peak_gib()
+    ref, ref_wall = _run(design, net, rtol=1e-6)
+    scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
+    return {
+        "N": N,
+        "edges": int(net.n_edges),
+        "setup_s": built,
+        "simulate_s": wall,
+        "end_to_end_s": total,
+        "peak_gib": peak,
+        "steps": sim.stats["n_steps"],
+        "accuracy_vs_rtol_1e-6": _rms(sim.x[-1], ref.x[-1], scale),
+        "reference_s": ref_wall,
+        "reference_steps": ref.stats["n_steps"],
+    }
+
+
+def case_accurate() -> dict:
+    import scalesync as ss
+
+    net = ss.networks.scale_free(10**5, m=2, seed=1)
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    _warm(design)
+    sim, wall = _run(design, net)  # default tolerances
+    ref, ref_wall = _run(design, net, rtol=1e-10)
+    scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
+    return {
+        "N": 10**5,
+        "rtol": sim.settings["rtol"],
+        "simulate_s": wall,
+        "steps": sim.stats["n_steps"],
+        "accuracy_vs_rtol_1e-10": _rms(sim.x[-1], ref.x[-1], scale),
+        "reference_s": ref_wall,
+        "reference_steps": ref.stats["n_steps"],
+    }
+
+
+def case_stiff() -> dict:
+    import scalesync as ss
+
+    net = ss.networks.scale_free(10**5, m=2, hubs="receive", seed=1)
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    _warm(design)
+    out: dict = {"N": 10**5, "max_in_degree": float(net.in_degree.max())}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        auto, wall = _run(design, net, rtol=1e-4)
+    out["warning"] = str(caught[0].message) if caught else None
+    base, base_wall = _run(design, net, engine="numba", method="RK45", rtol=1e-3)
+    scale = float(np.linalg.norm(base.x[0] - base.x[0].mean(0), axis=1).max())
+    scale = float(np.linalg.norm(base.x[0] - base.xr[0], axis=1).max())
+    out |= {
+        "method": auto.settings["method"],
+        "rtol": 1e-4,
+        "simulate_s": wall,
+        "steps": auto.stats["n_steps"],
+        "nfev": auto.stats["nfev"],
+        "baseline": "compiled Dormand-Prince, rtol 1e-3 (stability-limited)",
+        "baseline_s": base_wall,
+        "baseline_steps": base.stats["n_steps"],
+        "baseline_nfev": base.stats["nfev"],
+        "accuracy_vs_baseline": _rms(auto.x[-1], base.x[-1], scale),
+        "speedup": base_wall / wall,
+    }
+    return out
+
+
+def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
+    import scalesync as ss
+
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    nets = [ss.networks.random_tree(10, extra_edges=3, seed=k) for k in range(n_networks)]
+    ss.simulate_batch(design, nets[:2], t_final=1.0, seed=0)  # compile
+    t0 = time.perf_counter()
+    batch = ss.simulate_batch(design, nets, t_final=200.0, seed=0)
+    wall = time.perf_counter() - t0
+    kids = np.random.SeedSequence(0).spawn(n_networks)
+    t0 = time.perf_counter()
+    devs = []
+    for k in range(subset):
+        ref = ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="scipy",
+                          progress=False)  # fmt: skip
+        scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
+        devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / scale))
+    loop = (time.perf_counter() - t0) / subset * n_networks
+    t0 = time.perf_counter()
+    for k in range(subset):
+        ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", progress=False)
+    loop_fast = (time.perf_counter() - t0) / subset * n_networks
+    return {
+        "networks": n_networks,
+        "agents_each": 10,
+        "t_final": 200.0,
+        "batch_s": wall,
+        "steps_total": int(batch.stats["n_steps"].sum()),
+        "loop_reference_s_estimated": loop,
+        "loop_compiled_s_estimated": loop_fast,
+        "subset": subset,
+        "speedup_vs_reference_loop": loop / wall,
+        "speedup_vs_compiled_loop": loop_fast / wall,
+        "max_deviation_vs_reference": max(devs),
+        "all_finished": bool(np.all(batch.statuses == "finished")),
+    }
+
+
+def case_scaling() -> dict:
+    import scalesync as ss
+    from scalesync._simulate import _fast
+
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    _warm(design)
+    rows = []
+    for N in (10**3, 10**4, 10**5, 10**6):
+        net = ss.networks.scale_free(N, m=2, seed=1)
+        _fast.REORDER_MIN = 10**9  # the same agent order at every size
+        steps = 40
+        best = np.inf
+        for _ in range(2 if N < 10**6 else 1):
+            t0 = time.perf_counter()
+            sim = ss.simulate(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
+                              max_steps=steps, progress=False)  # fmt: skip
+            best = min(best, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ss.simulate(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
+                    max_steps=1, progress=False)  # fmt: skip
+        fixed = time.perf_counter() - t0
+        per_step = (best - fixed) / (steps - 1)
+        rows.append({"N": N, "edges": int(net.n_edges), "per_step_s": per_step,
+                     "steps": sim.stats["n_steps"]})  # fmt: skip
+    e = np.log([r["edges"] + r["N"] for r in rows])
+    s = np.log([r["per_step_s"] for r in rows])
+    slope = float(np.polyfit(e, s, 1)[0])
+    return {"rows": rows, "exponent": slope}
+
+
+def _machine() -> dict:
+    import numba
+    import scipy
+
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+        "date": time.strftime("%Y-%m-%d"),
+    }
+
+
+def run_case(name: str) -> dict:
+    if name == "large-sf":
+        return case_large("sf")
+    if name == "large-tree":
+        return case_large("tree")
+    return {"accurate": case_accurate, "stiff": case_stiff, "batch": case_batch,
+            "scaling": case_scaling}[name]()  # fmt: skip
+
+
+def summary(results: dict) -> str:
+    m = results.get("machine", {})
+    lines = [
+        "# Compiled engine: latest figures",
+        "",
+        f"Machine: {m.get('processor')}, {m.get('cpus')} cores, {m.get('platform')}; "
+        f"Python {m.get('python')}, NumPy {m.get('numpy')}, SciPy {m.get('scipy')}, "
+        f"Numba {m.get('numba')}; {m.get('date')}. Example 1, partial-state, default design, "
+        "initial entries of size 1-10, one thread.",
+        "",
+    ]
+    c = results.get("cases", {})
+    for key, label in (
+        ("large-sf", "scale-free (hubs send)"),
+        ("large-tree", "random tree + 10⁶ extra edges"),
+    ):
+        if key in c:
+            r = c[key]
+            lines.append(
+                f"- N = 10⁶, {label}, t ∈ [0, 30], rtol 1e-3: **{r['end_to_end_s']:.1f} s end "
+                f"to end** (simulation {r['simulate_s']:.1f} s, {r['steps']} steps), peak "
+                f"{r['peak_gib']:.2f} GiB; final states within {r['accuracy_vs_rtol_1e-6']:.1e} "
+                f"(RMS / initial sync error) of the rtol 1e-6 run ({r['reference_s']:.0f} s)."
+            )
+    if "accurate" in c:
+        r = c["accurate"]
+        lines.append(
+            f"- N = 10⁵, scale-free, default rtol {r['rtol']:g}: **{r['simulate_s']:.1f} s** "
+            f"({r['steps']} steps), final states within {r['accuracy_vs_rtol_1e-10']:.1e} of "
+            f"the rtol 1e-10 run ({r['reference_s']:.0f} s, {r['reference_steps']} steps)."
+        )
+    if "stiff" in c:
+        r = c["stiff"]
+        lines.append(
+            f"- N = 10⁵, hubs receive (max in-degree {r['max_in_degree']:.0f}): "
+            f"{r['method']} at rtol {r['rtol']:g} **{r['simulate_s']:.1f} s** ({r['steps']} "
+            f"steps, {r['nfev']} evaluations) against {r['baseline']}: {r['baseline_s']:.0f} s "
+            f"({r['baseline_steps']} steps) — {r['speedup']:.1f}×; final states within "
+            f"{r['accuracy_vs_baseline']:.1e} of the baseline's."
+        )
+    if "batch" in c:
+        r = c["batch"]
+        lines.append(
+            f"- {r['networks']:,} networks of {r['agents_each']} agents, t ∈ [0, 200]: "
+            f"**{r['batch_s']:.1f} s** with `simulate_batch`; a loop of reference runs would "
+            f"take ≈ {r['loop_reference_s_estimated']:.0f} s (from {r['subset']} runs): "
+            f"**{r['speedup_vs_reference_loop']:.0f}×**; a loop of compiled single runs "
+            f"≈ {r['loop_compiled_s_estimated']:.0f} s ({r['speedup_vs_compiled_loop']:.1f}×). "
+            f"Largest deviation from the reference on the subset "
+            f"{r['max_deviation_vs_reference']:.1e}."
+        )
+    if "scaling" in c:
+        r = c["scaling"]
+        pts = ", ".join(f"N = {q['N']:.0e}: {q['per_step_s'] * 1e3:.2f} ms" for q in r["rows"])
+        lines.append(
+            f"- Time per step (scale-free): {pts}; fitted exponent against edges + agents "
+            f"**{r['exponent']:.2f}**."
+        )
+    return "\n".join(lines) + "\n"
+
+
+def figure(results: dict, out: Path) -> None:
+    r = results.get("cases", {}).get("scaling")
+    if r is None:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = r["rows"]
+    x = np.array([q["edges"] + q["N"] for q in rows])
+    y = np.array([q["per_step_s"] for q in rows])
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.loglog(x, y, "o-", label=f"measured (exponent {r['exponent']:.2f})")
+    ax.loglog(x, y[0] * x / x[0], "--", color="grey", label="linear")
+    ax.set_xlabel("edges + agents")
+    ax.set_ylabel("time per step (s)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "scaling.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> None:
+    if argv[:1] == ["--case"]:
+        result = run_case(argv[1])
+        result["peak_gib_process"] = _peak_gib()
+        print("RESULT " + json.dumps(result))
+        return
+    out = Path(argv[0]) if argv else Path("benchmarks/results/engine")
+    names = argv[1:] or list(CASES)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.json"
+    results = json.loads(path.read_text()) if path.exists() else {"cases": {}}
+    results["machine"] = _machine()
+    for name in names:
+        print(f"[engine] {name} ...", flush=True)
+        proc = subprocess.run([sys.executable, __file__, "--case", name], capture_output=True,
+                              text=True, check=False)  # fmt: skip
+        line = [s for s in proc.stdout.splitlines() if s.startswith("RESULT ")]
+        if proc.returncode != 0 or not line:
+            print(proc.stdout[-2000:], proc.stderr[-4000:], file=sys.stderr)
+            raise SystemExit(f"case {name} failed")
+        results["cases"][name] = json.loads(line[-1][7:])
+        path.write_text(json.dumps(results, indent=2))  # kept after every case
+        print(f"[engine] {name}: {results['cases'][name]}", flush=True)
+    (out / "summary.md").write_text(summary(results))
+    figure(results, out)
+    print(summary(results))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,260 @@
+"""The compiled engine: agreement with the reference engine, closed forms, batches, stiffness."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+import scalesync as ss
+from conftest import ALL_PROTOCOLS
+from scalesync._simulate import _fast
+from scalesync._simulate._fast import from_error, to_error
+from scalesync._simulate._kernel import kernel_for
+from scalesync._simulate._simulate import choose_engine
+
+T_EVAL = np.linspace(0.0, 40.0, 9)
+
+
+def _rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
+    """Largest state deviation over the records, relative to the initial sync error."""
+    scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()
+    return float(np.abs(a.x - b.x).max() / scale)
+
+
+@pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
+def test_compiled_engine_matches_the_reference_under_saturation(designs, number, kind, coupling):
+    d = designs[number]
+    net = ss.networks.random_tree(12, extra_edges=6, seed=number)
+    kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=T_EVAL, progress=False)
+    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+    fast = ss.simulate(d, net, engine="numba", rtol=1e-11, **kw)
+    default = ss.simulate(d, net, **kw)
+    assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
+    assert fast.settings["engine"] == default.settings["engine"] == "numba"
+    # saturated transients amplify rounding: agreement to about the tolerance's square root
+    assert _rel_dev(fast, ref) < 1e-6
+    # the default tolerances keep the trajectory within 1e-3 of the tight reference
+    assert default.settings["rtol"] == 1e-8
+    assert _rel_dev(default, ref) < 1e-3
+    np.testing.assert_allclose(fast.controller, ref.controller, atol=1e-5 * np.abs(ref.x[0]).max())
+
+
+@pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
+def test_linear_regime_matches_the_matrix_exponential(designs, number, kind, coupling):
+    """Small initial conditions never saturate: the closed form is expm of the loop matrix."""
+    d = designs[number]
+    net = ss.networks.paper_network(1)
+    loop = ss.ClosedLoop(d, net)
+    rng = np.random.default_rng(number)
+    N, n, nc = net.n_agents, d.agent.n, loop.n_controller
+    x0, xr0, c0 = (1e-4 * rng.standard_normal(s) for s in ((N, n), (n,), (N, nc)))
+    sim = ss.simulate(
+        d, net, x0=x0, xr0=xr0, controller0=c0, t_final=10.0, t_eval=[0.0, 5.0, 10.0],
+        engine="numba", rtol=1e-11, atol=1e-16, progress=False,
+    )  # fmt: skip
+    assert np.abs(sim.u).max() < 1.0
+    M = loop.linear_matrix()
+    z0 = loop.pack(x0, c0, xr0)
+    for k, t in enumerate(sim.t):
+        x, xc, _ = loop.unpack(linalg.expm(M * t) @ z0)
+        np.testing.assert_allclose(sim.x[k], x, atol=1e-9 * np.abs(z0).max())
+        np.testing.assert_allclose(sim.controller[k], xc, atol=1e-9 * np.abs(z0).max())
+
+
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+def test_error_coordinates_round_trip(coupling):
+    net = ss.networks.scale_free(30, seed=2)
+    Lbar = net.expanded_laplacian()
+    rng = np.random.default_rng(0)
+    n = 3
+    nc = 2 * n if coupling == "partial" else n
+    x, xc, xr = rng.standard_normal((30, n)), rng.standard_normal((30, nc)), rng.standard_normal(n)
+    W = to_error(x, xc, xr, Lbar, coupling == "partial")
+    assert W.shape == (30, 3 * n if coupling == "partial" else 2 * n)
+    x2, xc2 = from_error(W, xr, Lbar, coupling == "partial")
+    np.testing.assert_allclose(x2, x, atol=1e-12)
+    np.testing.assert_allclose(xc2, xc, atol=1e-12)
+
+
+def test_settling_time_and_event_agree_with_the_reference():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    kw = dict(t_final=2000.0, seed=4, until=1e-3, progress=False)
+    ref = ss.simulate(d, net, engine="scipy", rtol=1e-10, **kw)
+    fast = ss.simulate(d, net, engine="numba", rtol=1e-10, **kw)
+    assert ref.status == fast.status == "synchronized"
+    assert fast.t[-1] == pytest.approx(ref.t[-1], rel=1e-6)
+    assert fast.sync_error(relative=True)[-1] == pytest.approx(1e-3, rel=1e-6)
+    assert fast.settling_time() == pytest.approx(ref.settling_time(), rel=1e-6)
+    # every accepted step is recorded (thinned) as by the reference engine
+    assert fast.t.size > 50
+    assert np.all(np.diff(fast.t) > 0)
+
+
+def test_budgets_and_divergence_in_the_compiled_engine():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    sim = ss.simulate(d, net, t_final=500.0, seed=1, engine="numba", max_steps=20, progress=False)
+    assert sim.status == "budget" and not sim.success
+    assert "step budget of 20" in sim.message
+    assert sim.stats["n_steps"] == 20 and sim.t[-1] < 500.0
+    unstable = ss.Agent(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]))
+    bad = ss.design(unstable, coupling="full")
+    # a sign flip in the initial controller state cannot make the design diverge; a huge
+    # horizon with a small budget stops on the budget, not silently
+    sim2 = ss.simulate(bad, net, t_final=1e6, seed=0, engine="numba", max_wall_time=0.5,
+                       progress=False)  # fmt: skip
+    assert sim2.status in ("budget", "finished")
+
+
+def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(400, m=2, seed=7)
+    kw = dict(t_final=20.0, seed=1, t_eval=[0.0, 10.0, 20.0], rtol=1e-11, progress=False)
+    plain = ss.simulate(d, net, engine="numba", **kw)
+    monkeypatch.setattr(_fast, "REORDER_MIN", 10)
+    seen = []
+    original = _fast.locality_order
+
+    def spy(*args):
+        perm = original(*args)
+        seen.append(perm)
+        return np.arange(400)[::-1].copy() if perm is None else perm
+
+    monkeypatch.setattr(_fast, "locality_order", spy)
+    renumbered = ss.simulate(d, net, engine="numba", **kw)
+    assert seen  # the renumbering ran
+    assert _rel_dev(renumbered, plain) < 1e-6
+
+
+def test_runge_kutta_chebyshev_on_a_stiff_network():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(3000, m=2, hubs="receive", seed=1)
+    assert net.in_degree.max() > 100  # stiff: explicit steps of about 3 / (2·in-degree)
+    kw = dict(t_final=10.0, seed=2, t_eval=[0.0, 5.0, 10.0], progress=False)
+    ref = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-10, **kw)
+    rkc = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-6, **kw)
+    assert rkc.success and rkc.settings["method"] == "RKC"
+    assert _rel_dev(rkc, ref) < 1e-4
+    assert rkc.stats["nfev"] < ref.stats["nfev"] / 2
+    # the default for a stiff loop too large for the implicit solver: RKC, with a warning
+    big = ss.networks.scale_free(4000, m=2, hubs="receive", seed=1)
+    with pytest.warns(ss.StiffnessWarning, match="Runge-Kutta-Chebyshev"):
+        auto = ss.simulate(d, big, t_final=1.0, seed=2, progress=False)
+    assert auto.settings["engine"] == "numba" and auto.settings["method"] == "RKC"
+
+
+def test_engine_selection():
+    d = ss.design(ss.example(1).agent)
+    small = ss.ClosedLoop(d, ss.networks.paper_network(2))
+    assert choose_engine(small, "auto") == ("numba", "RK45")
+    assert choose_engine(small, "BDF") == ("scipy", "BDF")
+    assert choose_engine(small, "RKC") == ("numba", "RKC")
+    stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))
+    assert choose_engine(stiff_small, "auto") == ("scipy", "BDF")
+    assert set(ss.ENGINES) == {"numba", "scipy"}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"engine": "fortran"}, "unknown engine 'fortran'.*'numba', 'scipy'"),
+        ({"engine": "numba", "method": "BDF"}, "engine 'numba' has methods"),
+        ({"engine": "scipy", "method": "RKC"}, "belongs to the compiled engine"),
+        ({"method": "Euler"}, "unknown method 'Euler'"),
+    ],
+)
+def test_bad_engine_input(kwargs, match):
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ValueError, match=match):
+        ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
+
+
+def test_kernel_is_generated_with_constants_and_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
+    d = ss.design(ss.example(1).agent, coupling_gain=1.25)
+    k1 = kernel_for(d, np.array([0.75]))
+    k2 = kernel_for(d, np.array([0.75]))
+    assert k1 is k2 and k1.width == 6 and k1.partial
+    files = list((tmp_path / "kernels").glob("scalesync_kernel_*.py"))
+    assert len(files) == 1
+    text = files[0].read_text()
+    assert "min(max(u0, -0.75), 0.75)" in text  # the saturation level is a literal
+    assert "(1.25)*" in text  # so is the coupling gain
+    assert kernel_for(d, np.array([0.5])) is not k1
+
+
+def test_batch_members_match_single_runs():
+    d = ss.design(ss.example(1).agent)
+    nets = [ss.networks.random_tree(8 + k, extra_edges=2, seed=k) for k in range(6)]
+    batch = ss.simulate_batch(d, nets, t_final=300.0, seed=11, until=1e-3, rtol=1e-10)
+    assert len(batch) == 6 and batch.status == "synchronized"
+    assert batch.sync_error.shape == (6, batch.t.size)
+    kids = np.random.SeedSequence(11).spawn(6)
+    times = batch.settling_times(1e-3)
+    for k, net in enumerate(nets):
+        ref = ss.simulate(d, net, t_final=300.0, seed=kids[k], until=1e-3, engine="scipy",
+                          rtol=1e-10, progress=False)  # fmt: skip
+        np.testing.assert_array_equal(batch.x0[k], ref.x[0])
+        assert times[k] == pytest.approx(ref.settling_time(), rel=1e-5)
+        assert batch.t_end[k] == pytest.approx(ref.t[-1], rel=1e-5)
+        np.testing.assert_allclose(batch.x_final[k], ref.x[-1], atol=1e-3 * np.abs(ref.x[0]).max())
+    # without `until` every network runs to the horizon and the records cover it
+    full = ss.simulate_batch(d, nets[:2], t_final=50.0, seed=11, t_eval=[0.0, 25.0, 50.0])
+    assert full.status == "finished" and np.all(full.t_end == 50.0)
+    assert np.all(np.isfinite(full.sync_error)) and np.allclose(full.sync_error[:, 0], 1.0)
+
+
+def test_batch_with_explicit_initial_conditions():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    single = ss.simulate(d, net, t_final=30.0, seed=5, progress=False, rtol=1e-10)
+    init = [(single.x[0], single.xr[0], single.controller[0])] * 2
+    batch = ss.simulate_batch(d, [net, net], t_final=30.0, initial=init, rtol=1e-10)
+    for k in range(2):
+        np.testing.assert_allclose(batch.x_final[k], single.x[-1], atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"networks": []}, ValueError, "`networks` is empty"),
+        ({"networks": ["net"]}, TypeError, r"`networks\[0\]` must be a scalesync.Network"),
+        ({"seed": None}, ValueError, "pass `seed=`"),
+        ({"initial": [(np.zeros((3, 2)), np.zeros(2), np.zeros((3, 4)))] * 2}, ValueError,
+         "2 triples for 1 networks"),
+        ({"initial": [(np.zeros((2, 2)), np.zeros(2), np.zeros((3, 4)))]}, ValueError,
+         r"`initial\[0\]`: x0 must have shape \(3, 2\)"),
+        ({"t_final": -1.0}, ValueError, "t_final"),
+        ({"saturation": 0.0}, ValueError, "`saturation` levels must be finite and > 0"),
+    ],
+)  # fmt: skip
+def test_bad_batch_input(kwargs, error, match):
+    d = ss.design(ss.example(1).agent)
+    args = {"networks": [ss.networks.paper_network(1)], "seed": 0} | kwargs
+    with pytest.raises(error, match=match):
+        ss.simulate_batch(d, **args)
+    with pytest.raises(TypeError, match=r"`design` must be a scalesync\.Design"):
+        ss.simulate_batch("design", [ss.networks.paper_network(1)], seed=0)  # type: ignore[arg-type]
+
+
+def test_batch_networks_must_not_be_coupled():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    W0 = np.zeros((3, 6))
+    with pytest.raises(ValueError, match="block diagonal"):
+        _fast.integrate_each(
+            d, net.expanded_laplacian(), W0, gstart=np.array([0, 1, 3]), scale=np.ones(2),
+            t_final=1.0, rtol=1e-6, atol=1e-9, saturation=np.ones(1), records=np.array([0.0]),
+            until=None,
+        )  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _fast.integrate_each(
+            d, net.expanded_laplacian(), W0, gstart=np.array([0, 3]), scale=np.ones(1),
+            t_final=1.0, rtol=1e-6, atol=1e-9, saturation=np.ones(1), records=np.array([0.0]),
+            until=None,
+        )  # fmt: skip
