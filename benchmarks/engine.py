@@ -14,7 +14,8 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   baseline, Dormand-Prince held by stability to steps of about 3 / λ_max.
 - ``batch``: 10,000 independent 10-agent networks (random trees with 3 extra edges, each
   its own seed), t in [0, 200], with ``simulate_batch``; the baseline is a loop of
-  one-at-a-time ``simulate(engine="scipy")`` runs on a subset, scaled to 10,000.
+  one-at-a-time ``simulate(engine="scipy")`` runs at the same tolerance on a subset,
+  scaled to 10,000.
 - ``scaling``: time per step from 10³ to 10⁶ agents (scale-free), the fitted exponent
   of time per step against edges.
 
@@ -159,21 +160,24 @@ def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
     t0 = time.perf_counter()
     batch = ss.simulate_batch(design, nets, t_final=200.0, seed=0)
     wall = time.perf_counter() - t0
+    rtol = batch.settings["rtol"]  # the loops run at the batch's tolerance
     kids = np.random.SeedSequence(0).spawn(n_networks)
     t0 = time.perf_counter()
     devs = []
     for k in range(subset):
         ref = ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="scipy",
-                          progress=False)  # fmt: skip
+                          rtol=rtol, progress=False)  # fmt: skip
         scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
         devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / scale))
     loop = (time.perf_counter() - t0) / subset * n_networks
     t0 = time.perf_counter()
     for k in range(subset):
-        ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", progress=False)
+        ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", rtol=rtol,
+                    progress=False)  # fmt: skip
     loop_fast = (time.perf_counter() - t0) / subset * n_networks
     return {
         "networks": n_networks,
+        "rtol": rtol,
         "agents_each": 10,
         "t_final": 200.0,
         "batch_s": wall,

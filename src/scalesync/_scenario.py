@@ -78,6 +78,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "until",
         "seed",
         "ic_size",
+        "engine",
         "method",
         "rtol",
         "atol",

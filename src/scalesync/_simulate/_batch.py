@@ -15,10 +15,8 @@ from scipy import linalg, sparse
 from .._design import Design
 from .._network import Network
 from .._validation import as_positive_float
-from ._fast import from_error, integrate_each, to_error
+from ._fast import CODES, from_error, integrate_each, to_error
 from ._initial import draw_entries
-
-_CODES = {0: "finished", 1: "synchronized", 2: "budget", 3: "failed", 4: "diverged"}
 
 __all__ = ["Batch", "simulate_batch"]
 
@@ -111,7 +109,7 @@ def simulate_batch(
     rtol: float = 1e-8,
     atol: float | None = None,
     t_eval: Array | None = None,
-    max_points: int = 4000,
+    max_points: int = 201,
     saturation: float | Array = 1.0,
 ) -> Batch:
     """Simulate ``design`` on many independent networks at once (the compiled engine).
@@ -136,7 +134,7 @@ def simulate_batch(
         As in :func:`scalesync.simulate` (``atol`` defaults from the largest initial
         entry of all networks).
     t_eval : array_like, optional
-        Record times shared by all networks; default ``min(max_points, 1001)`` points
+        Record times shared by all networks; default ``min(max_points, 201)`` points
         evenly spaced on ``[0, t_final]``.
 
     Returns
@@ -219,7 +217,7 @@ def simulate_batch(
         atol = 1e-3 * rtol * max(1.0, biggest)
     atol = as_positive_float(atol, "atol")
     grid = (
-        np.linspace(0.0, t_final, max(2, min(max_points, 1001)))
+        np.linspace(0.0, t_final, max(2, min(max_points, 201)))
         if t_eval is None
         else np.asarray(t_eval, dtype=np.float64)
     )
@@ -238,7 +236,7 @@ def simulate_batch(
         until=until,
     )
     wall = time.perf_counter() - start
-    statuses = np.array([_CODES[int(c)] for c in out.codes])
+    statuses = np.array([CODES[int(c)] for c in out.codes])
     x_final, xr_final = [], []
     for b in range(B):
         xr = linalg.expm(design.agent.A * out.t_end[b]) @ xr0s[b]

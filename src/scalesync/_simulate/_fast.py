@@ -20,6 +20,7 @@ from .._design import Design
 from ._kernel import Kernel, kernel_for
 
 __all__ = [
+    "CODES",
     "EachOutcome",
     "FastOutcome",
     "from_error",
@@ -30,7 +31,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-_CODES = {0: "finished", 1: "synchronized", 2: "budget", 3: "failed", 4: "diverged"}
+#: Statuses of the compiled drivers' return codes.
+CODES = {0: "finished", 1: "synchronized", 2: "budget", 3: "failed", 4: "diverged"}
 
 
 def to_error(x: Array, xc: Array, xr: Array, Lbar: sparse.csr_array, partial: bool) -> Array:

@@ -374,6 +374,18 @@ def _record(Z, t, r, gstart, scale, rec_t, rec_err, rec_states, g_new):
 
 
 @njit(cache=True)
+def _record_step(Z, t, t_final, gstart, scale, rec_t, rec_err, rec_states, rec_next, state,
+                 g_new):
+    """Record the end of an accepted step at least state[6] after the last record (and
+    the horizon); thin by halves when the record is full."""
+    if t - rec_t[rec_next[0] - 1] >= state[6] or t >= t_final:
+        _record(Z, t, rec_next[0], gstart, scale, rec_t, rec_err, rec_states, g_new)
+        rec_next[0] += 1
+        if rec_next[0] == rec_t.size:
+            _thin(rec_t, rec_err, rec_states, rec_next, state)
+
+
+@njit(cache=True)
 def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             tab_a, tab_b, tab_e, tab_p,
             state, t_final, max_steps, adaptive,
@@ -446,11 +458,9 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             if t_final - t < 1e-13 * max(1.0, abs(t_final)):
                 t = t_final
             # records: every step (thinned by halves when full), or on the dense output
-            if adaptive and (t - rec_t[rec_next[0] - 1] >= state[6] or t >= t_final):
-                _record(Y, t, rec_next[0], gstart, scale, rec_t, rec_err, rec_states, g_new)
-                rec_next[0] += 1
-                if rec_next[0] == rec_t.size:
-                    _thin(rec_t, rec_err, rec_states, rec_next, state)
+            if adaptive:
+                _record_step(Y, t, t_final, gstart, scale, rec_t, rec_err, rec_states, rec_next,
+                             state, g_new)
             while not adaptive and rec_next[0] < rec_t.size and rec_t[rec_next[0]] <= t:
                 x = (rec_t[rec_next[0]] - t_old) / h_use
                 dense(W, K, slot, tab_p, x, h_use, buf, 0, N)
@@ -707,11 +717,9 @@ def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
             t = t + h_use
             if t_final - t < 1e-13 * max(1.0, abs(t_final)):
                 t = t_final
-            if adaptive and (t - rec_t[rec_next[0] - 1] >= state[6] or t >= t_final):
-                _record(Z, t, rec_next[0], gstart, scale, rec_t, rec_err, rec_states, g_new)
-                rec_next[0] += 1
-                if rec_next[0] == rec_t.size:
-                    _thin(rec_t, rec_err, rec_states, rec_next, state)
+            if adaptive:
+                _record_step(Z, t, t_final, gstart, scale, rec_t, rec_err, rec_states, rec_next,
+                             state, g_new)
             while not adaptive and rec_next[0] < rec_t.size and rec_t[rec_next[0]] <= t:
                 hermite(W, F0, Z, F1, h_use, (rec_t[rec_next[0]] - t_old) / h_use, buf)
                 _record(buf, rec_t[rec_next[0]], rec_next[0], gstart, scale, rec_t, rec_err,
