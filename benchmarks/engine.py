@@ -10,8 +10,9 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
 - ``accurate``: N = 10⁵ (scale-free), the default tolerance (rtol 1e-6), against a run
   at rtol 1e-10.
 - ``stiff``: N = 10⁵ on a scale-free network whose hubs *receive* (λ_max(L̄) ≈ max
-  in-degree ≈ 1400): what ``simulate`` picks (Runge-Kutta-Chebyshev) against the
-  baseline, Dormand-Prince held by stability to steps of about 3 / λ_max.
+  in-degree ≈ 1400): what ``simulate`` picks (Runge-Kutta-Chebyshev, rtol 1e-4) against
+  the baseline, Dormand-Prince held by stability to steps of about 3 / λ_max (run for
+  120 s and scaled to t = 30: its steps are uniform), and against RKC at rtol 1e-7.
 - ``batch``: 10,000 independent 10-agent networks (random trees with 3 extra edges, each
   its own seed), t in [0, 200], with ``simulate_batch``; the baseline is a loop of
   one-at-a-time ``simulate(engine="scipy")`` runs at the same tolerance on a subset,
@@ -132,21 +133,30 @@ def case_stiff() -> dict:
         warnings.simplefilter("always")
         auto, wall = _run(design, net, rtol=1e-4)
     out["warning"] = str(caught[0].message) if caught else None
-    base, base_wall = _run(design, net, engine="numba", method="RK45", rtol=1e-3)
-    scale = float(np.linalg.norm(base.x[0] - base.x[0].mean(0), axis=1).max())
-    scale = float(np.linalg.norm(base.x[0] - base.xr[0], axis=1).max())
+    tight, tight_wall = _run(design, net, method="RKC", rtol=1e-7)
+    scale = float(np.linalg.norm(tight.x[0] - tight.xr[0], axis=1).max())
+    # the baseline, held by stability to uniform steps: run for 120 s, scaled to t = 30
+    import scalesync as ss
+
+    t0 = time.perf_counter()
+    base = ss.simulate(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
+                       engine="numba", method="RK45", rtol=1e-3, max_wall_time=120.0,
+                       progress=False)  # fmt: skip
+    spent = time.perf_counter() - t0
+    reached = float(base.t[-1])
     out |= {
         "method": auto.settings["method"],
         "rtol": 1e-4,
         "simulate_s": wall,
         "steps": auto.stats["n_steps"],
         "nfev": auto.stats["nfev"],
-        "baseline": "compiled Dormand-Prince, rtol 1e-3 (stability-limited)",
-        "baseline_s": base_wall,
+        "accuracy_vs_rtol_1e-7": _rms(auto.x[-1], tight.x[-1], scale),
+        "reference_s": tight_wall,
+        "baseline": "compiled Dormand-Prince on the whole state, rtol 1e-3",
+        "baseline_reached_t": reached,
         "baseline_steps": base.stats["n_steps"],
-        "baseline_nfev": base.stats["nfev"],
-        "accuracy_vs_baseline": _rms(auto.x[-1], base.x[-1], scale),
-        "speedup": base_wall / wall,
+        "baseline_s_to_t30": spent * T_FINAL / reached,
+        "speedup": spent * T_FINAL / reached / wall,
     }
     return out
 
@@ -283,9 +293,10 @@ def summary(results: dict) -> str:
         lines.append(
             f"- N = 10⁵, hubs receive (max in-degree {r['max_in_degree']:.0f}): "
             f"{r['method']} at rtol {r['rtol']:g} **{r['simulate_s']:.1f} s** ({r['steps']} "
-            f"steps, {r['nfev']} evaluations) against {r['baseline']}: {r['baseline_s']:.0f} s "
-            f"({r['baseline_steps']} steps) — {r['speedup']:.1f}×; final states within "
-            f"{r['accuracy_vs_baseline']:.1e} of the baseline's."
+            f"steps, {r['nfev']} evaluations), final states within "
+            f"{r['accuracy_vs_rtol_1e-7']:.1e} of the rtol 1e-7 run; {r['baseline']} reached "
+            f"t = {r['baseline_reached_t']:.2f} in 120 s ({r['baseline_steps']} steps): "
+            f"≈ {r['baseline_s_to_t30']:.0f} s to t = 30, **{r['speedup']:.0f}×** slower."
         )
     if "batch" in c:
         r = c["batch"]

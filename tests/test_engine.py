@@ -31,11 +31,14 @@ def test_compiled_engine_matches_the_reference_under_saturation(designs, number,
     kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=T_EVAL, progress=False)
     ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
     fast = ss.simulate(d, net, engine="numba", rtol=1e-11, **kw)
+    whole = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-11, **kw)
     default = ss.simulate(d, net, **kw)
     assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
     assert fast.settings["engine"] == default.settings["engine"] == "numba"
+    assert fast.settings["method"] == default.settings["method"] == "MR"
     # saturated transients amplify rounding: agreement to about the tolerance's square root
     assert _rel_dev(fast, ref) < 1e-6
+    assert _rel_dev(whole, ref) < 1e-6
     # the default tolerances keep the trajectory within 1e-3 of the tight reference
     assert default.settings["rtol"] == 1e-8
     assert _rel_dev(default, ref) < 1e-3
@@ -84,14 +87,15 @@ def test_settling_time_and_event_agree_with_the_reference():
     net = ss.networks.paper_network(2)
     kw = dict(t_final=2000.0, seed=4, until=1e-3, progress=False)
     ref = ss.simulate(d, net, engine="scipy", rtol=1e-10, **kw)
-    fast = ss.simulate(d, net, engine="numba", rtol=1e-10, **kw)
-    assert ref.status == fast.status == "synchronized"
-    assert fast.t[-1] == pytest.approx(ref.t[-1], rel=1e-6)
-    assert fast.sync_error(relative=True)[-1] == pytest.approx(1e-3, rel=1e-6)
-    assert fast.settling_time() == pytest.approx(ref.settling_time(), rel=1e-6)
-    # every accepted step is recorded (thinned) as by the reference engine
-    assert fast.t.size > 50
-    assert np.all(np.diff(fast.t) > 0)
+    for method in ("MR", "RK45", "RKC"):
+        fast = ss.simulate(d, net, engine="numba", method=method, rtol=1e-10, **kw)
+        assert ref.status == fast.status == "synchronized", method
+        assert fast.t[-1] == pytest.approx(ref.t[-1], rel=1e-6), method
+        assert fast.sync_error(relative=True)[-1] == pytest.approx(1e-3, rel=1e-6), method
+        assert fast.settling_time() == pytest.approx(ref.settling_time(), rel=1e-6), method
+        # every accepted step is recorded (thinned) as by the reference engine
+        assert fast.t.size > 50
+        assert np.all(np.diff(fast.t) > 0)
 
 
 def test_budgets_and_divergence_in_the_compiled_engine():
@@ -150,7 +154,8 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
 def test_engine_selection():
     d = ss.design(ss.example(1).agent)
     small = ss.ClosedLoop(d, ss.networks.paper_network(2))
-    assert choose_engine(small, "auto") == ("numba", "RK45")
+    assert choose_engine(small, "auto") == ("numba", "MR")
+    assert choose_engine(small, "RK45") == ("numba", "RK45")
     assert choose_engine(small, "BDF") == ("scipy", "BDF")
     assert choose_engine(small, "RKC") == ("numba", "RKC")
     stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))

@@ -169,10 +169,12 @@ def integrate_fast(
     (Runge-Kutta-Chebyshev, for one network; ``rho`` bounds the Jacobian's spectral
     radius).
     """
-    if method == "RKC" and gstart.size != 2:
-        raise ValueError("method 'RKC' integrates one network at a time")
-    kernel = kernel_for(design, saturation)
+    if method in ("RKC", "MR") and gstart.size != 2:
+        raise ValueError(f"method {method!r} integrates one network at a time")
+    multirate = method == "MR"
+    kernel = kernel_for(design, saturation, "network" if multirate else "full")
     mod = kernel.module
+    n = design.agent.n
     csr = sparse.csr_array(Lbar)
     perm = None
     if gstart.size == 2 and csr.shape[0] >= REORDER_MIN and roots is not None:
@@ -186,8 +188,11 @@ def integrate_fast(
     N, S = W0.shape
     B = gstart.size - 1
     W = np.ascontiguousarray(W0, dtype=np.float64).copy()
+    if multirate:  # W: the network rows [eps(, xi)]; X: chi, integrated agent by agent
+        X = np.ascontiguousarray(W[:, :n])
+        W = np.ascontiguousarray(W[:, n:])
     Y = np.empty_like(W)
-    K = np.empty((7, N, S))
+    K = np.empty((7, N, W.shape[1]))
     slot = np.arange(7, dtype=np.int64)
     G = np.empty((2, N, mod.EXCHANGE))
     buf = np.empty_like(W)
@@ -205,8 +210,8 @@ def integrate_fast(
     rec_err = np.full((B, T), np.nan)
     rec_states = np.empty((T, N, S)) if record_states else np.empty((0, N, S))
     rec_next = np.zeros(1, dtype=np.int64)
-    g_now = np.empty(B)
-    mod.sync_error(W, gstart, g_now)
+    rows0 = np.hstack([X, W]) if multirate else W
+    g_now = _sync_errors(rows0, n, gstart)
     safe = np.where(scale > 0, scale, 1.0)
     level = -1.0 if until is None else float(until)
     # record what lies at t = 0
@@ -215,7 +220,7 @@ def integrate_fast(
             break
         rec_err[:, rec_next[0]] = g_now / safe
         if record_states:
-            rec_states[rec_next[0]] = W
+            rec_states[rec_next[0]] = rows0
         rec_next[0] += 1
     g_now = g_now / safe - level
     t_event = np.full(B, np.nan)
@@ -224,6 +229,11 @@ def integrate_fast(
     if method == "RKC":
         Ybuf, F1 = np.empty((3, N, S)), np.empty_like(W)
         F0 = np.ascontiguousarray(K[0])
+    if multirate:
+        Xold, delta = np.empty_like(X), np.full(N, h)
+        dold = np.empty_like(delta)
+        A_mat = np.ascontiguousarray(design.agent.A, dtype=np.float64)
+        c_gain, partial = float(design.coupling_gain), design.coupling == "partial"
     bound = divergence * (1.0 + float(np.abs(W0).max()))
     tab = (integrate.RK45.A, integrate.RK45.B, integrate.RK45.E, integrate.RK45.P)
     start = time.perf_counter()
@@ -237,7 +247,17 @@ def integrate_fast(
             if max_steps is not None:
                 limit = min(limit, max_steps - int(state[2]))
             t_before, c0 = state[0], time.perf_counter()
-            if method == "RKC":
+            if multirate:
+                code = int(
+                    mod.advance_mr(
+                        W, Y, K, slot, G, X, Xold, delta, dold, indptr, indices, data,
+                        atol, rtol, integrate.RK45.A, integrate.RK45.B, integrate.RK45.C,
+                        integrate.RK45.E, integrate.RK45.P, A_mat, c_gain, partial,
+                        state, t_final, limit, adaptive, safe, level, g_now, t_event,
+                        rec_t, rec_err, rec_states, rec_next, buf,
+                    )
+                )  # fmt: skip
+            elif method == "RKC":
                 code = int(
                     mod.advance_rkc(
                         W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
@@ -277,7 +297,7 @@ def integrate_fast(
     finally:
         if bar is not None:
             bar.close()
-    final = W
+    final = np.hstack([X, W]) if multirate else W
     t_end = float(state[0])
     if code == 1:
         status = "synchronized"
@@ -299,8 +319,7 @@ def integrate_fast(
     states = rec_states[:got] if record_states else None
     if status == "synchronized" and B == 1:
         # the last record is the event itself
-        g_fin = np.empty(1)
-        mod.sync_error(final, gstart, g_fin)
+        g_fin = _sync_errors(final, n, gstart)
         keep = t_rec < t_end
         t_rec = np.append(t_rec[keep], t_end)
         err_rec = np.hstack([err_rec[:, keep], (g_fin / safe)[:, None]])
@@ -308,8 +327,7 @@ def integrate_fast(
             states = np.concatenate([states[keep], final[None]], axis=0)
     elif status != "finished" and t_rec.size and t_rec[-1] < t_end and status != "diverged":
         # stopped early by a budget: the last reached state closes the record
-        g_fin = np.empty(B)
-        mod.sync_error(final, gstart, g_fin)
+        g_fin = _sync_errors(final, n, gstart)
         t_rec = np.append(t_rec, t_end)
         err_rec = np.hstack([err_rec, (g_fin / safe)[:, None]])
         if states is not None:
@@ -384,6 +402,12 @@ def integrate_each(
         -1.0 if until is None else float(until), rec_t, rec_err, codes, t_end, t_event, steps,
     )  # fmt: skip
     return EachOutcome(W, rec_err, codes, t_end, t_event, steps.astype(np.int64))
+
+
+def _sync_errors(rows: Array, n: int, gstart: NDArray[np.int64]) -> Array:
+    """Each group's ``max_i ||χ_i + ε_i||`` from full rows ``[χ, ε, ...]``."""
+    norms = np.linalg.norm(rows[:, :n] + rows[:, n : 2 * n], axis=1)
+    return np.maximum.reduceat(norms, gstart[:-1]).astype(np.float64)
 
 
 def _unpermute(rows: Array, perm: NDArray[np.int64], axis: int = 0) -> Array:

@@ -68,15 +68,20 @@ def _lin(M: NDArray[np.float64], names: list[str], scale: float = 1.0) -> list[s
     return rows
 
 
-def _source(design: Design, levels: NDArray[np.float64]) -> str:
+def _source(design: Design, levels: NDArray[np.float64], part: str = "full") -> str:
+    """Source of the kernel module. ``part="full"``: rows ``[χ, ε(, ξ)]``; ``"network"``:
+    rows ``[ε(, ξ)]`` (the linear network part alone) and the per-agent ``χ`` integrator
+    of the multirate method."""
     A, B, C = design.agent.A, design.agent.B, design.agent.C
     n, m, p = design.agent.n, design.agent.m, design.agent.p
     K, c = design.feedback, float(design.coupling_gain)
     partial = design.coupling == "partial"
+    network = part == "network"
+    off = 0 if network else n
     chi = [f"y{k}" for k in range(n)]
-    eps = [f"y{n + k}" for k in range(n)]
-    xi = [f"y{2 * n + k}" for k in range(n)] if partial else []
-    width = len(chi) + len(eps) + len(xi)
+    eps = [f"y{off + k}" for k in range(n)]
+    xi = [f"y{off + n + k}" for k in range(n)] if partial else []
+    width = (0 if network else len(chi)) + len(eps) + len(xi)
     load = [f"    y{k} = Y[i, {k}]" for k in range(width)]
 
     # exchanged values of one agent
@@ -93,6 +98,7 @@ def _source(design: Design, levels: NDArray[np.float64]) -> str:
     for r in range(m):
         lev = float(levels[r])
         lines.append(f"    s{r} = min(max(u{r}, {-lev!r}), {lev!r})")
+    u_lines = list(lines)
     net = [f"net{k}" for k in range(g)]
     Bs = _lin(B, s_names)
     Ax = _lin(A, chi)
@@ -114,6 +120,9 @@ def _source(design: Design, levels: NDArray[np.float64]) -> str:
             out.append(f"{Ax[k]} + {Bs[k]} + ({c!r})*{net[k]}")
         for k in range(n):
             out.append(f"{Ae[k]} - ({c!r})*{net[k]}")
+    chi_out = out[:n]
+    if network:  # the network part does not see χ
+        out, lines = out[n:], []
     rhs_lines = lines + [f"    D[i, {k}] = {e}" for k, e in enumerate(out)]
     local_rhs = lines + [f"    d{k} = {e}" for k, e in enumerate(out)]
     gather = "\n".join(
@@ -137,7 +146,22 @@ def _source(design: Design, levels: NDArray[np.float64]) -> str:
         .replace("@@GATHER@@", gather)
         .replace("@@RHS@@", indent("\n".join(rhs_lines), 4))
     )
-    return header + body + stages + _chebyshev_stage(width, load, local_rhs, gather)
+    tail = _chebyshev_stage(width, load, local_rhs, gather)
+    if network:
+        f_lines = [f"    y{k} = xs[{k}]" for k in range(n)]
+        f_lines += u_lines
+        f_lines += [
+            f"    out[{k}] = "
+            + e.replace(f"({c!r})*{xi[k]}" if partial else f"({c!r})*net{k}", f"fv[{k}]")
+            for k, e in enumerate(chi_out)
+        ]
+        tail += (
+            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, out):\n"
+            '    """out = A chi + B sat(feedback chi) + fv, for one agent."""\n'
+            + "\n".join(f_lines)
+            + "\n"
+        )
+    return header + body + stages + tail
 
 
 def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> str:
@@ -760,6 +784,285 @@ def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
     state[0] = t
     state[1] = h
     return code
+
+
+@njit(cache=True)
+def _force(fc, x, fv):
+    """fv = the forcing polynomial fc (n, 5) at fraction x of the global step."""
+    for k in range(fc.shape[0]):
+        fv[k] = fc[k, 0] + x * (fc[k, 1] + x * (fc[k, 2] + x * (fc[k, 3] + x * fc[k, 4])))
+
+
+@njit(cache=True)
+def _forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fc, ec):
+    """The forcing of agent i's chi over the last global step, as a polynomial in the
+    fraction x of the step: c xi(x) (partial-state) or A eps(x) - eps'(x) (full-state,
+    = c (L eps)_i), from the step's Dormand-Prince dense output."""
+    n = fc.shape[0]
+    ns, order = P.shape
+    off = n if partial else 0
+    for k in range(n):
+        ec[k, 0] = WE[i, off + k]
+        for r in range(order):
+            acc = 0.0
+            for j in range(ns):
+                acc += P[j, r] * K[slot[j], i, off + k]
+            ec[k, r + 1] = h * acc
+    if partial:
+        for k in range(n):
+            for r in range(order + 1):
+                fc[k, r] = cgain * ec[k, r]
+        return
+    for k in range(n):
+        for r in range(order + 1):
+            acc = 0.0
+            for l in range(n):
+                acc += Amat[k, l] * ec[l, r]
+            if r < order:
+                acc -= (r + 1) * ec[k, r + 1] / h
+            fc[k, r] = acc
+
+
+@njit(cache=True)
+def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
+              kk, xs, ys, fv):
+    """Agent i's chi over [0, t_end] of the global step (length h), Dormand-Prince with
+    its own steps (delta[i] on entry: the proposed step; on exit: the next proposal)."""
+    n = X.shape[1]
+    ns = tab_b.size
+    for k in range(n):
+        xs[k] = X[i, k]
+    tau = 0.0
+    d = delta[i]
+    _force(fc, 0.0, fv)
+    chi_f(xs, fv, kk[0])
+    rejected = False
+    prop = d
+    while t_end - tau > 1e-13 * max(1.0, h):
+        if not rejected:
+            prop = d
+        d = min(d, t_end - tau)
+        for st in range(1, ns):
+            for k in range(n):
+                acc = 0.0
+                for j in range(st):
+                    acc += tab_a[st, j] * kk[j, k]
+                ys[k] = xs[k] + d * acc
+            _force(fc, (tau + tab_c[st] * d) / h, fv)
+            chi_f(ys, fv, kk[st])
+        for k in range(n):
+            acc = 0.0
+            for j in range(ns):
+                acc += tab_b[j] * kk[j, k]
+            ys[k] = xs[k] + d * acc
+        _force(fc, (tau + d) / h, fv)
+        chi_f(ys, fv, kk[ns])
+        err = 0.0
+        for k in range(n):
+            e = 0.0
+            for j in range(ns + 1):
+                e += tab_e[j] * kk[j, k]
+            r = d * e / (atol + rtol * max(abs(xs[k]), abs(ys[k])))
+            err += r * r
+        err = math.sqrt(err / n)
+        if err < 1.0:
+            factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2)
+            if rejected:
+                factor = min(1.0, factor)
+            clipped = d < prop
+            tau += d
+            for k in range(n):
+                xs[k] = ys[k]
+                kk[0, k] = kk[ns, k]
+            d = prop if clipped else d * factor
+            rejected = False
+        else:
+            d = d * max(0.2, 0.9 * err ** -0.2)
+            rejected = True
+    for k in range(n):
+        X[i, k] = xs[k]
+    delta[i] = d
+
+
+@njit(cache=True)
+def _all_chi(X, WE, K, slot, P, h, t_end, delta, Amat, cgain, partial, rtol, atol,
+             tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv):
+    for i in range(X.shape[0]):
+        _forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fc, ec)
+        chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
+                  kk, xs, ys, fv)
+
+
+@njit(cache=True)
+def _mr_error(X, Z):
+    """max_i ||chi_i + eps_i|| with the network rows Z = [eps, ...]."""
+    n = X.shape[1]
+    worst = 0.0
+    for i in range(X.shape[0]):
+        acc = 0.0
+        for k in range(n):
+            v = X[i, k] + Z[i, k]
+            acc += v * v
+        if acc > worst:
+            worst = acc
+    return math.sqrt(worst)
+
+
+@njit(cache=True)
+def _mr_record(X, Z, t, r, scale, rec_t, rec_err, rec_states):
+    rec_t[r] = t
+    rec_err[0, r] = _mr_error(X, Z) / scale[0]
+    if rec_states.shape[0] > 0:
+        n = X.shape[1]
+        for i in range(X.shape[0]):
+            for k in range(n):
+                rec_states[r, i, k] = X[i, k]
+            for k in range(Z.shape[1]):
+                rec_states[r, i, n + k] = Z[i, k]
+
+
+@njit(cache=True)
+def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, data,
+               atol, rtol, tab_a, tab_b, tab_c, tab_e, tab_p, Amat, cgain, partial,
+               state, t_final, max_steps, adaptive, scale, level, g_now, t_event,
+               rec_t, rec_err, rec_states, rec_next, buf):
+    """Multirate Dormand-Prince for one network: global steps on the linear network rows
+    W = [eps(, xi)] (error-controlled on them alone; they never see the saturation), and
+    after each accepted step every agent's chi integrated on its own steps, driven by the
+    step's dense output. Same codes and state layout as `advance`."""
+    N, S = W_io.shape
+    n = X.shape[1]
+    W = W_io
+    Y = Y_io
+    swapped = False
+    gstart = np.array([0, N])
+    t = state[0]
+    h = state[1]
+    steps = 0
+    rejected = False
+    ns = tab_b.size
+    errsq = np.zeros(1)
+    status = np.zeros(2)
+    fc = np.zeros((n, tab_p.shape[1] + 1))
+    ec = np.zeros((n, tab_p.shape[1] + 1))
+    kk = np.zeros((ns + 1, n))
+    xs = np.zeros(n)
+    ys = np.zeros(n)
+    fv = np.zeros(n)
+    code = 0
+    while True:
+        if t >= t_final:
+            code = 0
+            break
+        if steps >= max_steps:
+            code = 2
+            break
+        if h < 10.0 * abs(np.nextafter(t, np.inf) - t):
+            code = 3
+            break
+        h_use = min(h, t_final - t)
+        if not adaptive and rec_next[0] < rec_t.size:
+            h_use = min(h_use, rec_t[rec_next[0]] - t)  # land on the next record time
+        clipped = h_use < h
+        first(W, K, slot, tab_a[1, 0], h_use, Y, G[1])
+        k0, k1, k2, k3 = K[slot[0]], K[slot[1]], K[slot[2]], K[slot[3]]
+        k4, k5, k6 = K[slot[4]], K[slot[5]], K[slot[6]]
+        G0, G1 = G[0], G[1]
+        csr = (indptr, indices, data, atol, rtol, gstart, errsq, status)
+        stage1(Y, G1, G0, W, k0, k1, h_use, *csr)
+        stage2(Y, G0, G1, W, k0, k1, k2, h_use, *csr)
+        stage3(Y, G1, G0, W, k0, k1, k2, k3, h_use, *csr)
+        stage4(Y, G0, G1, W, k0, k1, k2, k3, k4, h_use, *csr)
+        stage5(Y, G1, G0, W, k0, k1, k2, k3, k4, k5, h_use, *csr)
+        stage6(Y, G0, G1, W, k0, k1, k2, k3, k4, k5, k6, h_use, *csr)
+        if status[1] != 0.0:
+            code = 4
+            break
+        err = math.sqrt(errsq[0])
+        if not (err < 1e300):
+            code = 4
+            break
+        if err < 1.0:
+            factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2)
+            if rejected:
+                factor = min(1.0, factor)
+            t_old = t
+            t = t + h_use
+            if t_final - t < 1e-13 * max(1.0, abs(t_final)):
+                t = t_final
+            # every agent's chi over the step
+            if level > 0.0:
+                Xold[:, :] = X
+                dold[:] = delta
+            _all_chi(X, W, K, slot, tab_p, h_use, h_use, delta, Amat, cgain, partial, rtol,
+                     atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv)
+            big = 0.0
+            for i in range(N):
+                for k in range(n):
+                    if not (abs(X[i, k]) <= big):
+                        big = abs(X[i, k])
+            if not (big < 1e300):
+                code = 4
+                break
+            state[5] = max(status[0], big)
+            if adaptive:
+                if t - rec_t[rec_next[0] - 1] >= state[6] or t >= t_final:
+                    _mr_record(X, Y, t, rec_next[0], scale, rec_t, rec_err, rec_states)
+                    rec_next[0] += 1
+                    if rec_next[0] == rec_t.size:
+                        _thin(rec_t, rec_err, rec_states, rec_next, state)
+            elif rec_next[0] < rec_t.size and rec_t[rec_next[0]] <= t:
+                _mr_record(X, Y, rec_t[rec_next[0]], rec_next[0], scale, rec_t, rec_err,
+                           rec_states)
+                rec_next[0] += 1
+            fired = False
+            if level > 0.0:
+                gn = _mr_error(X, Y) / scale[0] - level
+                if g_now[0] > 0.0 >= gn:
+                    lo, hi = 0.0, 1.0
+                    for _ in range(40):
+                        mid = 0.5 * (lo + hi)
+                        X[:, :] = Xold
+                        delta[:] = dold
+                        _all_chi(X, W, K, slot, tab_p, h_use, mid * h_use, delta, Amat, cgain,
+                                 partial, rtol, atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk,
+                                 xs, ys, fv)
+                        dense(W, K, slot, tab_p, mid, h_use, buf, 0, N)
+                        if _mr_error(X, buf) / scale[0] > level:
+                            lo = mid
+                        else:
+                            hi = mid
+                    X[:, :] = Xold
+                    delta[:] = dold
+                    _all_chi(X, W, K, slot, tab_p, h_use, hi * h_use, delta, Amat, cgain,
+                             partial, rtol, atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk,
+                             xs, ys, fv)
+                    dense(W, K, slot, tab_p, hi, h_use, Y, 0, N)
+                    t = t_old + hi * h_use
+                    t_event[0] = t
+                    fired = True
+                g_now[0] = gn
+            state[2] += 1
+            steps += 1
+            W, Y = Y, W
+            swapped = not swapped
+            k0_ = slot[0]
+            slot[0] = slot[ns]
+            slot[ns] = k0_
+            h = max(h, h_use * factor) if clipped else h_use * factor
+            rejected = False
+            if fired:
+                code = 1
+                break
+        else:
+            h = h_use * max(0.2, 0.9 * err ** -0.2)
+            rejected = True
+            state[3] += 1
+    if swapped:
+        W_io[:, :] = W
+    state[0] = t
+    state[1] = h
+    return code
 '''
 
 _lock = threading.Lock()
@@ -781,9 +1084,10 @@ def _cache_dir() -> Path:
     return path
 
 
-def kernel_for(design: Design, saturation: NDArray[np.float64]) -> Kernel:
-    """The compiled kernel of ``design`` with saturation levels ``saturation`` (cached)."""
-    source = _source(design, np.asarray(saturation, dtype=np.float64))
+def kernel_for(design: Design, saturation: NDArray[np.float64], part: str = "full") -> Kernel:
+    """The compiled kernel of ``design`` with saturation levels ``saturation`` (cached);
+    ``part="network"``: the multirate method's (see :func:`_source`)."""
+    source = _source(design, np.asarray(saturation, dtype=np.float64), part)
     key = hashlib.sha256(source.encode()).hexdigest()[:20]
     with _lock:
         if key in _loaded:

@@ -31,10 +31,12 @@ class StiffnessWarning(UserWarning):
 #: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
 #: default) and ``"scipy"`` (SciPy's ODE solvers, the reference).
 ENGINES: tuple[str, ...] = ("numba", "scipy")
-#: Methods of the compiled engine: Dormand-Prince 5(4) (as SciPy's RK45) and damped
-#: second-order Runge-Kutta-Chebyshev (explicit, with a stability interval that grows
-#: with the square of its stage count: for networks whose in-degrees make them stiff).
-FAST_METHODS: tuple[str, ...] = ("RK45", "RKC")
+#: Methods of the compiled engine: multirate Dormand-Prince (``"MR"``: global steps on the
+#: linear network part, every agent's saturated part on its own steps; the default),
+#: Dormand-Prince 5(4) on the whole state (``"RK45"``, as SciPy's) and damped
+#: second-order Runge-Kutta-Chebyshev (``"RKC"``: explicit, with a stability interval that
+#: grows with the square of its stage count, for networks whose in-degrees make them stiff).
+FAST_METHODS: tuple[str, ...] = ("MR", "RK45", "RKC")
 #: Default relative tolerance of each engine.
 DEFAULT_RTOL = {"numba": 1e-8, "scipy": 1e-6}
 #: The compiled engine keeps recorded trajectories under about this many bytes by
@@ -84,7 +86,7 @@ def choose_engine(loop: ClosedLoop, method: str) -> tuple[str, str]:
     if method != "auto":
         return "numba", method
     if stiffness_rate(loop) <= _STIFF_RATE:
-        return "numba", "RK45"
+        return "numba", "MR"
     if loop.size <= _IMPLICIT_MAX_SIZE:
         return "scipy", "BDF"
     return "numba", "RKC"
@@ -157,9 +159,11 @@ def simulate(
         (default): ``"numba"``, or ``"scipy"`` for a method only it has and for stiff
         loops small enough for its implicit BDF.
     method : str, default "auto"
-        ``"RK45"`` (both engines), ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for
-        stiff networks), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"``
-        (``"scipy"``) or ``"auto"``: RK45, or when the network or gains make the problem
+        ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
+        part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
+        ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks), ``"DOP853"``,
+        ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` (``"scipy"``) or ``"auto"``: MR
+        (compiled engine) or RK45 (SciPy's), or when the network or gains make the problem
         stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
     rtol, atol : float
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (its
@@ -241,7 +245,7 @@ def simulate(
         engine, method = choose_engine(loop, method)
     elif method == "auto":
         stiff = stiffness_rate(loop) > _STIFF_RATE
-        method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "RK45")
+        method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "MR")
     if requested == "auto":
         rate = stiffness_rate(loop)
         if rate > _STIFF_RATE and method == "RKC":
@@ -255,7 +259,7 @@ def simulate(
                 StiffnessWarning,
                 stacklevel=2,
             )
-        elif rate > _STIFF_RATE and method == "RK45":
+        elif rate > _STIFF_RATE and method in ("RK45", "MR"):
             warnings.warn(
                 f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
                 f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and too "
