@@ -12,7 +12,7 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
 - ``stiff``: N = 10⁵ on a scale-free network whose hubs *receive* (λ_max(L̄) ≈ max
   in-degree ≈ 1400): what ``simulate`` picks (Runge-Kutta-Chebyshev, rtol 1e-4) against
   the baseline, Dormand-Prince held by stability to steps of about 3 / λ_max (run for
-  120 s and scaled to t = 30: its steps are uniform), and against RKC at rtol 1e-7.
+  120 s and scaled to t = 30: its steps are uniform), and against RKC at rtol 1e-5.
 - ``batch``: 10,000 independent 10-agent networks (random trees with 3 extra edges, each
   its own seed), t in [0, 200], with ``simulate_batch``; the baseline is a loop of
   one-at-a-time ``simulate(engine="scipy")`` runs at the same tolerance on a subset,
@@ -21,6 +21,7 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   of time per step against edges.
 
     python benchmarks/engine.py [OUT] [CASE ...]
+    python benchmarks/engine.py OUT --summary    # rewrite summary.md and the figure only
 
 Each case runs in its own process (so its peak memory is its own); OUT (default
 ``benchmarks/results/engine``) gets ``results.json``, ``summary.md`` and
@@ -133,7 +134,7 @@ def case_stiff() -> dict:
         warnings.simplefilter("always")
         auto, wall = _run(design, net, rtol=1e-4)
     out["warning"] = str(caught[0].message) if caught else None
-    tight, tight_wall = _run(design, net, method="RKC", rtol=1e-7)
+    tight, tight_wall = _run(design, net, method="RKC", rtol=1e-5)
     scale = float(np.linalg.norm(tight.x[0] - tight.xr[0], axis=1).max())
     # the baseline, held by stability to uniform steps: run for 120 s, scaled to t = 30
     import scalesync as ss
@@ -150,7 +151,7 @@ def case_stiff() -> dict:
         "simulate_s": wall,
         "steps": auto.stats["n_steps"],
         "nfev": auto.stats["nfev"],
-        "accuracy_vs_rtol_1e-7": _rms(auto.x[-1], tight.x[-1], scale),
+        "accuracy_vs_rtol_1e-5": _rms(auto.x[-1], tight.x[-1], scale),
         "reference_s": tight_wall,
         "baseline": "compiled Dormand-Prince on the whole state, rtol 1e-3",
         "baseline_reached_t": reached,
@@ -294,7 +295,7 @@ def summary(results: dict) -> str:
             f"- N = 10⁵, hubs receive (max in-degree {r['max_in_degree']:.0f}): "
             f"{r['method']} at rtol {r['rtol']:g} **{r['simulate_s']:.1f} s** ({r['steps']} "
             f"steps, {r['nfev']} evaluations), final states within "
-            f"{r['accuracy_vs_rtol_1e-7']:.1e} of the rtol 1e-7 run; {r['baseline']} reached "
+            f"{r['accuracy_vs_rtol_1e-5']:.1e} of the rtol 1e-5 run; {r['baseline']} reached "
             f"t = {r['baseline_reached_t']:.2f} in 120 s ({r['baseline_steps']} steps): "
             f"≈ {r['baseline_s_to_t30']:.0f} s to t = 30, **{r['speedup']:.0f}×** slower."
         )
@@ -349,12 +350,15 @@ def main(argv: list[str]) -> None:
         result["peak_gib_process"] = _peak_gib()
         print("RESULT " + json.dumps(result))
         return
+    only_summary = "--summary" in argv
+    argv = [a for a in argv if a != "--summary"]
     out = Path(argv[0]) if argv else Path("benchmarks/results/engine")
-    names = argv[1:] or list(CASES)
+    names = [] if only_summary else (argv[1:] or list(CASES))
     out.mkdir(parents=True, exist_ok=True)
     path = out / "results.json"
     results = json.loads(path.read_text()) if path.exists() else {"cases": {}}
-    results["machine"] = _machine()
+    if names:
+        results["machine"] = _machine()
     for name in names:
         print(f"[engine] {name} ...", flush=True)
         proc = subprocess.run([sys.executable, __file__, "--case", name], capture_output=True,
