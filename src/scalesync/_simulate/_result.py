@@ -124,7 +124,8 @@ class Simulation:
         if self.t.size < 2:
             return float(sat[0]) if sat.size else 0.0
         dt = np.diff(self.t)
-        return float(np.sum(dt * sat[:-1]) / (self.t[-1] - self.t[0]))
+        # a fraction: rounding of the sum must not carry it past 1
+        return min(1.0, float(np.sum(dt * sat[:-1]) / (self.t[-1] - self.t[0])))
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write to a self-describing HDF5 file (atomically); read back with :meth:`load`."""
