@@ -410,6 +410,25 @@ def _record_step(Z, t, t_final, gstart, scale, rec_t, rec_err, rec_states, rec_n
 
 
 @njit(cache=True)
+def dp_step(W, Y, K, slot, G, a10, h, indptr, indices, data, atol, rtol, gstart, errsq,
+            status):
+    """One Dormand-Prince step from W: Y becomes the new point, K[slot[0..6]] its stages,
+    errsq each group's squared error norm (status: max |Y|, non-finite)."""
+    first(W, K, slot, a10, h, Y, G[1])
+    k0, k1, k2, k3 = K[slot[0]], K[slot[1]], K[slot[2]], K[slot[3]]
+    k4, k5, k6 = K[slot[4]], K[slot[5]], K[slot[6]]
+    G0, G1 = G[0], G[1]
+    csr = (indptr, indices, data, atol, rtol, gstart, errsq, status)
+    stage1(Y, G1, G0, W, k0, k1, h, *csr)
+    stage2(Y, G0, G1, W, k0, k1, k2, h, *csr)
+    stage3(Y, G1, G0, W, k0, k1, k2, k3, h, *csr)
+    stage4(Y, G0, G1, W, k0, k1, k2, k3, k4, h, *csr)
+    # Y becomes the new point; then its derivative and the error estimate
+    stage5(Y, G1, G0, W, k0, k1, k2, k3, k4, k5, h, *csr)
+    stage6(Y, G0, G1, W, k0, k1, k2, k3, k4, k5, k6, h, *csr)
+
+
+@njit(cache=True)
 def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             tab_a, tab_b, tab_e, tab_p,
             state, t_final, max_steps, adaptive,
@@ -447,18 +466,8 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             code = 3
             break
         h_use = min(h, t_final - t)
-        first(W, K, slot, tab_a[1, 0], h_use, Y, G[1])
-        k0, k1, k2, k3 = K[slot[0]], K[slot[1]], K[slot[2]], K[slot[3]]
-        k4, k5, k6 = K[slot[4]], K[slot[5]], K[slot[6]]
-        G0, G1 = G[0], G[1]
-        csr = (indptr, indices, data, atol, rtol, gstart, errsq, status)
-        stage1(Y, G1, G0, W, k0, k1, h_use, *csr)
-        stage2(Y, G0, G1, W, k0, k1, k2, h_use, *csr)
-        stage3(Y, G1, G0, W, k0, k1, k2, k3, h_use, *csr)
-        stage4(Y, G0, G1, W, k0, k1, k2, k3, k4, h_use, *csr)
-        # Y becomes the new point; then its derivative and the error estimate
-        stage5(Y, G1, G0, W, k0, k1, k2, k3, k4, k5, h_use, *csr)
-        stage6(Y, G0, G1, W, k0, k1, k2, k3, k4, k5, k6, h_use, *csr)
+        dp_step(W, Y, K, slot, G, tab_a[1, 0], h_use, indptr, indices, data, atol, rtol, gstart,
+                errsq, status)
         if status[1] != 0.0:
             code = 4
             break
@@ -964,17 +973,8 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
         if not adaptive and rec_next[0] < rec_t.size:
             h_use = min(h_use, rec_t[rec_next[0]] - t)  # land on the next record time
         clipped = h_use < h
-        first(W, K, slot, tab_a[1, 0], h_use, Y, G[1])
-        k0, k1, k2, k3 = K[slot[0]], K[slot[1]], K[slot[2]], K[slot[3]]
-        k4, k5, k6 = K[slot[4]], K[slot[5]], K[slot[6]]
-        G0, G1 = G[0], G[1]
-        csr = (indptr, indices, data, atol, rtol, gstart, errsq, status)
-        stage1(Y, G1, G0, W, k0, k1, h_use, *csr)
-        stage2(Y, G0, G1, W, k0, k1, k2, h_use, *csr)
-        stage3(Y, G1, G0, W, k0, k1, k2, k3, h_use, *csr)
-        stage4(Y, G0, G1, W, k0, k1, k2, k3, k4, h_use, *csr)
-        stage5(Y, G1, G0, W, k0, k1, k2, k3, k4, k5, h_use, *csr)
-        stage6(Y, G0, G1, W, k0, k1, k2, k3, k4, k5, k6, h_use, *csr)
+        dp_step(W, Y, K, slot, G, tab_a[1, 0], h_use, indptr, indices, data, atol, rtol, gstart,
+                errsq, status)
         if status[1] != 0.0:
             code = 4
             break
