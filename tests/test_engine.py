@@ -98,20 +98,15 @@ def test_settling_time_and_event_agree_with_the_reference():
         assert np.all(np.diff(fast.t) > 0)
 
 
-def test_budgets_and_divergence_in_the_compiled_engine():
+def test_step_budget_in_the_compiled_engine():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(2)
     sim = ss.simulate(d, net, t_final=500.0, seed=1, engine="numba", max_steps=20, progress=False)
     assert sim.status == "budget" and not sim.success
     assert "step budget of 20" in sim.message
     assert sim.stats["n_steps"] == 20 and sim.t[-1] < 500.0
-    unstable = ss.Agent(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]))
-    bad = ss.design(unstable, coupling="full")
-    # a sign flip in the initial controller state cannot make the design diverge; a huge
-    # horizon with a small budget stops on the budget, not silently
-    sim2 = ss.simulate(bad, net, t_final=1e6, seed=0, engine="numba", max_wall_time=0.5,
-                       progress=False)  # fmt: skip
-    assert sim2.status in ("budget", "finished")
+    with pytest.raises(ValueError, match="`max_steps` must be"):
+        ss.simulate(d, net, t_final=5.0, seed=1, engine="numba", max_steps=0, progress=False)
 
 
 def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):

@@ -222,6 +222,12 @@ def simulate(
         rtol = as_positive_float(rtol, "rtol")
     if until is not None:
         until = as_positive_float(until, "until")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer) or max_steps < 1
+    ):
+        raise ValueError(f"`max_steps` must be a positive integer; got {max_steps!r}")
+    if max_wall_time is not None:
+        max_wall_time = as_positive_float(max_wall_time, "max_wall_time")
     loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     x0_ = _block(x0, (N, n), "x0")
