@@ -410,6 +410,32 @@ def _record_step(Z, t, t_final, gstart, scale, rec_t, rec_err, rec_states, rec_n
 
 
 @njit(cache=True)
+def _stop_code(t, h, t_final, steps, max_steps):
+    """Why a driver stops before its next step: 0 t_final reached, 2 max_steps taken,
+    3 step size underflow; -1: go on."""
+    if t >= t_final:
+        return 0
+    if steps >= max_steps:
+        return 2
+    if h < 10.0 * abs(np.nextafter(t, np.inf) - t):
+        return 3
+    return -1
+
+
+@njit(cache=True)
+def _grow(err, rejected):
+    """SciPy's step factor after an accepted Dormand-Prince step (error norm err < 1)."""
+    factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2)
+    return min(1.0, factor) if rejected else factor
+
+
+@njit(cache=True)
+def _shrink(err):
+    """SciPy's step factor after a rejected Dormand-Prince step (error norm err >= 1)."""
+    return max(0.2, 0.9 * err ** -0.2)
+
+
+@njit(cache=True)
 def dp_step(W, Y, K, slot, G, a10, h, indptr, indices, data, atol, rtol, gstart, errsq,
             status):
     """One Dormand-Prince step from W: Y becomes the new point, K[slot[0..6]] its stages,
@@ -455,15 +481,8 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
     status = np.zeros(2)
     code = 0
     while True:
-        if t >= t_final:
-            code = 0
-            break
-        if steps >= max_steps:
-            code = 2
-            break
-        hmin = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h < hmin:
-            code = 3
+        code = _stop_code(t, h, t_final, steps, max_steps)
+        if code >= 0:
             break
         h_use = min(h, t_final - t)
         dp_step(W, Y, K, slot, G, tab_a[1, 0], h_use, indptr, indices, data, atol, rtol, gstart,
@@ -480,12 +499,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             code = 4
             break
         if err < 1.0:
-            if err == 0.0:
-                factor = 10.0
-            else:
-                factor = min(10.0, 0.9 * err ** -0.2)
-            if rejected:
-                factor = min(1.0, factor)
+            factor = _grow(err, rejected)
             t_old = t
             t = t + h_use
             if t_final - t < 1e-13 * max(1.0, abs(t_final)):
@@ -542,7 +556,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
                     code = 1
                     break
         else:
-            h = h_use * max(0.2, 0.9 * err ** -0.2)
+            h = h_use * _shrink(err)
             rejected = True
             state[3] += 1
     if swapped:
@@ -677,14 +691,8 @@ def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
     code = 0
     eps = 2.0 / 13.0
     while True:
-        if t >= t_final:
-            code = 0
-            break
-        if steps >= max_steps:
-            code = 2
-            break
-        if h < 10.0 * abs(np.nextafter(t, np.inf) - t):
-            code = 3
+        code = _stop_code(t, h, t_final, steps, max_steps)
+        if code >= 0:
             break
         h_use = min(h, t_final - t)
         s = max(2, 1 + int(math.sqrt(1.0 + 1.54 * h_use * rho)))
@@ -875,9 +883,7 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
             err += r * r
         err = math.sqrt(err / n)
         if err < 1.0:
-            factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2)
-            if rejected:
-                factor = min(1.0, factor)
+            factor = _grow(err, rejected)
             clipped = d < prop
             tau += d
             for k in range(n):
@@ -886,7 +892,7 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
             d = prop if clipped else d * factor
             rejected = False
         else:
-            d = d * max(0.2, 0.9 * err ** -0.2)
+            d = d * _shrink(err)
             rejected = True
     for k in range(n):
         X[i, k] = xs[k]
@@ -960,14 +966,8 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
     fv = np.zeros(n)
     code = 0
     while True:
-        if t >= t_final:
-            code = 0
-            break
-        if steps >= max_steps:
-            code = 2
-            break
-        if h < 10.0 * abs(np.nextafter(t, np.inf) - t):
-            code = 3
+        code = _stop_code(t, h, t_final, steps, max_steps)
+        if code >= 0:
             break
         h_use = min(h, t_final - t)
         if not adaptive and rec_next[0] < rec_t.size:
@@ -983,9 +983,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
             code = 4
             break
         if err < 1.0:
-            factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2)
-            if rejected:
-                factor = min(1.0, factor)
+            factor = _grow(err, rejected)
             t_old = t
             t = t + h_use
             if t_final - t < 1e-13 * max(1.0, abs(t_final)):
@@ -1055,7 +1053,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
                 code = 1
                 break
         else:
-            h = h_use * max(0.2, 0.9 * err ** -0.2)
+            h = h_use * _shrink(err)
             rejected = True
             state[3] += 1
     if swapped:
