@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,18 +174,52 @@ def test_bad_engine_input(kwargs, match):
         ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
 
 
-def test_kernel_is_generated_with_constants_and_cached(tmp_path, monkeypatch):
+def test_literal_kernel_is_generated_with_constants_and_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
     d = ss.design(ss.example(1).agent, coupling_gain=1.25)
-    k1 = kernel_for(d, np.array([0.75]))
-    k2 = kernel_for(d, np.array([0.75]))
-    assert k1 is k2 and k1.width == 6 and k1.partial
+    k1 = kernel_for(d, np.array([0.75]), values="literal")
+    k2 = kernel_for(d, np.array([0.75]), values="literal")
+    assert k1.module is k2.module and k1.width == 6 and k1.partial
     files = list((tmp_path / "kernels").glob("scalesync_kernel_*.py"))
     assert len(files) == 1
     text = files[0].read_text()
-    assert "min(max(u0, -0.75), 0.75)" in text  # the saturation level is a literal
+    assert "min(max(u0, -(0.75)), (0.75))" in text  # the saturation level is a literal
     assert "(1.25)*" in text  # so is the coupling gain
-    assert kernel_for(d, np.array([0.5])) is not k1
+    assert "PR[" not in text
+    assert kernel_for(d, np.array([0.5]), values="literal").module is not k1.module
+
+
+def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
+    monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
+    agent = ss.example(1).agent
+    d1 = ss.design(agent, coupling_gain=1.25)
+    d2 = ss.design(agent, coupling_gain=3.0, observer_decay=2.0)
+    k1, k2 = kernel_for(d1, np.array([0.75])), kernel_for(d2, np.array([0.5]))
+    assert k1.module is k2.module  # one compilation for both designs
+    assert 1.25 in k1.params and 0.75 in k1.params and 0.5 in k2.params
+    text = Path(k1.module.__file__).read_text()
+    assert "1.25" not in text and "min(max(u0, -PR[" in text
+    with pytest.raises(ValueError, match="`values` must be one of"):
+        kernel_for(d1, np.array([0.75]), values="constant")
+
+
+@pytest.mark.parametrize("method", ["MR", "RK45"])
+def test_runtime_and_literal_kernels_agree(method):
+    d = ss.design(ss.example(2).agent, coupling="partial", coupling_gain=1.5)
+    net = ss.networks.scale_free(30, m=2, seed=3)
+    rng = np.random.default_rng(5)
+    W0 = rng.uniform(-20, 20, (30, 3 * d.agent.n))
+    out = {}
+    for values in ("literal", "runtime"):
+        out[values] = _fast.integrate_fast(
+            d, net.expanded_laplacian(), W0, gstart=np.array([0, 30]), scale=np.ones(1),
+            method=method,
+            t_final=20.0, rtol=1e-8, atol=1e-10, saturation=np.ones(d.agent.m),
+            records=None, max_points=50, record_states=False, until=None, values=values,
+        )  # fmt: skip
+    a, b = out["literal"], out["runtime"]
+    assert a.n_steps == b.n_steps and a.nfev == b.nfev
+    assert np.abs(a.final - b.final).max() <= 1e-12 * np.abs(a.final).max()
 
 
 def test_batch_members_match_single_runs():

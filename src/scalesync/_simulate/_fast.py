@@ -125,11 +125,11 @@ def locality_order(
         P = _permuted(csr, perm)
         Wp = W if perm is None else np.ascontiguousarray(W[perm])
         args = (P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data)
-        mod.exchange(Wp, G)
+        mod.exchange(Wp, G, kernel.params)
         spent = np.inf
         for _ in range(2):
             t0 = time.perf_counter()
-            mod.derivative(Wp, G, *args, D)
+            mod.derivative(Wp, G, *args, D, kernel.params)
             spent = min(spent, time.perf_counter() - t0)
         if spent < 0.9 * best_time:
             best, best_time = perm, spent
@@ -159,6 +159,7 @@ def integrate_fast(
     max_wall_time: float | None = None,
     divergence: float = 1e12,
     progress: bool = False,
+    values: str = "runtime",
 ) -> FastOutcome:
     """Integrate rows ``W0`` (error coordinates) from 0 to ``t_final``.
 
@@ -172,8 +173,8 @@ def integrate_fast(
     if method in ("RKC", "MR") and gstart.size != 2:
         raise ValueError(f"method {method!r} integrates one network at a time")
     multirate = method == "MR"
-    kernel = kernel_for(design, saturation, "network" if multirate else "full")
-    mod = kernel.module
+    kernel = kernel_for(design, saturation, "network" if multirate else "full", values=values)
+    mod, PR = kernel.module, kernel.params
     n = design.agent.n
     csr = sparse.csr_array(Lbar)
     perm = None
@@ -196,10 +197,12 @@ def integrate_fast(
     slot = np.arange(7, dtype=np.int64)
     G = np.empty((2, N, mod.EXCHANGE))
     buf = np.empty_like(W)
-    mod.exchange(W, G[0])
-    mod.derivative(W, G[0], indptr, indices, data, K[0])
+    mod.exchange(W, G[0], PR)
+    mod.derivative(W, G[0], indptr, indices, data, K[0], PR)
     nfev = 1
-    h = min(mod.initial_step(W, K[0], G[0], Y, K[1], indptr, indices, data, rtol, atol), t_final)
+    h = min(
+        mod.initial_step(W, K[0], G[0], Y, K[1], indptr, indices, data, rtol, atol, PR), t_final
+    )
     nfev += 1
     adaptive = records is None
     if adaptive:
@@ -254,7 +257,7 @@ def integrate_fast(
                         atol, rtol, integrate.RK45.A, integrate.RK45.B, integrate.RK45.C,
                         integrate.RK45.E, integrate.RK45.P, A_mat, c_gain, partial,
                         state, t_final, limit, adaptive, safe, level, g_now, t_event,
-                        rec_t, rec_err, rec_states, rec_next, buf,
+                        rec_t, rec_err, rec_states, rec_next, buf, PR,
                     )
                 )  # fmt: skip
             elif method == "RKC":
@@ -262,7 +265,7 @@ def integrate_fast(
                     mod.advance_rkc(
                         W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
                         state, t_final, limit, adaptive, safe, level, g_now, t_event,
-                        rec_t, rec_err, rec_states, rec_next, buf,
+                        rec_t, rec_err, rec_states, rec_next, buf, PR,
                     )
                 )  # fmt: skip
             else:
@@ -271,7 +274,7 @@ def integrate_fast(
                         W, Y, K, slot, G, indptr, indices, data, gstart, atol, rtol,
                         *tab, state, t_final, limit, adaptive,
                         safe, level, g_now, t_event, done, stop_all,
-                        rec_t, rec_err, rec_states, rec_next, buf,
+                        rec_t, rec_err, rec_states, rec_next, buf, PR,
                     )
                 )  # fmt: skip
             elapsed = time.perf_counter() - c0
@@ -377,10 +380,11 @@ def integrate_each(
     records: Array,
     until: float | None,
     max_steps: int = 10**9,
+    values: str = "runtime",
 ) -> EachOutcome:
     """Integrate each network (a diagonal block of ``Lbar``, rows ``gstart[b]:gstart[b+1]``)
     on its own, with its own step sizes, in one compiled call."""
-    mod = kernel_for(design, saturation).module
+    kernel = kernel_for(design, saturation, values=values)
     csr = sparse.csr_array(Lbar)
     csr.sort_indices()
     row_group = np.repeat(np.arange(gstart.size - 1), np.diff(gstart))
@@ -396,10 +400,11 @@ def integrate_each(
     t_end, t_event = np.zeros(B), np.full(B, np.nan)
     steps = np.zeros(B)
     tab = (integrate.RK45.A, integrate.RK45.B, integrate.RK45.E, integrate.RK45.P)
-    mod.advance_each(
+    kernel.module.advance_each(
         W, gstart.astype(np.int64), csr.indptr.astype(np.int64), local, csr.data, atol, rtol,
         *tab, t_final, max_steps, np.where(scale > 0, scale, 1.0),
         -1.0 if until is None else float(until), rec_t, rec_err, codes, t_end, t_event, steps,
+        kernel.params,
     )  # fmt: skip
     return EachOutcome(W, rec_err, codes, t_end, t_event, steps.astype(np.int64))
 

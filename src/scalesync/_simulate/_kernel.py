@@ -17,11 +17,14 @@ full-state, with ``ε = x - x_r - χ``::
 Each agent's row of the state is ``[χ, ε]`` or ``[χ, ε, ξ]``; agents exchange only
 ``C ε`` and ``ξ`` (partial-state) or ``ε`` (full-state), and the exosystem drops out.
 
-For one system the module below is written out as Python source with every matrix entry a
-literal (a product with a zero entry is not written at all), compiled by Numba and cached
+For one system the module below is written out as Python source, each agent's equations
+unrolled (a product with a zero entry is not written at all), compiled by Numba and cached
 on disk (``SCALESYNC_CACHE_DIR``, default ``~/.cache/scalesync``), so a second process
-loads it in milliseconds. The integrator is Dormand-Prince 5(4) with SciPy's step-size
-control, its stages fused with the gathers over each agent's in-neighbours.
+loads it in milliseconds. The numbers are entries ``PR[k]`` of a parameter vector passed
+at run time (``values="runtime"``, the default: one compilation serves every gain of one
+agent) or literals (``values="literal"``). The integrator is Dormand-Prince 5(4) with
+SciPy's step-size control, its stages fused with the gathers over each agent's
+in-neighbours.
 """
 
 from __future__ import annotations
@@ -42,16 +45,20 @@ from scipy import integrate
 
 from .._design import Design
 
-__all__ = ["Kernel", "kernel_for"]
+__all__ = ["VALUES", "Kernel", "kernel_for"]
+
+VALUES = ("literal", "runtime")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Kernel:
-    """A compiled kernel: its module and the layout of one agent's row."""
+    """A compiled kernel: its module, the layout of one agent's row and the parameter
+    vector its functions take last (``PR``; empty when the numbers are literals)."""
 
     module: ModuleType
     n: int
     partial: bool
+    params: NDArray[np.float64]
 
     @property
     def width(self) -> int:
@@ -59,24 +66,49 @@ class Kernel:
         return (3 if self.partial else 2) * self.n
 
 
-def _lin(M: NDArray[np.float64], names: list[str], scale: float = 1.0) -> list[str]:
-    """``M @ names`` as one expression per row; zero entries are left out."""
-    rows = []
-    for r in range(M.shape[0]):
-        terms = [f"({scale * float(M[r, c])!r})*{names[c]}" for c in range(M.shape[1]) if M[r, c]]
-        rows.append(" + ".join(terms) if terms else "0.0")
-    return rows
+class _Constants:
+    """How the generated source writes the system's numbers: as literals
+    (``values="literal"``) or as entries ``PR[k]`` of a run-time parameter vector
+    (``values="runtime"``: the source, and so the compiled code, depends only on the
+    dimensions and the pattern of nonzero entries, and serves every design that shares
+    them)."""
+
+    def __init__(self, values: str) -> None:
+        if values not in VALUES:
+            raise ValueError(f"`values` must be one of {VALUES}, got {values!r}")
+        self.literal = values == "literal"
+        self.values: list[float] = []
+
+    def __call__(self, v: float) -> str:
+        v = float(v)
+        if self.literal:
+            return f"({v!r})"
+        self.values.append(v)
+        return f"PR[{len(self.values) - 1}]"
+
+    def lin(self, M: NDArray[np.float64], names: list[str]) -> list[str]:
+        """``M @ names`` as one expression per row; zero entries are left out."""
+        rows = []
+        for r in range(M.shape[0]):
+            terms = [f"{self(M[r, c])}*{names[c]}" for c in range(M.shape[1]) if M[r, c]]
+            rows.append(" + ".join(terms) if terms else "0.0")
+        return rows
 
 
-def _source(design: Design, levels: NDArray[np.float64], part: str = "full") -> str:
-    """Source of the kernel module. ``part="full"``: rows ``[χ, ε(, ξ)]``; ``"network"``:
-    rows ``[ε(, ξ)]`` (the linear network part alone) and the per-agent ``χ`` integrator
-    of the multirate method."""
+def _source(
+    design: Design, levels: NDArray[np.float64], part: str = "full", values: str = "runtime"
+) -> tuple[str, NDArray[np.float64]]:
+    """Source of the kernel module and its parameter vector (empty for literals).
+
+    ``part="full"``: rows ``[χ, ε(, ξ)]``; ``"network"``: rows ``[ε(, ξ)]`` (the linear
+    network part alone) and the per-agent ``χ`` integrator of the multirate method."""
     A, B, C = design.agent.A, design.agent.B, design.agent.C
     n, m, p = design.agent.n, design.agent.m, design.agent.p
-    K, c = design.feedback, float(design.coupling_gain)
+    K = design.feedback
     partial = design.coupling == "partial"
     network = part == "network"
+    const = _Constants(values)
+    c = const(design.coupling_gain)
     off = 0 if network else n
     chi = [f"y{k}" for k in range(n)]
     eps = [f"y{off + k}" for k in range(n)]
@@ -86,7 +118,7 @@ def _source(design: Design, levels: NDArray[np.float64], part: str = "full") -> 
 
     # exchanged values of one agent
     if partial:
-        exch = _lin(C, eps) + xi
+        exch = const.lin(C, eps) + xi
     else:
         exch = list(eps)
     g = len(exch)
@@ -94,33 +126,27 @@ def _source(design: Design, levels: NDArray[np.float64], part: str = "full") -> 
 
     # right-hand side of one agent, the network sums `net{k}` already gathered
     s_names = [f"s{k}" for k in range(m)]
-    lines = [f"    u{r} = {e}" for r, e in enumerate(_lin(K, chi))]
+    lines = [f"    u{r} = {e}" for r, e in enumerate(const.lin(K, chi))]
     for r in range(m):
-        lev = float(levels[r])
-        lines.append(f"    s{r} = min(max(u{r}, {-lev!r}), {lev!r})")
+        lev = const(levels[r])
+        lines.append(f"    s{r} = min(max(u{r}, -{lev}), {lev})")
     u_lines = list(lines)
     net = [f"net{k}" for k in range(g)]
-    Bs = _lin(B, s_names)
-    Ax = _lin(A, chi)
-    Ae = _lin(A, eps)
-    out: list[str] = []
+    Bs = const.lin(B, s_names)
+    Ax = const.lin(A, chi)
+    Ae = const.lin(A, eps)
+    chi_own = [f"{Ax[k]} + {Bs[k]}" for k in range(n)]  # all of χ' but the coupling
+    couple = [f"{c}*{xi[k]}" for k in range(n)] if partial else [f"{c}*{net[k]}" for k in range(n)]
+    out = [f"{chi_own[k]} + {couple[k]}" for k in range(n)]
     if partial:
         F = design.gains.F
         assert F is not None
-        AFC = _lin(A - F @ C, xi)
-        Fz = _lin(F, net[:p])
-        for k in range(n):
-            out.append(f"{Ax[k]} + {Bs[k]} + ({c!r})*{xi[k]}")
-        for k in range(n):
-            out.append(f"{Ae[k]} - ({c!r})*{xi[k]}")
-        for k in range(n):
-            out.append(f"{AFC[k]} + {Fz[k]} - ({c!r})*{net[p + k]}")
+        AFC = const.lin(A - F @ C, xi)
+        Fz = const.lin(F, net[:p])
+        out += [f"{Ae[k]} - {c}*{xi[k]}" for k in range(n)]
+        out += [f"{AFC[k]} + {Fz[k]} - {c}*{net[p + k]}" for k in range(n)]
     else:
-        for k in range(n):
-            out.append(f"{Ax[k]} + {Bs[k]} + ({c!r})*{net[k]}")
-        for k in range(n):
-            out.append(f"{Ae[k]} - ({c!r})*{net[k]}")
-    chi_out = out[:n]
+        out += [f"{Ae[k]} - {c}*{net[k]}" for k in range(n)]
     if network:  # the network part does not see χ
         out, lines = out[n:], []
     rhs_lines = lines + [f"    D[i, {k}] = {e}" for k, e in enumerate(out)]
@@ -150,18 +176,15 @@ def _source(design: Design, levels: NDArray[np.float64], part: str = "full") -> 
     if network:
         f_lines = [f"    y{k} = xs[{k}]" for k in range(n)]
         f_lines += u_lines
-        f_lines += [
-            f"    out[{k}] = "
-            + e.replace(f"({c!r})*{xi[k]}" if partial else f"({c!r})*net{k}", f"fv[{k}]")
-            for k, e in enumerate(chi_out)
-        ]
+        f_lines += [f"    out[{k}] = {chi_own[k]} + fv[{k}]" for k in range(n)]
         tail += (
-            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, out):\n"
+            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, out, PR):\n"
             '    """out = A chi + B sat(feedback chi) + fv, for one agent."""\n'
             + "\n".join(f_lines)
             + "\n"
         )
-    return header + body + stages + tail
+    params = np.array(const.values, dtype=np.float64)
+    return header + body + stages + tail, params
 
 
 def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> str:
@@ -181,7 +204,7 @@ def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> s
         head = (
             f"\n\n@njit(cache=True)\n"
             f"def stage{s}(Y, Gin, Gout, W, {ks}, h, indptr, indices, data, atol, rtol, "
-            f"gstart, errsq, status):\n"
+            f"gstart, errsq, status, PR):\n"
             f"    big = 0.0\n"
             f"    for b in range(gstart.size - 1):\n"
             f"        acc_b = 0.0\n"
@@ -198,7 +221,7 @@ def _stages(width: int, load: list[str], local_rhs: list[str], gather: str) -> s
                 if coef[s]:
                     terms.append(f"({float(coef[s])!r})*d{q}")
                 body.append(f"{pad}    Y[i, {q}] = W[i, {q}] + h*({' + '.join(terms) or '0.0'})")
-            body.append(f"{pad}    exchange_row(Y, Gout, i)")
+            body.append(f"{pad}    exchange_row(Y, Gout, i, PR)")
         else:
             for q in S:
                 terms = [f"({float(tab_e[j])!r})*k{j}[i, {q}]" for j in range(s) if tab_e[j]]
@@ -237,11 +260,11 @@ def _chebyshev_stage(width: int, load: list[str], local_rhs: list[str], gather: 
             f"{pad}    Yj[i, {q}] = w0 * Y0[i, {q}] + mu * y{q} + nu * Yj2[i, {q}]"
             f" + mut * h * d{q} + gt * h * F0[i, {q}]"
         )
-    body.append(f"{pad}    exchange_row(Yj, Gout, i)")
+    body.append(f"{pad}    exchange_row(Yj, Gout, i, PR)")
     head = (
         "\n\n@njit(cache=True)\n"
         "def rkc_stage(Yj1, Gin, Yj2, Y0, F0, Yj, Gout, mu, nu, mut, gt, h, indptr, indices, "
-        "data):\n"
+        "data, PR):\n"
         "    w0 = 1.0 - mu - nu\n"
         "    for i in range(Y0.shape[0]):\n"
     )
@@ -256,18 +279,18 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def exchange_row(Y, G, i):
+def exchange_row(Y, G, i, PR):
 @@EXCHANGE@@
 
 
 @njit(cache=True)
-def exchange(Y, G):
+def exchange(Y, G, PR):
     for i in range(Y.shape[0]):
-        exchange_row(Y, G, i)
+        exchange_row(Y, G, i, PR)
 
 
 @njit(cache=True)
-def derivative(Y, G, indptr, indices, data, D):
+def derivative(Y, G, indptr, indices, data, D, PR):
     """D = f(Y), with G holding the exchanged values of Y."""
     for i in range(Y.shape[0]):
 @@GATHER@@
@@ -276,14 +299,14 @@ def derivative(Y, G, indptr, indices, data, D):
 
 
 @njit(cache=True)
-def first(W, K, slot, a10, h, Y, G):
+def first(W, K, slot, a10, h, Y, G, PR):
     """Y = W + h a10 K[slot[0]] and its exchange."""
     N, S = W.shape
     D = K[slot[0]]
     for i in range(N):
         for q in range(S):
             Y[i, q] = W[i, q] + h * a10 * D[i, q]
-        exchange_row(Y, G, i)
+        exchange_row(Y, G, i, PR)
 
 
 @njit(cache=True)
@@ -437,14 +460,14 @@ def _shrink(err):
 
 @njit(cache=True)
 def dp_step(W, Y, K, slot, G, a10, h, indptr, indices, data, atol, rtol, gstart, errsq,
-            status):
+            status, PR):
     """One Dormand-Prince step from W: Y becomes the new point, K[slot[0..6]] its stages,
     errsq each group's squared error norm (status: max |Y|, non-finite)."""
-    first(W, K, slot, a10, h, Y, G[1])
+    first(W, K, slot, a10, h, Y, G[1], PR)
     k0, k1, k2, k3 = K[slot[0]], K[slot[1]], K[slot[2]], K[slot[3]]
     k4, k5, k6 = K[slot[4]], K[slot[5]], K[slot[6]]
     G0, G1 = G[0], G[1]
-    csr = (indptr, indices, data, atol, rtol, gstart, errsq, status)
+    csr = (indptr, indices, data, atol, rtol, gstart, errsq, status, PR)
     stage1(Y, G1, G0, W, k0, k1, h, *csr)
     stage2(Y, G0, G1, W, k0, k1, k2, h, *csr)
     stage3(Y, G1, G0, W, k0, k1, k2, k3, h, *csr)
@@ -459,7 +482,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             tab_a, tab_b, tab_e, tab_p,
             state, t_final, max_steps, adaptive,
             scale, level, g_now, t_event, done, stop_all,
-            rec_t, rec_err, rec_states, rec_next, buf):
+            rec_t, rec_err, rec_states, rec_next, buf, PR):
     """Dormand-Prince steps from t = state[0] with step state[1] until t_final, the event
     or max_steps. K[slot[0]] holds f(W) on entry (FSAL); slot is updated in place.
 
@@ -486,7 +509,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             break
         h_use = min(h, t_final - t)
         dp_step(W, Y, K, slot, G, tab_a[1, 0], h_use, indptr, indices, data, atol, rtol, gstart,
-                errsq, status)
+                errsq, status, PR)
         if status[1] != 0.0:
             code = 4
             break
@@ -567,7 +590,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
 
 
 @njit(cache=True)
-def initial_step(W, f0, G, Y, f1, indptr, indices, data, rtol, atol):
+def initial_step(W, f0, G, Y, f1, indptr, indices, data, rtol, atol, PR):
     """SciPy's starting step for order 5 (Hairer, Norsett & Wanner, II.4)."""
     N, S = W.shape
     d0 = 0.0
@@ -583,8 +606,8 @@ def initial_step(W, f0, G, Y, f1, indptr, indices, data, rtol, atol):
     for i in range(N):
         for q in range(S):
             Y[i, q] = W[i, q] + h0 * f0[i, q]
-    exchange(Y, G)
-    derivative(Y, G, indptr, indices, data, f1)
+    exchange(Y, G, PR)
+    derivative(Y, G, indptr, indices, data, f1, PR)
     d2 = 0.0
     for i in range(N):
         for q in range(S):
@@ -601,7 +624,7 @@ def initial_step(W, f0, G, Y, f1, indptr, indices, data, rtol, atol):
 @njit(cache=True)
 def advance_each(W_all, gstart, indptr, indices, data, atol, rtol,
                  tab_a, tab_b, tab_e, tab_p, t_final, max_steps,
-                 scale, level, rec_t, rec_err, codes, t_end, t_event, steps):
+                 scale, level, rec_t, rec_err, codes, t_end, t_event, steps, PR):
     """Integrate every group (an independent network) on its own, with its own steps.
 
     Group b's rows W_all[gstart[b]:gstart[b+1]] hold its state (overwritten with the
@@ -636,9 +659,9 @@ def advance_each(W_all, gstart, indptr, indices, data, atol, rtol,
         one[1] = n_b
         for j in range(7):
             slot[j] = j
-        exchange(W, G[0])
-        derivative(W, G[0], ip, ix, dt, K[0])
-        h = initial_step(W, K[0], G[0], Y, K[1], ip, ix, dt, rtol, atol)
+        exchange(W, G[0], PR)
+        derivative(W, G[0], ip, ix, dt, K[0], PR)
+        h = initial_step(W, K[0], G[0], Y, K[1], ip, ix, dt, rtol, atol, PR)
         state[:] = 0.0
         state[1] = min(h, t_final)
         sc[0] = scale[b]
@@ -654,7 +677,7 @@ def advance_each(W_all, gstart, indptr, indices, data, atol, rtol,
         code = advance(W, Y, K, slot, G, ip, ix, dt, one, atol, rtol,
                        tab_a, tab_b, tab_e, tab_p, state, t_final, max_steps, False,
                        sc, level, g_now, t_ev, done, True,
-                       rec_t, rec_row, empty_states, rec_next, buf)
+                       rec_t, rec_row, empty_states, rec_next, buf, PR)
         W_all[lo:hi] = W
         rec_err[b, :] = rec_row[0]
         codes[b] = code
@@ -677,7 +700,7 @@ def hermite(W, F0, Z, F1, h, x, out):
 @njit(cache=True)
 def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
                 state, t_final, max_steps, adaptive, scale, level, g_now, t_event,
-                rec_t, rec_err, rec_states, rec_next, buf):
+                rec_t, rec_err, rec_states, rec_next, buf, PR):
     """Damped second-order Runge-Kutta-Chebyshev steps (Sommeijer, Shampine & Verwer
     1997) for one network: s stages for a stability interval of about 0.65 s**2, chosen
     each step from `rho`, a bound on the spectral radius of the Jacobian. Same codes and
@@ -717,7 +740,7 @@ def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
         for i in range(N):
             for q in range(S):
                 Y1[i, q] = W[i, q] + mut1 * h_use * F0[i, q]
-        exchange(Y1, G[0])
+        exchange(Y1, G[0], PR)
         p2 = -1  # index of Y_{j-2} in Ybuf; -1: W
         p1 = 0
         g_in = 0
@@ -731,11 +754,11 @@ def advance_rkc(W, F0, Ybuf, F1, G, indptr, indices, data, atol, rtol, rho,
                 o += 1
             Yj2 = W if p2 < 0 else Ybuf[p2]
             rkc_stage(Ybuf[p1], G[g_in], Yj2, W, F0, Ybuf[o], G[1 - g_in], mu, nu, mut, gt,
-                      h_use, indptr, indices, data)
+                      h_use, indptr, indices, data, PR)
             g_in = 1 - g_in
             p2, p1 = p1, o
         Z = Ybuf[p1]
-        derivative(Z, G[g_in], indptr, indices, data, F1)
+        derivative(Z, G[g_in], indptr, indices, data, F1, PR)
         state[4] += s + 1
         if s > state[7]:
             state[7] = s
@@ -842,7 +865,7 @@ def _forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fc, ec):
 
 @njit(cache=True)
 def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
-              kk, xs, ys, fv):
+              kk, xs, ys, fv, PR):
     """Agent i's chi over [0, t_end] of the global step (length h), Dormand-Prince with
     its own steps (delta[i] on entry: the proposed step; on exit: the next proposal)."""
     n = X.shape[1]
@@ -852,7 +875,7 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
     tau = 0.0
     d = delta[i]
     _force(fc, 0.0, fv)
-    chi_f(xs, fv, kk[0])
+    chi_f(xs, fv, kk[0], PR)
     rejected = False
     prop = d
     while t_end - tau > 1e-13 * max(1.0, h):
@@ -866,14 +889,14 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
                     acc += tab_a[st, j] * kk[j, k]
                 ys[k] = xs[k] + d * acc
             _force(fc, (tau + tab_c[st] * d) / h, fv)
-            chi_f(ys, fv, kk[st])
+            chi_f(ys, fv, kk[st], PR)
         for k in range(n):
             acc = 0.0
             for j in range(ns):
                 acc += tab_b[j] * kk[j, k]
             ys[k] = xs[k] + d * acc
         _force(fc, (tau + d) / h, fv)
-        chi_f(ys, fv, kk[ns])
+        chi_f(ys, fv, kk[ns], PR)
         err = 0.0
         for k in range(n):
             e = 0.0
@@ -901,11 +924,11 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
 
 @njit(cache=True)
 def _all_chi(X, WE, K, slot, P, h, t_end, delta, Amat, cgain, partial, rtol, atol,
-             tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv):
+             tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv, PR):
     for i in range(X.shape[0]):
         _forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fc, ec)
         chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
-                  kk, xs, ys, fv)
+                  kk, xs, ys, fv, PR)
 
 
 @njit(cache=True)
@@ -940,7 +963,7 @@ def _mr_record(X, Z, t, r, scale, rec_t, rec_err, rec_states):
 def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, data,
                atol, rtol, tab_a, tab_b, tab_c, tab_e, tab_p, Amat, cgain, partial,
                state, t_final, max_steps, adaptive, scale, level, g_now, t_event,
-               rec_t, rec_err, rec_states, rec_next, buf):
+               rec_t, rec_err, rec_states, rec_next, buf, PR):
     """Multirate Dormand-Prince for one network: global steps on the linear network rows
     W = [eps(, xi)] (error-controlled on them alone; they never see the saturation), and
     after each accepted step every agent's chi integrated on its own steps, driven by the
@@ -974,7 +997,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
             h_use = min(h_use, rec_t[rec_next[0]] - t)  # land on the next record time
         clipped = h_use < h
         dp_step(W, Y, K, slot, G, tab_a[1, 0], h_use, indptr, indices, data, atol, rtol, gstart,
-                errsq, status)
+                errsq, status, PR)
         if status[1] != 0.0:
             code = 4
             break
@@ -993,7 +1016,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
                 Xold[:, :] = X
                 dold[:] = delta
             _all_chi(X, W, K, slot, tab_p, h_use, h_use, delta, Amat, cgain, partial, rtol,
-                     atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv)
+                     atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk, xs, ys, fv, PR)
             big = 0.0
             for i in range(N):
                 for k in range(n):
@@ -1024,7 +1047,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
                         delta[:] = dold
                         _all_chi(X, W, K, slot, tab_p, h_use, mid * h_use, delta, Amat, cgain,
                                  partial, rtol, atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk,
-                                 xs, ys, fv)
+                                 xs, ys, fv, PR)
                         dense(W, K, slot, tab_p, mid, h_use, buf, 0, N)
                         if _mr_error(X, buf) / scale[0] > level:
                             lo = mid
@@ -1034,7 +1057,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
                     delta[:] = dold
                     _all_chi(X, W, K, slot, tab_p, h_use, hi * h_use, delta, Amat, cgain,
                              partial, rtol, atol, tab_a, tab_b, tab_c, tab_e, fc, ec, kk,
-                             xs, ys, fv)
+                             xs, ys, fv, PR)
                     dense(W, K, slot, tab_p, hi, h_use, Y, 0, N)
                     t = t_old + hi * h_use
                     t_event[0] = t
@@ -1064,7 +1087,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
 '''
 
 _lock = threading.Lock()
-_loaded: dict[str, Kernel] = {}
+_loaded: dict[str, ModuleType] = {}
 
 
 def _cache_dir() -> Path:
@@ -1082,25 +1105,41 @@ def _cache_dir() -> Path:
     return path
 
 
-def kernel_for(design: Design, saturation: NDArray[np.float64], part: str = "full") -> Kernel:
+def kernel_for(
+    design: Design,
+    saturation: NDArray[np.float64],
+    part: str = "full",
+    *,
+    values: str = "runtime",
+) -> Kernel:
     """The compiled kernel of ``design`` with saturation levels ``saturation`` (cached);
-    ``part="network"``: the multirate method's (see :func:`_source`)."""
-    source = _source(design, np.asarray(saturation, dtype=np.float64), part)
+    ``part="network"``: the multirate method's (see :func:`_source`).
+
+    ``values="literal"`` compiles the numbers into the code (fastest; one compilation per
+    system). ``values="runtime"`` passes them in ``Kernel.params``: one compilation serves
+    every design with the same dimensions and pattern of nonzero entries, as when a tuner
+    or a campaign tries many gains of one agent.
+    """
+    source, params = _source(design, np.asarray(saturation, dtype=np.float64), part, values)
     key = hashlib.sha256(source.encode()).hexdigest()[:20]
     with _lock:
-        if key in _loaded:
-            return _loaded[key]
-        path = _cache_dir() / f"scalesync_kernel_{key}.py"
-        if not path.exists() or path.read_text() != source:
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(source)
-            os.replace(tmp, path)
-        name = f"scalesync_kernel_{key}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-        kernel = Kernel(module=module, n=design.agent.n, partial=design.coupling == "partial")
-        _loaded[key] = kernel
-        return kernel
+        if key not in _loaded:
+            path = _cache_dir() / f"scalesync_kernel_{key}.py"
+            if not path.exists() or path.read_text() != source:
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(source)
+                os.replace(tmp, path)
+            name = f"scalesync_kernel_{key}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+            _loaded[key] = module
+    # an empty parameter vector still needs its type: one float64 entry
+    return Kernel(
+        module=_loaded[key],
+        n=design.agent.n,
+        partial=design.coupling == "partial",
+        params=params if params.size else np.zeros(1),
+    )
