@@ -19,6 +19,10 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   scaled to 10,000.
 - ``scaling``: time per step from 10³ to 10⁶ agents (scale-free), the fitted exponent
   of time per step against edges.
+- ``values``: N = 10⁵ (scale-free), t in [0, 30], rtol 1e-8, the default method: the
+  kernel with the system's numbers passed at run time (the default; one compilation
+  serves every gain of an agent) against the kernel with them compiled in as literals,
+  each the best of three alternating runs; and the cost of compiling a new agent.
 
     python benchmarks/engine.py [OUT] [CASE ...]
     python benchmarks/engine.py OUT --summary    # rewrite summary.md and the figure only
@@ -42,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree")
+CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "values")
 T_FINAL = 30.0
 
 
@@ -67,7 +71,7 @@ def _warm(design) -> None:
     """Compile (or load) the kernel outside the timings."""
     import scalesync as ss
 
-    for method in ("RK45", "RKC"):
+    for method in ("MR", "RK45", "RKC"):
         ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
                     engine="numba", method=method, progress=False)  # fmt: skip
 
@@ -233,6 +237,57 @@ def case_scaling() -> dict:
     return {"rows": rows, "exponent": slope}
 
 
+def case_values() -> dict:
+    import functools
+    import tempfile
+
+    import scalesync as ss
+    from scalesync._simulate import _simulate
+
+    net = ss.networks.scale_free(10**5, m=2, seed=1)
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    original = _simulate.integrate_fast
+    best: dict[str, float] = {}
+    steps: dict[str, int] = {}
+    finals: dict[str, np.ndarray] = {}
+    for values in ("literal", "runtime"):  # compile both outside the timings
+        _simulate.integrate_fast = functools.partial(original, values=values)
+        _warm(design)
+    try:
+        for _ in range(3):
+            for values in ("literal", "runtime"):
+                _simulate.integrate_fast = functools.partial(original, values=values)
+                sim, wall = _run(design, net, rtol=1e-8)
+                best[values] = min(best.get(values, np.inf), wall)
+                steps[values], finals[values] = sim.stats["n_steps"], sim.x[-1]
+    finally:
+        _simulate.integrate_fast = original
+    # a new agent in a fresh cache: what its first run costs
+    agent = ss.Agent(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [2.0]]),
+                     np.array([[1.0, 0.5]]))  # fmt: skip
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["SCALESYNC_CACHE_DIR"] = cache
+        fresh = ss.design(agent, coupling="partial")
+        t0 = time.perf_counter()
+        ss.simulate(fresh, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False)
+        compile_s = time.perf_counter() - t0
+        other = ss.design(agent, coupling="partial", coupling_gain=2.0, observer_decay=1.5)
+        t0 = time.perf_counter()
+        ss.simulate(other, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False)
+        reuse_s = time.perf_counter() - t0
+    return {
+        "N": 10**5,
+        "rtol": 1e-8,
+        "runtime_s": best["runtime"],
+        "literal_s": best["literal"],
+        "ratio_runtime_over_literal": best["runtime"] / best["literal"],
+        "steps": steps,
+        "max_difference": float(np.abs(finals["runtime"] - finals["literal"]).max()),
+        "first_run_new_agent_s": compile_s,
+        "first_run_other_gains_s": reuse_s,
+    }
+
+
 def _machine() -> dict:
     import numba
     import scipy
@@ -255,7 +310,7 @@ def run_case(name: str) -> dict:
     if name == "large-tree":
         return case_large("tree")
     return {"accurate": case_accurate, "stiff": case_stiff, "batch": case_batch,
-            "scaling": case_scaling}[name]()  # fmt: skip
+            "scaling": case_scaling, "values": case_values}[name]()  # fmt: skip
 
 
 def summary(results: dict) -> str:
@@ -317,6 +372,16 @@ def summary(results: dict) -> str:
             f"- Time per step (scale-free): {pts}; fitted exponent against edges + agents "
             f"**{r['exponent']:.2f}**."
         )
+    if "values" in c:
+        r = c["values"]
+        lines.append(
+            f"- Numbers at run time against literals (N = 10⁵, rtol {r['rtol']:g}): "
+            f"{r['runtime_s']:.1f} s against {r['literal_s']:.1f} s, ratio "
+            f"**{r['ratio_runtime_over_literal']:.2f}** (same steps; largest difference of "
+            f"the final states {r['max_difference']:.1e}). A new agent's first run, "
+            f"compiling: {r['first_run_new_agent_s']:.0f} s; the same agent with other gains "
+            f"afterwards: {r['first_run_other_gains_s']:.2f} s."
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -367,7 +432,7 @@ def main(argv: list[str]) -> None:
         if proc.returncode != 0 or not line:
             print(proc.stdout[-2000:], proc.stderr[-4000:], file=sys.stderr)
             raise SystemExit(f"case {name} failed")
-        results["cases"][name] = json.loads(line[-1][7:])
+        results["cases"][name] = json.loads(line[-1][7:]) | {"date": time.strftime("%Y-%m-%d")}
         path.write_text(json.dumps(results, indent=2))  # kept after every case
         print(f"[engine] {name}: {results['cases'][name]}", flush=True)
     (out / "summary.md").write_text(summary(results))

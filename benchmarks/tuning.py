@@ -214,14 +214,19 @@ def main() -> None:
     parts = ("small",) if "--small" in args else ("small", "large")
     cases = [a for a in args if a != "--small"] or list(CASES)
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    report = ["## Tuning on held-out networks", "", _machine(), ""]
-    if parts == ("small",):
-        report += ["N = 3, 10 and 100 only (`--small`).", ""]
     for case in cases:
-        report += summarise(case, run_case(case, out, parts), out)
-    report.append(f"Total wall time {time.perf_counter() - start:.0f} s.")
-    (out / "summary.md").write_text("\n".join(report) + "\n")
+        start = time.perf_counter()
+        section = summarise(case, run_case(case, out, parts), out)
+        if parts == ("small",):
+            section.insert(2, "N = 3, 10 and 100 only (`--small`).\n")
+        section.insert(2, _machine() + f" Campaigns: {time.perf_counter() - start:.0f} s.\n")
+        (out / f"summary_{case}.md").write_text("\n".join(section) + "\n")
+    # the summary gathers every case measured so far, each with its own date and machine
+    report = ["## Tuning on held-out networks", ""]
+    for case in CASES:
+        if (out / f"summary_{case}.md").exists():
+            report.append((out / f"summary_{case}.md").read_text())
+    (out / "summary.md").write_text("\n".join(report))
     print("\n".join(report))
 
 

@@ -14,7 +14,7 @@ from conftest import ALL_PROTOCOLS
 from scalesync._simulate import _fast
 from scalesync._simulate._fast import from_error, to_error
 from scalesync._simulate._kernel import kernel_for
-from scalesync._simulate._simulate import choose_engine
+from scalesync._simulate._simulate import choose_engine, network_rate, stiffness_rate
 
 T_EVAL = np.linspace(0.0, 40.0, 9)
 
@@ -157,6 +157,22 @@ def test_engine_selection():
     stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))
     assert choose_engine(stiff_small, "auto") == ("scipy", "BDF")
     assert set(ss.ENGINES) == {"numba", "scipy"}
+
+
+def test_stiff_agent_loop_stays_multirate_and_agrees():
+    # Example 2's gains put an eigenvalue near -143 into the agent loop, not the network
+    # part: the multirate method gives it to each agent's own steps
+    loop = ss.ClosedLoop(ss.example(2).design(), ss.networks.paper_network(1))
+    assert stiffness_rate(loop) > 100 > 50 > network_rate(loop)
+    assert choose_engine(loop, "auto") == ("numba", "MR")
+    kw = dict(t_final=40.0, seed=4, t_eval=T_EVAL, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ss.StiffnessWarning)
+        auto = ss.simulate(loop.design, loop.network, **kw)
+    assert auto.settings["method"] == "MR"
+    ref = ss.simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
+                      **kw)  # fmt: skip
+    assert _rel_dev(auto, ref) < 1e-4
 
 
 @pytest.mark.parametrize(

@@ -186,3 +186,26 @@ def test_settling_floor():
     big = networks.random_tree(6000, extra_edges=6000, seed=0)
     floor = big.settling_floor(1e-3)
     assert floor is None or floor > 0
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda s: ss.networks.scale_free(300, m=2, seed=s),
+        lambda s: ss.networks.scale_free(300, m=2, hubs="receive", seed=s),
+        lambda s: ss.networks.random_tree(200, extra_edges=150, seed=s),
+        lambda s: ss.networks.forest(150, n_roots=3, extra_edges=40, seed=s),
+    ],
+)
+def test_spectral_radius_bound_holds_and_sees_hubs_that_receive(make):
+    for seed in range(3):
+        net = make(seed)
+        radius = np.abs(np.linalg.eigvals(net.expanded_laplacian().toarray())).max()
+        bound = net.spectral_radius_bound()
+        assert radius <= bound * (1 + 1e-12)
+        # never looser than the row bound, and as good as the column bound
+        inn, out = net.in_degree, net.out_degree
+        assert bound <= (2 * inn + net.iota).max()
+        assert bound <= (inn + net.iota + out).max()
+    if net.in_degree.max() > 3 * net.out_degree.max():  # hubs receive: within 1.5× of ρ
+        assert bound < 1.5 * radius

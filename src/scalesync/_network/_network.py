@@ -238,6 +238,27 @@ class Network:
         """Weighted in-degree ``ℓ_ii = Σ_j a_ij`` of every agent."""
         return np.asarray(self.adjacency.sum(axis=1)).ravel()
 
+    @property
+    def out_degree(self) -> NDArray[np.float64]:
+        """Weighted out-degree ``Σ_i a_ij`` of every agent ``j`` (what it sends)."""
+        return np.asarray(self.adjacency.sum(axis=0)).ravel()
+
+    def spectral_radius_bound(self) -> float:
+        """An upper bound on the spectral radius of ``L̄`` (Gershgorin).
+
+        The smaller of the row bound ``max_i (2 ℓ_ii + ι_i)`` and the column bound
+        ``max_j (ℓ_jj + ι_j + Σ_i a_ij)``: a hub that receives from many agents but sends
+        to few has ``ρ(L̄) ≈`` its in-degree, which the column bound sees and the row
+        bound overstates by a factor of about 2. Weights are taken in absolute value.
+        """
+        a = abs(self.adjacency)
+        inn = np.asarray(a.sum(axis=1)).ravel()
+        out = np.asarray(a.sum(axis=0)).ravel()
+        diag = inn + self.iota
+        if self.n_agents == 0:
+            return 0.0
+        return float(min((diag + inn).max(), (diag + out).max()))
+
     def edges(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """Arrays ``(src, dst, weight)``: ``dst`` receives from ``src`` (``a_dst,src``)."""
         coo = self.adjacency.tocoo()

@@ -21,7 +21,14 @@ from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._result import Simulation
 
-__all__ = ["ENGINES", "StiffnessWarning", "choose_method", "simulate", "stiffness_rate"]
+__all__ = [
+    "ENGINES",
+    "StiffnessWarning",
+    "choose_method",
+    "network_rate",
+    "simulate",
+    "stiffness_rate",
+]
 
 
 class StiffnessWarning(UserWarning):
@@ -52,20 +59,28 @@ _STIFF_RATE = 50.0
 _IMPLICIT_MAX_SIZE = 20_000
 
 
-def stiffness_rate(loop: ClosedLoop) -> float:
-    """Bound on the fastest linear-regime rate of the networked loop.
+def network_rate(loop: ClosedLoop) -> float:
+    """Bound on the fastest linear rate of the network part of the loop.
 
-    The largest of: the fastest eigenvalue of the agent loop ``A + B·feedback``, of the
-    observer ``A - FC``, and the coupling ``c L̄`` (at most ``c`` times twice the largest
-    weighted in-degree plus one, by Gershgorin).
+    In error coordinates (see :mod:`scalesync._simulate._kernel`) the network rows
+    ``(ε, ξ)`` are linear, with the spectrum of ``I⊗A - c L̄⊗I`` and of the observer
+    ``A - FC``: the larger of ``|λ(A - FC)|`` and ``c`` times
+    :meth:`Network.spectral_radius_bound` (the smaller of Gershgorin's row and column
+    bounds). This is what holds the multirate method's global steps.
     """
     d = loop.design
-    rates = [float(np.abs(d.linear_loop_eigenvalues).max())]
+    rates = [d.coupling_gain * loop.network.spectral_radius_bound()]
     obs = d.observer_eigenvalues
     if obs is not None:
         rates.append(float(np.abs(obs).max()))
-    rates.append(d.coupling_gain * (2.0 * float(loop.network.in_degree.max()) + 1.0))
     return max(rates)
+
+
+def stiffness_rate(loop: ClosedLoop) -> float:
+    """Bound on the fastest linear-regime rate of the networked loop: the larger of
+    :func:`network_rate` and the fastest eigenvalue of the agent loop ``A + B·feedback``.
+    """
+    return max(float(np.abs(loop.design.linear_loop_eigenvalues).max()), network_rate(loop))
 
 
 def choose_method(loop: ClosedLoop) -> str:
@@ -77,15 +92,16 @@ def choose_method(loop: ClosedLoop) -> str:
 def choose_engine(loop: ClosedLoop, method: str) -> tuple[str, str]:
     """The engine and method ``simulate(engine="auto", method=method)`` uses.
 
-    The compiled engine with Dormand-Prince; for a stiff loop, SciPy's BDF (exact sparse
-    Jacobian) while the state is small enough for its sparse LU, else the compiled
-    Runge-Kutta-Chebyshev; a SciPy method asked for by name goes to SciPy.
+    The compiled multirate method while the network part is not stiff (a stiff agent
+    loop costs it only each agent's own steps); for a stiff network part, SciPy's BDF
+    (exact sparse Jacobian) while the state is small enough for its sparse LU, else the
+    compiled Runge-Kutta-Chebyshev; a SciPy method asked for by name goes to SciPy.
     """
     if method not in ("auto", *FAST_METHODS):
         return "scipy", method
     if method != "auto":
         return "numba", method
-    if stiffness_rate(loop) <= _STIFF_RATE:
+    if network_rate(loop) <= _STIFF_RATE:
         return "numba", "MR"
     if loop.size <= _IMPLICIT_MAX_SIZE:
         return "scipy", "BDF"
@@ -250,7 +266,7 @@ def simulate(
     if engine == "auto":
         engine, method = choose_engine(loop, method)
     elif method == "auto":
-        stiff = stiffness_rate(loop) > _STIFF_RATE
+        stiff = network_rate(loop) > _STIFF_RATE
         method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "MR")
     if requested == "auto":
         rate = stiffness_rate(loop)
@@ -265,7 +281,7 @@ def simulate(
                 StiffnessWarning,
                 stacklevel=2,
             )
-        elif rate > _STIFF_RATE and method in ("RK45", "MR"):
+        elif rate > _STIFF_RATE and method == "RK45":
             warnings.warn(
                 f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
                 f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and too "
