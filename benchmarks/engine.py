@@ -382,6 +382,12 @@ def summary(results: dict) -> str:
             f"compiling: {r['first_run_new_agent_s']:.0f} s; the same agent with other gains "
             f"afterwards: {r['first_run_other_gains_s']:.2f} s."
         )
+    dates = sorted({r["date"] for r in c.values() if "date" in r})
+    if len(dates) > 1:
+        by = "; ".join(
+            f"{d}: {', '.join(k for k, r in c.items() if r.get('date') == d)}" for d in dates
+        )
+        lines += ["", f"Cases measured on more than one day, same machine ({by})."]
     return "\n".join(lines) + "\n"
 
 

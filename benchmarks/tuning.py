@@ -3,11 +3,12 @@
 For each case (the paper's Example 1 and Example 2, partial-state, and a neutrally stable
 agent), three designs — the paper's gains (where the paper gives them), scalesync's default
 design and the tuned design (``ss.tune(agent, seed=0, evaluations=80)``) — are run as
-campaigns on networks
-the tuner never saw: three families (random tree with extra edges, scale-free, forest with
-two roots), N = 3, 10, 100 (three seeds each) and N = 1000 (one seed each), initial entries
-of magnitudes 10 and 100, until the relative synchronization error is 1e-3. Every run also
-records the network's floor ``ln(1e3) / min Re λ(L̄)``.
+campaigns on networks the tuner never saw (Example 2 adds ``tuned-100``, tuned for
+initial magnitude 100 alone, ``magnitudes=(100,)``, the magnitude of its target): three
+families (random tree with extra edges, scale-free, forest with two roots), N = 3, 10,
+100 (three seeds each) and N = 1000 (one seed each), initial entries of magnitudes 10 and
+100, until the relative synchronization error is 1e-3. Every run also records the
+network's floor ``ln(1e3) / min Re λ(L̄)``.
 
 Runs that exhaust their budget count at the time they reached: the paper's medians are then
 lower bounds, and so are the speed-ups computed from them (marked ``≥``).
@@ -47,6 +48,32 @@ def neutral_agent() -> ss.Agent:
     return ss.Agent(A, B, C)
 
 
+#: Further tuned designs, by case: label -> the magnitudes of their objective. Example 2's
+#: target concerns size 100 alone, so the tuner is also asked for that alone.
+EXTRA = {"example2": {"tuned-100": (100.0,)}}
+
+
+def _tuned(agent: ss.Agent, base: ss.Design, cache: Path, magnitudes: tuple[float, ...]):
+    """The tuned design, from ``cache`` when it exists (written on the first run)."""
+    if cache.exists():
+        return _candidate(base, json.loads(cache.read_text())["parameters"])
+    tuned = ss.tune(agent, coupling="partial", seed=0, evaluations=EVALUATIONS,
+                    magnitudes=magnitudes)  # fmt: skip
+    t = tuned.tuning
+    keep = {
+        "parameters": t.parameters,
+        "start": t.start,
+        "baseline": t.baseline,
+        "value": t.value,
+        "evaluations": t.evaluations,
+        "wall_time": t.wall_time,
+        "training_networks": t.training_networks,
+        "objective": t.objective,
+    }
+    cache.write_text(json.dumps(keep, indent=2))
+    return tuned
+
+
 def designs(case: str, out: Path) -> dict[str, ss.Design]:
     agent = ss.example(int(case[-1])).agent if case.startswith("example") else neutral_agent()
     found: dict[str, ss.Design] = {}
@@ -54,29 +81,9 @@ def designs(case: str, out: Path) -> dict[str, ss.Design]:
         found["paper"] = ss.example(int(case[-1])).design()
     base = ss.design(agent, coupling="partial")
     found["default"] = base
-    cache = out / f"tuned_{case}.json"
-    if cache.exists():
-        info = json.loads(cache.read_text())
-        found["tuned"] = _candidate(base, info["parameters"])
-    else:
-        tuned = ss.tune(agent, coupling="partial", seed=0, evaluations=EVALUATIONS)
-        t = tuned.tuning
-        cache.write_text(
-            json.dumps(
-                {
-                    "parameters": t.parameters,
-                    "start": t.start,
-                    "baseline": t.baseline,
-                    "value": t.value,
-                    "evaluations": t.evaluations,
-                    "wall_time": t.wall_time,
-                    "training_networks": t.training_networks,
-                    "objective": t.objective,
-                },
-                indent=2,
-            )
-        )
-        found["tuned"] = tuned
+    found["tuned"] = _tuned(agent, base, out / f"tuned_{case}.json", MAGNITUDES)
+    for label, mags in EXTRA.get(case, {}).items():
+        found[label] = _tuned(agent, base, out / f"{label.replace('-', '_')}_{case}.json", mags)
     return found
 
 
@@ -86,7 +93,9 @@ PARTS = {"small": ((3, 10, 100), 3), "large": ((1000,), 1)}
 def run_case(case: str, out: Path, parts: tuple[str, ...]) -> dict[str, list[dict]]:
     results = {}
     for label, d in designs(case, out).items():
-        budget = 60.0 if label == "paper" else 600.0
+        # Example 1's paper gains need ~4e4 time units from size 100: their runs stop at a
+        # minute, and the lower bound they leave already shows the ratio
+        budget = 60.0 if (case, label) == ("example1", "paper") else 600.0
         records = []
         for part in parts:
             sizes, seeds = PARTS[part]
@@ -174,13 +183,16 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
         ax.set_xlabel("N")
         ax.set_title(f"{case}, initial magnitude {M:g}")
         ax.grid(alpha=0.3, which="both")
-        if "paper" in medians:
-            (p, p_ok), (t, _) = medians["paper"], medians["tuned"]
+        for label in ("tuned", *EXTRA.get(case, {})):
+            (t, _) = medians[label]
+            if "paper" in medians:
+                p, p_ok = medians["paper"]
+                lines.append(
+                    f"| {M:g} | paper / {label} | | | {'' if p_ok else '≥ '}{p / t:.3g}× | | | |"
+                )
             lines.append(
-                f"| {M:g} | paper / tuned | | | {'' if p_ok else '≥ '}{p / t:.3g}× | | | |"
+                f"| {M:g} | default / {label} | | | {medians['default'][0] / t:.3g}× | | | |"
             )
-        (d0, _), (t, _) = medians["default"], medians["tuned"]
-        lines.append(f"| {M:g} | default / tuned | | | {d0 / t:.3g}× | | | |")
     axes[0].set_ylabel("median settling time (rel. error 1e-3); △ = lower bound")
     axes[-1].legend(fontsize="small")
     fig.tight_layout()
@@ -188,13 +200,16 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
     figs.mkdir(parents=True, exist_ok=True)
     fig.savefig(figs / f"{case}_settling_vs_n.png", dpi=100)
     plt.close(fig)
-    info = json.loads((out / f"tuned_{case}.json").read_text())
-    params = ", ".join(f"{k} = {v:.4g}" for k, v in info["parameters"].items())
-    tuned = (
-        f"Tuned with {info['evaluations']} evaluations in {info['wall_time']:.0f} s "
-        f"(objective: {info['objective']}): {params}."
-    )
-    return [*lines, "", tuned, "", f"![{case}](figures/{case}_settling_vs_n.png)", ""]
+    tuned = []
+    for label in ("tuned", *EXTRA.get(case, {})):
+        info = json.loads((out / f"{label.replace('-', '_')}_{case}.json").read_text())
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in info["parameters"].items())
+        tuned += [
+            f"`{label}`: tuned with {info['evaluations']} evaluations in "
+            f"{info['wall_time']:.0f} s (objective: {info['objective']}): {params}.",
+            "",
+        ]
+    return [*lines, "", *tuned, f"![{case}](figures/{case}_settling_vs_n.png)", ""]
 
 
 def _machine() -> str:
@@ -219,7 +234,8 @@ def main() -> None:
         section = summarise(case, run_case(case, out, parts), out)
         if parts == ("small",):
             section.insert(2, "N = 3, 10 and 100 only (`--small`).\n")
-        section.insert(2, _machine() + f" Campaigns: {time.perf_counter() - start:.0f} s.\n")
+        took = f" This run: {time.perf_counter() - start:.0f} s (campaigns resume from stores)."
+        section.insert(2, _machine() + took + "\n")
         (out / f"summary_{case}.md").write_text("\n".join(section) + "\n")
     # the summary gathers every case measured so far, each with its own date and machine
     report = ["## Tuning on held-out networks", ""]
