@@ -251,12 +251,12 @@ class Network:
         to few has ``ρ(L̄) ≈`` its in-degree, which the column bound sees and the row
         bound overstates by a factor of about 2. Weights are taken in absolute value.
         """
+        if self.n_agents == 0:
+            return 0.0
         a = abs(self.adjacency)
         inn = np.asarray(a.sum(axis=1)).ravel()
         out = np.asarray(a.sum(axis=0)).ravel()
         diag = inn + self.iota
-        if self.n_agents == 0:
-            return 0.0
         return float(min((diag + inn).max(), (diag + out).max()))
 
     def edges(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
