@@ -23,6 +23,9 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   kernel with the system's numbers passed at run time (the default; one compilation
   serves every gain of an agent) against the kernel with them compiled in as literals,
   each the best of three alternating runs; and the cost of compiling a new agent.
+- ``passes``: where a step's time goes at N = 10⁶ (scale-free): one derivative pass
+  (gathers and right-hand side), one Dormand-Prince step on the whole state and on the
+  network rows alone, and the multirate method's per-agent χ integration over a step.
 
     python benchmarks/engine.py [OUT] [CASE ...]
     python benchmarks/engine.py OUT --summary    # rewrite summary.md and the figure only
@@ -46,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "values")
+CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "values", "passes")
 T_FINAL = 30.0
 
 
@@ -288,6 +291,55 @@ def case_values() -> dict:
     }
 
 
+def case_passes() -> dict:
+    from scipy import integrate, sparse
+
+    import scalesync as ss
+    from scalesync._simulate._kernel import kernel_for
+
+    N = 10**6
+    net = ss.networks.scale_free(N, m=2, seed=1)
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    L = sparse.csr_array(net.expanded_laplacian())
+    csr = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data)
+    rng = np.random.default_rng(0)
+
+    def best_of(f, *args, repeat=3):
+        spent = np.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            f(*args)
+            spent = min(spent, time.perf_counter() - t0)
+        return spent
+
+    out: dict = {"N": N}
+    for part in ("full", "network"):
+        k = kernel_for(design, np.ones(1), part)
+        m, PR = k.module, k.params
+        W = rng.standard_normal((N, m.WIDTH))
+        Y, K = np.empty_like(W), np.zeros((7, N, m.WIDTH))
+        G = np.empty((2, N, m.EXCHANGE))
+        slot, gstart = np.arange(7), np.array([0, N])
+        errsq, status = np.zeros(1), np.zeros(2)
+        m.exchange(W, G[0], PR)
+        m.derivative(W, G[0], *csr, K[0], PR)  # compile outside the timings
+        out[f"{part}_rows_per_agent"] = m.WIDTH
+        out[f"{part}_derivative_s"] = best_of(m.derivative, W, G[0], *csr, K[1], PR)
+        out[f"{part}_dp_step_s"] = best_of(m.dp_step, W, Y, K, slot, G, 0.2, 0.01, *csr,
+                                           1e-9, 1e-3, gstart, errsq, status, PR)  # fmt: skip
+    # the per-agent chi over one global step of 0.5 (what MR adds to each step)
+    n, tab = design.agent.n, integrate.RK45
+    X = rng.standard_normal((N, n))
+    work = [np.zeros((n, 5)), np.zeros((n, 5)), np.zeros((7, n))]
+    work += [np.zeros(n) for _ in range(3)]  # xs, ys, fv
+    A = np.ascontiguousarray(design.agent.A)
+    t0 = time.perf_counter()
+    m._all_chi(X, W, K, slot, tab.P, 0.5, 0.5, np.full(N, 0.5), A, 1.0, True, 1e-3, 1e-9,
+               tab.A, tab.B, tab.C, tab.E, *work, PR)  # fmt: skip
+    out["chi_per_step_s"] = time.perf_counter() - t0
+    return out
+
+
 def _machine() -> dict:
     import numba
     import scipy
@@ -309,8 +361,9 @@ def run_case(name: str) -> dict:
         return case_large("sf")
     if name == "large-tree":
         return case_large("tree")
-    return {"accurate": case_accurate, "stiff": case_stiff, "batch": case_batch,
-            "scaling": case_scaling, "values": case_values}[name]()  # fmt: skip
+    cases = {"accurate": case_accurate, "stiff": case_stiff, "batch": case_batch,
+             "scaling": case_scaling, "values": case_values, "passes": case_passes}  # fmt: skip
+    return cases[name]()
 
 
 def summary(results: dict) -> str:
@@ -381,6 +434,17 @@ def summary(results: dict) -> str:
             f"the final states {r['max_difference']:.1e}). A new agent's first run, "
             f"compiling: {r['first_run_new_agent_s']:.0f} s; the same agent with other gains "
             f"afterwards: {r['first_run_other_gains_s']:.2f} s."
+        )
+    if "passes" in c:
+        r = c["passes"]
+        lines.append(
+            f"- Where a step goes (N = 10⁶, scale-free): one derivative pass "
+            f"{r['full_derivative_s'] * 1e3:.0f} ms; one Dormand-Prince step "
+            f"{r['full_dp_step_s'] * 1e3:.0f} ms on the whole state "
+            f"({r['full_rows_per_agent']} rows per agent) and "
+            f"{r['network_dp_step_s'] * 1e3:.0f} ms on the network rows "
+            f"({r['network_rows_per_agent']}); the per-agent χ over a step of 0.5 "
+            f"{r['chi_per_step_s'] * 1e3:.0f} ms."
         )
     dates = sorted({r["date"] for r in c.values() if "date" in r})
     if len(dates) > 1:
