@@ -333,9 +333,10 @@ def case_passes() -> dict:
     work = [np.zeros((n, 5)), np.zeros((n, 5)), np.zeros((7, n))]
     work += [np.zeros(n) for _ in range(3)]  # xs, ys, fv
     A = np.ascontiguousarray(design.agent.A)
-    t0 = time.perf_counter()
-    m._all_chi(X, W, K, slot, tab.P, 0.5, 0.5, np.full(N, 0.5), A, 1.0, True, 1e-3, 1e-9,
-               tab.A, tab.B, tab.C, tab.E, *work, PR)  # fmt: skip
+    for rows in (slice(0, 10), slice(None)):  # the first compiles (or loads)
+        t0 = time.perf_counter()
+        m._all_chi(np.ascontiguousarray(X[rows]), W, K, slot, tab.P, 0.5, 0.5, np.full(N, 0.5),
+                   A, 1.0, True, 1e-3, 1e-9, tab.A, tab.B, tab.C, tab.E, *work, PR)  # fmt: skip
     out["chi_per_step_s"] = time.perf_counter() - t0
     return out
 
