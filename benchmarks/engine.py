@@ -7,7 +7,7 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   on a random tree with 10⁶ extra edges, t in [0, 30], rtol 1e-3, end to end (network,
   design, simulation) with the peak memory of the process; accuracy against the same run
   at rtol 1e-6 (RMS of the final states over the initial synchronization error).
-- ``accurate``: N = 10⁵ (scale-free), the default tolerance (rtol 1e-6), against a run
+- ``accurate``: N = 10⁵ (scale-free), the default tolerance (rtol 1e-8), against a run
   at rtol 1e-10.
 - ``stiff``: N = 10⁵ on a scale-free network whose hubs *receive* (λ_max(L̄) ≈ max
   in-degree ≈ 1400): what ``simulate`` picks (Runge-Kutta-Chebyshev, rtol 1e-4) against
@@ -57,8 +57,14 @@ def _peak_gib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
-def _rms(a: np.ndarray, b: np.ndarray, scale: float) -> float:
-    return float(np.sqrt(np.mean((a - b) ** 2)) / scale)
+def _scale(ref) -> float:
+    """The initial synchronization error of a run: what accuracies are relative to."""
+    return float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
+
+
+def _accuracy(sim, ref) -> float:
+    """RMS of the final states of ``sim`` against ``ref``, over the initial sync error."""
+    return float(np.sqrt(np.mean((sim.x[-1] - ref.x[-1]) ** 2)) / _scale(ref))
 
 
 def _run(design, net, **kw):
@@ -95,7 +101,6 @@ def case_large(family: str) -> dict:
     total = time.perf_counter() - start
     peak = _peak_gib()
     ref, ref_wall = _run(design, net, rtol=1e-6)
-    scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
     return {
         "N": N,
         "edges": int(net.n_edges),
@@ -104,7 +109,7 @@ def case_large(family: str) -> dict:
         "end_to_end_s": total,
         "peak_gib": peak,
         "steps": sim.stats["n_steps"],
-        "accuracy_vs_rtol_1e-6": _rms(sim.x[-1], ref.x[-1], scale),
+        "accuracy_vs_rtol_1e-6": _accuracy(sim, ref),
         "reference_s": ref_wall,
         "reference_steps": ref.stats["n_steps"],
     }
@@ -118,13 +123,12 @@ def case_accurate() -> dict:
     _warm(design)
     sim, wall = _run(design, net)  # default tolerances
     ref, ref_wall = _run(design, net, rtol=1e-10)
-    scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
     return {
         "N": 10**5,
         "rtol": sim.settings["rtol"],
         "simulate_s": wall,
         "steps": sim.stats["n_steps"],
-        "accuracy_vs_rtol_1e-10": _rms(sim.x[-1], ref.x[-1], scale),
+        "accuracy_vs_rtol_1e-10": _accuracy(sim, ref),
         "reference_s": ref_wall,
         "reference_steps": ref.stats["n_steps"],
     }
@@ -142,7 +146,6 @@ def case_stiff() -> dict:
         auto, wall = _run(design, net, rtol=1e-4)
     out["warning"] = str(caught[0].message) if caught else None
     tight, tight_wall = _run(design, net, method="RKC", rtol=1e-5)
-    scale = float(np.linalg.norm(tight.x[0] - tight.xr[0], axis=1).max())
     # the baseline, held by stability to uniform steps: run for 120 s, scaled to t = 30
     import scalesync as ss
 
@@ -158,7 +161,7 @@ def case_stiff() -> dict:
         "simulate_s": wall,
         "steps": auto.stats["n_steps"],
         "nfev": auto.stats["nfev"],
-        "accuracy_vs_rtol_1e-5": _rms(auto.x[-1], tight.x[-1], scale),
+        "accuracy_vs_rtol_1e-5": _accuracy(auto, tight),
         "reference_s": tight_wall,
         "baseline": "compiled Dormand-Prince on the whole state, rtol 1e-3",
         "baseline_reached_t": reached,
@@ -185,8 +188,7 @@ def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
     for k in range(subset):
         ref = ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="scipy",
                           rtol=rtol, progress=False)  # fmt: skip
-        scale = float(np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max())
-        devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / scale))
+        devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / _scale(ref)))
     loop = (time.perf_counter() - t0) / subset * n_networks
     t0 = time.perf_counter()
     for k in range(subset):

@@ -53,6 +53,11 @@ def neutral_agent() -> ss.Agent:
 EXTRA = {"example2": {"tuned-100": (100.0,)}}
 
 
+def _tuned_file(out: Path, label: str, case: str) -> Path:
+    """Where the parameters of a tuned design are kept (``tuned_example1.json``, ...)."""
+    return out / f"{label.replace('-', '_')}_{case}.json"
+
+
 def _tuned(agent: ss.Agent, base: ss.Design, cache: Path, magnitudes: tuple[float, ...]):
     """The tuned design, from ``cache`` when it exists (written on the first run)."""
     if cache.exists():
@@ -81,9 +86,8 @@ def designs(case: str, out: Path) -> dict[str, ss.Design]:
         found["paper"] = ss.example(int(case[-1])).design()
     base = ss.design(agent, coupling="partial")
     found["default"] = base
-    found["tuned"] = _tuned(agent, base, out / f"tuned_{case}.json", MAGNITUDES)
-    for label, mags in EXTRA.get(case, {}).items():
-        found[label] = _tuned(agent, base, out / f"{label.replace('-', '_')}_{case}.json", mags)
+    for label, mags in {"tuned": MAGNITUDES, **EXTRA.get(case, {})}.items():
+        found[label] = _tuned(agent, base, _tuned_file(out, label, case), mags)
     return found
 
 
@@ -202,7 +206,7 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
     plt.close(fig)
     tuned = []
     for label in ("tuned", *EXTRA.get(case, {})):
-        info = json.loads((out / f"{label.replace('-', '_')}_{case}.json").read_text())
+        info = json.loads(_tuned_file(out, label, case).read_text())
         params = ", ".join(f"{k} = {v:.4g}" for k, v in info["parameters"].items())
         tuned += [
             f"`{label}`: tuned with {info['evaluations']} evaluations in "

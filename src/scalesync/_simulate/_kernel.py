@@ -53,7 +53,8 @@ VALUES = ("literal", "runtime")
 @dataclass(frozen=True, eq=False)
 class Kernel:
     """A compiled kernel: its module, the layout of one agent's row and the parameter
-    vector its functions take last (``PR``; empty when the numbers are literals)."""
+    vector its functions take last (``PR``; one unused entry when the numbers are
+    literals)."""
 
     module: ModuleType
     n: int
@@ -459,6 +460,14 @@ def _shrink(err):
 
 
 @njit(cache=True)
+def _fsal(slot, ns):
+    """After an accepted step the last stage is the next step's first: swap their slots."""
+    k0 = slot[0]
+    slot[0] = slot[ns]
+    slot[ns] = k0
+
+
+@njit(cache=True)
 def dp_step(W, Y, K, slot, G, a10, h, indptr, indices, data, atol, rtol, gstart, errsq,
             status, PR):
     """One Dormand-Prince step from W: Y becomes the new point, K[slot[0..6]] its stages,
@@ -562,9 +571,7 @@ def advance(W_io, Y_io, K, slot, G, indptr, indices, data, gstart, atol, rtol,
             # accept: the new point becomes W, the last stage the first (FSAL)
             W, Y = Y, W
             swapped = not swapped
-            k0 = slot[0]
-            slot[0] = slot[ns]
-            slot[ns] = k0
+            _fsal(slot, ns)
             h = h_use * factor
             rejected = False
             if fired:
@@ -1067,9 +1074,7 @@ def advance_mr(W_io, Y_io, K, slot, G, X, Xold, delta, dold, indptr, indices, da
             steps += 1
             W, Y = Y, W
             swapped = not swapped
-            k0_ = slot[0]
-            slot[0] = slot[ns]
-            slot[ns] = k0_
+            _fsal(slot, ns)
             h = max(h, h_use * factor) if clipped else h_use * factor
             rejected = False
             if fired:
