@@ -156,7 +156,7 @@ def test_engine_selection():
     assert choose_engine(small, "RKC") == ("numba", "RKC")
     stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))
     assert choose_engine(stiff_small, "auto") == ("scipy", "BDF")
-    assert set(ss.ENGINES) == {"numba", "scipy"}
+    assert set(ss.ENGINES) == {"numba", "scipy", "jax"}
 
 
 def test_stiff_agent_loop_stays_multirate_and_agrees():
@@ -178,7 +178,7 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"engine": "fortran"}, "unknown engine 'fortran'.*'numba', 'scipy'"),
+        ({"engine": "fortran"}, "unknown engine 'fortran'.*'numba', 'scipy', 'jax'"),
         ({"engine": "numba", "method": "BDF"}, "engine 'numba' has methods"),
         ({"engine": "scipy", "method": "RKC"}, "belongs to the compiled engine"),
         ({"method": "Euler"}, "unknown method 'Euler'"),

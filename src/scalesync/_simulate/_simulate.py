@@ -18,6 +18,7 @@ from .._validation import as_positive_float
 from ._driver import IMPLICIT, METHODS, Outcome, integrate_loop
 from ._fast import from_error, integrate_fast, to_error
 from ._initial import draw_entries
+from ._jax import integrate_jax
 from ._model import ClosedLoop
 from ._result import Simulation
 
@@ -37,7 +38,7 @@ class StiffnessWarning(UserWarning):
 
 #: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
 #: default) and ``"scipy"`` (SciPy's ODE solvers, the reference).
-ENGINES: tuple[str, ...] = ("numba", "scipy")
+ENGINES: tuple[str, ...] = ("numba", "scipy", "jax")
 #: Methods of the compiled engine: multirate Dormand-Prince (``"MR"``: global steps on the
 #: linear network part, every agent's saturated part on its own steps; the default),
 #: Dormand-Prince 5(4) on the whole state (``"RK45"``, as SciPy's) and damped
@@ -45,7 +46,9 @@ ENGINES: tuple[str, ...] = ("numba", "scipy")
 #: grows with the square of its stage count, for networks whose in-degrees make them stiff).
 FAST_METHODS: tuple[str, ...] = ("MR", "RK45", "RKC")
 #: Default relative tolerance of each engine.
-DEFAULT_RTOL = {"numba": 1e-8, "scipy": 1e-6}
+DEFAULT_RTOL = {"numba": 1e-8, "scipy": 1e-6, "jax": 1e-8}
+#: Methods of the JAX engine (Dormand-Prince 5(4) on the whole state, as SciPy's RK45).
+JAX_METHODS: tuple[str, ...] = ("RK45",)
 #: The compiled engine keeps recorded trajectories under about this many bytes by
 #: recording fewer points (``max_points``) on large networks.
 RECORD_BYTES = 256 * 2**20
@@ -169,15 +172,18 @@ def simulate(
         Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
         first falls to ``until`` (the horizon ``t_final`` still caps the run; a run that
         starts below ``until`` goes on to ``t_final``).
-    engine : {"auto", "numba", "scipy"}
+    engine : {"auto", "numba", "scipy", "jax"}
         ``"numba"``: compiled for this system, in error coordinates (see
-        docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference; ``"auto"``
-        (default): ``"numba"``, or ``"scipy"`` for a method only it has and for stiff
-        loops small enough for its implicit BDF.
+        docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference; ``"jax"``:
+        Dormand-Prince in error coordinates with JAX, on a GPU when JAX has one (extra
+        ``gpu``; records at ``t_eval`` or at ``max_points`` evenly spaced times);
+        ``"auto"`` (default): ``"numba"``, or ``"scipy"`` for a method only it has and for
+        stiff loops small enough for its implicit BDF.
     method : str, default "auto"
         ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
         part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
-        ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks), ``"DOP853"``,
+        ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks; ``"jax"`` has
+        RK45 only), ``"DOP853"``,
         ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` (``"scipy"``) or ``"auto"``: MR
         (compiled engine) or RK45 (SciPy's), or when the network or gains make the problem
         stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
@@ -185,7 +191,8 @@ def simulate(
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (its
         trajectories then stay within 1e-3 of a tight reference, relative to the initial
         synchronization error, on the test problems; 1e-6 does not under saturation) and
-        to ``1e-6`` with SciPy's; ``atol`` defaults to ``1e-3 · rtol · max(1, max |z0|)``.
+        to ``1e-6`` with SciPy's (``1e-8`` with JAX); ``atol`` defaults to
+        ``1e-3 · rtol · max(1, max |z0|)``.
         Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
         for accurate trajectories.
     t_eval : array_like, optional
@@ -233,6 +240,11 @@ def simulate(
             f"engine 'numba' has methods {list(FAST_METHODS)}; got method={method!r}: pass "
             "engine='scipy' for SciPy's methods"
         )
+    if engine == "jax" and method not in ("auto", *JAX_METHODS):
+        raise ValueError(
+            f"engine 'jax' has methods {list(JAX_METHODS)}; got method={method!r}: pass "
+            "engine='numba' or 'scipy' for the others"
+        )
     t_final = as_positive_float(t_final, "t_final")
     if rtol is not None:
         rtol = as_positive_float(rtol, "rtol")
@@ -265,6 +277,8 @@ def simulate(
     requested = method
     if engine == "auto":
         engine, method = choose_engine(loop, method)
+    elif engine == "jax":
+        method = "RK45"
     elif method == "auto":
         stiff = network_rate(loop) > _STIFF_RATE
         method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "MR")
@@ -297,8 +311,9 @@ def simulate(
     atol = as_positive_float(atol, "atol")
 
     start = time.perf_counter()
-    if engine == "numba":
-        out = _integrate_numba(
+    if engine in ("numba", "jax"):
+        out = _integrate_error_rows(
+            engine,
             loop,
             x0_,
             c0_,
@@ -413,7 +428,8 @@ def _integrate_scipy(
     )
 
 
-def _integrate_numba(
+def _integrate_error_rows(
+    engine: str,
     loop: ClosedLoop,
     x0_: NDArray[np.float64],
     c0_: NDArray[np.float64],
@@ -435,27 +451,34 @@ def _integrate_numba(
     W0 = to_error(x0_, c0_, xr0_, Lbar, loop.partial)
     err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
     points = max(2, min(max_points, RECORD_BYTES // (8 * W0.size)))
-    out = integrate_fast(
-        loop.design,
-        Lbar,
-        W0,
-        gstart=np.array([0, N], dtype=np.int64),
-        scale=np.array([err0 if err0 > 0 else 1.0]),
-        roots=np.asarray(loop.network.roots, dtype=np.int64),
-        method=method,
-        rho=stiffness_rate(loop),
-        t_final=t_final,
-        rtol=rtol,
-        atol=atol,
-        saturation=loop.saturation,
-        records=t_eval,
-        max_points=points,
-        record_states=True,
-        until=until,
-        max_steps=max_steps,
-        max_wall_time=max_wall_time,
-        progress=progress,
-    )
+    s0 = err0 if err0 > 0 else 1.0
+    common: dict[str, Any] = {
+        "t_final": t_final,
+        "rtol": rtol,
+        "atol": atol,
+        "saturation": loop.saturation,
+        "records": t_eval,
+        "max_points": points,
+        "until": until,
+        "max_steps": max_steps,
+        "max_wall_time": max_wall_time,
+        "progress": progress,
+    }
+    if engine == "jax":
+        out = integrate_jax(loop.design, Lbar, W0, scale=s0, **common)
+    else:
+        out = integrate_fast(
+            loop.design,
+            Lbar,
+            W0,
+            gstart=np.array([0, N], dtype=np.int64),
+            scale=np.array([s0]),
+            roots=np.asarray(loop.network.roots, dtype=np.int64),
+            method=method,
+            rho=stiffness_rate(loop),
+            record_states=True,
+            **common,
+        )
     assert out.W is not None
     A = loop.design.agent.A
     z = np.empty((out.t.size, loop.size))

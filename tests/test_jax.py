@@ -1,0 +1,111 @@
+"""The JAX engine (on the CPU here): agreement with the reference, events, budgets, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import scalesync as ss
+from conftest import ALL_PROTOCOLS
+from scalesync._simulate import _jax
+
+pytest.importorskip("jax")
+
+T_EVAL = np.linspace(0.0, 40.0, 9)
+
+
+def _rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
+    scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()
+    return float(np.abs(a.x - b.x).max() / scale)
+
+
+@pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
+def test_jax_engine_matches_the_reference_under_saturation(designs, number, kind, coupling):
+    d = designs[number]
+    net = ss.networks.random_tree(12, extra_edges=6, seed=number)
+    kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=T_EVAL, progress=False)
+    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+    jx = ss.simulate(d, net, engine="jax", rtol=1e-11, **kw)
+    assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
+    assert jx.success and jx.settings["engine"] == "jax" and jx.settings["method"] == "RK45"
+    np.testing.assert_array_equal(jx.t, T_EVAL)  # records from the dense output
+    assert _rel_dev(jx, ref) < 1e-6
+    np.testing.assert_allclose(jx.controller, ref.controller, atol=1e-5 * np.abs(ref.x[0]).max())
+    # the default tolerance keeps the trajectory within 1e-3 of the tight reference
+    default = ss.simulate(d, net, engine="jax", **kw)
+    assert default.settings["rtol"] == 1e-8
+    assert _rel_dev(default, ref) < 1e-3
+
+
+def test_jax_engine_steps_like_the_compiled_rk45():
+    """The same rows, method and step control as the compiled engine's RK45 (SciPy's):
+    about the same steps (saturation kinks make accept/reject decisions sensitive to
+    rounding, so not exactly the same) and the same accuracy."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    kw = dict(t_final=30.0, seed=3, t_eval=[0.0, 30.0], progress=False)
+    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+    compiled = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-8, **kw)
+    jx = ss.simulate(d, net, engine="jax", rtol=1e-8, **kw)
+    assert abs(jx.stats["n_steps"] - compiled.stats["n_steps"]) <= 0.03 * compiled.stats["n_steps"]
+    assert _rel_dev(jx, ref) < 1e-4 and _rel_dev(compiled, ref) < 1e-4
+
+
+def test_jax_event_and_settling_time_agree_with_the_reference():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    kw = dict(t_final=2000.0, seed=4, until=1e-3, rtol=1e-10, progress=False)
+    ref = ss.simulate(d, net, engine="scipy", **kw)
+    jx = ss.simulate(d, net, engine="jax", **kw)
+    assert ref.status == jx.status == "synchronized"
+    assert jx.t[-1] == pytest.approx(ref.t[-1], rel=1e-6)
+    assert jx.sync_error(relative=True)[-1] == pytest.approx(1e-3, rel=1e-6)
+    assert jx.message == f"synchronized at t = {jx.t[-1]:.6g}"
+    # without t_eval: evenly spaced records up to the event
+    assert np.all(np.diff(jx.t) > 0) and jx.t.size > 100
+
+
+def test_jax_budgets():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    sim = ss.simulate(d, net, t_final=500.0, seed=1, engine="jax", max_steps=20, progress=False)
+    assert sim.status == "budget" and not sim.success
+    assert "step budget of 20" in sim.message
+    assert sim.stats["n_steps"] == 20 and 0.0 < sim.t[-1] < 500.0
+    # the record closes with the state the run stopped at
+    assert np.isfinite(sim.x[-1]).all()
+
+
+@pytest.mark.parametrize(("fill", "divergence", "steps"), [(1.0, 1e-3, 1), (np.nan, 1e8, 0)])
+def test_jax_divergence_is_reported(fill, divergence, steps):
+    """A state past the divergence bound, or not finite, ends the run as diverged."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    out = _jax.integrate_jax(
+        d, net.expanded_laplacian(), np.full((net.n_agents, 6), fill), t_final=1.0,
+        rtol=1e-6, atol=1e-9, saturation=np.ones(1), scale=1.0, records=None, max_points=10,
+        until=None, max_steps=None, max_wall_time=None, progress=False,
+        divergence=divergence,
+    )  # fmt: skip
+    assert out.status == "diverged" and "NaN, infinite or larger" in out.message
+    assert out.n_steps == steps
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"engine": "jax", "method": "MR"}, "engine 'jax' has methods \\['RK45'\\]"),
+        ({"engine": "jax", "method": "BDF"}, "engine 'jax' has methods"),
+    ],
+)
+def test_bad_jax_input(kwargs, match):
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ValueError, match=match):
+        ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
+
+
+def test_missing_jax_names_the_extra(monkeypatch):
+    monkeypatch.setattr(_jax, "available", lambda: False)
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ImportError, match=r"pip install 'scalesync\[gpu\]'"):
+        ss.simulate(d, ss.networks.paper_network(1), seed=0, engine="jax", progress=False)
