@@ -26,6 +26,14 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
 - ``passes``: where a step's time goes at N = 10⁶ (scale-free): one derivative pass
   (gathers and right-hand side), one Dormand-Prince step on the whole state and on the
   network rows alone, and the multirate method's per-agent χ integration over a step.
+- ``jax``: the JAX engine (``engine="jax"``, Dormand-Prince on the whole state) on the
+  device JAX sees, scale-free, t in [0, 30], rtol 1e-3, against the compiled engine's
+  RK45 (the same method and rows, one CPU thread) in the same run, and its accuracy
+  against the JAX engine at rtol 1e-6. On a CPU: N = 10⁵. On a GPU: N = 10⁶ (with the
+  compiled baseline) and N = 10⁷ (the goal; no baseline: it would take tens of minutes).
+  Each JAX time is the second run at that size; the first also traces and compiles.
+  Run it on a GPU machine into its own folder:
+  ``python benchmarks/engine.py benchmarks/results/engine-gpu jax``.
 
     python benchmarks/engine.py [OUT] [CASE ...]
     python benchmarks/engine.py OUT --summary    # rewrite summary.md and the figure only
@@ -49,7 +57,8 @@ from pathlib import Path
 
 import numpy as np
 
-CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "values", "passes")
+CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "values", "passes",
+         "jax")  # fmt: skip
 T_FINAL = 30.0
 
 
@@ -109,6 +118,7 @@ def case_large(family: str) -> dict:
         "end_to_end_s": total,
         "peak_gib": peak,
         "steps": sim.stats["n_steps"],
+        "method": sim.settings["method"],
         "accuracy_vs_rtol_1e-6": _accuracy(sim, ref),
         "reference_s": ref_wall,
         "reference_steps": ref.stats["n_steps"],
@@ -343,6 +353,40 @@ def case_passes() -> dict:
     return out
 
 
+def case_jax() -> dict:
+    import scalesync as ss
+    from scalesync._simulate import _jax
+
+    design = ss.design(ss.example(1).agent, coupling="partial")
+    dev = _jax.device()
+    sizes = [10**5] if dev == "cpu" else [10**6, 10**7]
+    out: dict = {"device": dev, "device_kind": _jax.device_kind(), "rows": []}
+    _warm(design)
+    for N in sizes:
+        net = ss.networks.scale_free(N, m=2, seed=1)
+        first_s = _run(design, net, engine="jax", rtol=1e-3)[1]
+        jx, jax_s = _run(design, net, engine="jax", rtol=1e-3)
+        ref, ref_s = _run(design, net, engine="jax", rtol=1e-6)
+        row = {
+            "N": N,
+            "jax_s": jax_s,
+            "jax_first_s": first_s,
+            "steps": jx.stats["n_steps"],
+            "accuracy_vs_rtol_1e-6": _accuracy(jx, ref),
+            "reference_s": ref_s,
+        }
+        if N <= 10**6:
+            base, base_s = _run(design, net, engine="numba", method="RK45", rtol=1e-3)
+            row |= {
+                "numba_rk45_s": base_s,
+                "numba_steps": base.stats["n_steps"],
+                "ratio_numba_over_jax": base_s / jax_s,
+                "max_difference_vs_numba": _accuracy(jx, base),
+            }
+        out["rows"].append(row)
+    return out
+
+
 def _machine() -> dict:
     import numba
     import scipy
@@ -365,7 +409,8 @@ def run_case(name: str) -> dict:
     if name == "large-tree":
         return case_large("tree")
     cases = {"accurate": case_accurate, "stiff": case_stiff, "batch": case_batch,
-             "scaling": case_scaling, "values": case_values, "passes": case_passes}  # fmt: skip
+             "scaling": case_scaling, "values": case_values, "passes": case_passes,
+             "jax": case_jax}  # fmt: skip
     return cases[name]()
 
 
@@ -389,7 +434,8 @@ def summary(results: dict) -> str:
             r = c[key]
             lines.append(
                 f"- N = 10⁶, {label}, t ∈ [0, 30], rtol 1e-3: **{r['end_to_end_s']:.1f} s end "
-                f"to end** (simulation {r['simulate_s']:.1f} s, {r['steps']} steps), peak "
+                f"to end** (simulation {r['simulate_s']:.1f} s, {r['steps']} steps of "
+                f"{r.get('method', 'MR')}, the default there), peak "
                 f"{r['peak_gib']:.2f} GiB; final states within {r['accuracy_vs_rtol_1e-6']:.1e} "
                 f"(RMS / initial sync error) of the rtol 1e-6 run ({r['reference_s']:.0f} s)."
             )
@@ -449,6 +495,22 @@ def summary(results: dict) -> str:
             f"({r['network_rows_per_agent']}); the per-agent χ over a step of 0.5 "
             f"{r['chi_per_step_s'] * 1e3:.0f} ms."
         )
+    if "jax" in c:
+        r = c["jax"]
+        for q in r["rows"]:
+            line = (
+                f"- JAX engine on {r['device']} ({r['device_kind']}), N = {q['N']:.0e}, "
+                f"scale-free, rtol 1e-3: **{q['jax_s']:.1f} s** ({q['steps']} steps; first run "
+                f"at this size, tracing and compiling, {q['jax_first_s']:.1f} s), final states "
+                f"within {q['accuracy_vs_rtol_1e-6']:.1e} of its rtol 1e-6 run"
+            )
+            if "numba_rk45_s" in q:
+                line += (
+                    f"; the compiled engine's RK45 in the same run {q['numba_rk45_s']:.1f} s "
+                    f"({q['numba_steps']} steps): ratio compiled / JAX "
+                    f"**{q['ratio_numba_over_jax']:.2f}**"
+                )
+            lines.append(line + ".")
     dates = sorted({r["date"] for r in c.values() if "date" in r})
     if len(dates) > 1:
         by = "; ".join(

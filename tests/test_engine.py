@@ -154,6 +154,14 @@ def test_engine_selection():
     assert choose_engine(small, "RK45") == ("numba", "RK45")
     assert choose_engine(small, "BDF") == ("scipy", "BDF")
     assert choose_engine(small, "RKC") == ("numba", "RKC")
+    # loose tolerances: Dormand-Prince on the whole state; tight: multirate
+    assert choose_engine(small, "auto", 1e-3) == ("numba", "RK45")
+    assert choose_engine(small, "auto", 1e-4) == ("numba", "MR")
+    sim = ss.simulate(d, small.network, t_final=5.0, seed=0, rtol=1e-3, progress=False)
+    assert sim.settings["method"] == "RK45"
+    sim = ss.simulate(d, small.network, t_final=5.0, seed=0, rtol=1e-3, engine="numba",
+                      progress=False)  # fmt: skip
+    assert sim.settings["method"] == "RK45"
     stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))
     assert choose_engine(stiff_small, "auto") == ("scipy", "BDF")
     assert set(ss.ENGINES) == {"numba", "scipy", "jax"}
@@ -165,6 +173,7 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     loop = ss.ClosedLoop(ss.example(2).design(), ss.networks.paper_network(1))
     assert stiffness_rate(loop) > 100 > 50 > network_rate(loop)
     assert choose_engine(loop, "auto") == ("numba", "MR")
+    assert choose_engine(loop, "auto", 1e-3) == ("numba", "MR")  # even at loose tolerances
     kw = dict(t_final=40.0, seed=4, t_eval=T_EVAL, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ss.StiffnessWarning)

@@ -61,6 +61,12 @@ def device() -> str:
     return str(jax.devices()[0].platform)
 
 
+def device_kind() -> str:
+    """The model of that device as JAX reports it (``"cpu"`` on a CPU)."""
+    jax = _require_jax()
+    return str(jax.devices()[0].device_kind)
+
+
 #: Jitted functions of the last few designs: a campaign's runs of one design trace once.
 _CACHE: dict[str, dict[str, Any]] = {}
 _CACHE_SIZE = 8

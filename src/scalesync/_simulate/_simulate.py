@@ -26,6 +26,7 @@ __all__ = [
     "ENGINES",
     "StiffnessWarning",
     "choose_method",
+    "fast_method",
     "network_rate",
     "simulate",
     "stiffness_rate",
@@ -58,6 +59,9 @@ RECORD_BYTES = 256 * 2**20
 #: an explicit method is held to ``h < 3 / rate`` by stability, which costs more than
 #: that only once the rate passes a few tens.
 _STIFF_RATE = 50.0
+#: From this relative tolerance on, the compiled engine's default is Dormand-Prince on the
+#: whole state instead of the multirate method (see :func:`fast_method`).
+_LOOSE_RTOL = 1e-3
 #: Largest state for which BDF with a sparse LU is used automatically.
 _IMPLICIT_MAX_SIZE = 20_000
 
@@ -92,23 +96,37 @@ def choose_method(loop: ClosedLoop) -> str:
     return "BDF" if stiff and loop.size <= _IMPLICIT_MAX_SIZE else "RK45"
 
 
-def choose_engine(loop: ClosedLoop, method: str) -> tuple[str, str]:
-    """The engine and method ``simulate(engine="auto", method=method)`` uses.
+def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
+    """The compiled engine's method for ``method="auto"``.
 
-    The compiled multirate method while the network part is not stiff (a stiff agent
-    loop costs it only each agent's own steps); for a stiff network part, SciPy's BDF
-    (exact sparse Jacobian) while the state is small enough for its sparse LU, else the
-    compiled Runge-Kutta-Chebyshev; a SciPy method asked for by name goes to SciPy.
+    RKC when the network part is stiff; else the multirate method, except at loose
+    tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
+    Dormand-Prince on the whole state is faster at the same accuracy: there the global
+    steps are as long as the agents' own would be, so the multirate method's separate
+    per-agent integration only adds a second pass over the agents each step.
+    """
+    if network_rate(loop) > _STIFF_RATE:
+        return "RKC"
+    loose = rtol is not None and rtol >= _LOOSE_RTOL
+    return "RK45" if loose and stiffness_rate(loop) <= _STIFF_RATE else "MR"
+
+
+def choose_engine(loop: ClosedLoop, method: str, rtol: float | None = None) -> tuple[str, str]:
+    """The engine and method ``simulate(engine="auto", method=method, rtol=rtol)`` uses.
+
+    The compiled engine's :func:`fast_method` while the network part is not stiff (a
+    stiff agent loop costs the multirate method only each agent's own steps); for a stiff
+    network part, SciPy's BDF (exact sparse Jacobian) while the state is small enough for
+    its sparse LU, else the compiled Runge-Kutta-Chebyshev; a SciPy method asked for by
+    name goes to SciPy.
     """
     if method not in ("auto", *FAST_METHODS):
         return "scipy", method
     if method != "auto":
         return "numba", method
-    if network_rate(loop) <= _STIFF_RATE:
-        return "numba", "MR"
-    if loop.size <= _IMPLICIT_MAX_SIZE:
+    if network_rate(loop) > _STIFF_RATE and loop.size <= _IMPLICIT_MAX_SIZE:
         return "scipy", "BDF"
-    return "numba", "RKC"
+    return "numba", fast_method(loop, rtol)
 
 
 def _block(
@@ -183,10 +201,10 @@ def simulate(
         ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
         part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
         ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks; ``"jax"`` has
-        RK45 only), ``"DOP853"``,
-        ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` (``"scipy"``) or ``"auto"``: MR
-        (compiled engine) or RK45 (SciPy's), or when the network or gains make the problem
-        stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
+        RK45 only), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"``
+        (``"scipy"``) or ``"auto"``: MR (compiled engine; RK45 at ``rtol >= 1e-3`` unless
+        the agent loop is stiff) or RK45 (SciPy's), or when the network or gains make the
+        problem stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
     rtol, atol : float
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (its
         trajectories then stay within 1e-3 of a tight reference, relative to the initial
@@ -276,12 +294,11 @@ def simulate(
     z0 = loop.pack(x0_, c0_, xr0_)
     requested = method
     if engine == "auto":
-        engine, method = choose_engine(loop, method)
+        engine, method = choose_engine(loop, method, rtol)
     elif engine == "jax":
         method = "RK45"
     elif method == "auto":
-        stiff = network_rate(loop) > _STIFF_RATE
-        method = choose_method(loop) if engine == "scipy" else ("RKC" if stiff else "MR")
+        method = choose_method(loop) if engine == "scipy" else fast_method(loop, rtol)
     if requested == "auto":
         rate = stiffness_rate(loop)
         if rate > _STIFF_RATE and method == "RKC":
