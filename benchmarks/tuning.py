@@ -8,7 +8,8 @@ initial magnitude 100 alone, ``magnitudes=(100,)``, the magnitude of its target)
 families (random tree with extra edges, scale-free, forest with two roots), N = 3, 10,
 100 (three seeds each) and N = 1000 (one seed each), initial entries of magnitudes 10 and
 100, until the relative synchronization error is 1e-3. Every run also records the
-network's floor ``ln(1e3) / min Re λ(L̄)``.
+network's floor ``ln(1e3) / min Re λ(L̄)`` and its input floor (``ss.input_floor``: what
+no controller whose inputs saturate could beat from that run's initial errors).
 
 Runs that exhaust their budget count at the time they reached: the paper's medians are then
 lower bounds, and so are the speed-ups computed from them (marked ``≥``).
@@ -142,8 +143,9 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
         f"### {case}",
         "",
         "| magnitude | design | runs | converged | median settling "
-        "| worst | median floor | median / floor |",
-        "|---|---|---|---|---|---|---|---|",
+        "| worst | median floor | median / floor | median input floor "
+        "| settling / own input floor: median (worst) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     fig, axes = plt.subplots(1, len(MAGNITUDES), figsize=(11, 4.2), sharey=True)
     for ax, M in zip(axes, MAGNITUDES, strict=True):
@@ -157,9 +159,20 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             medians[label] = (med, ok == len(sel))
             bound = "" if ok == len(sel) else "≥ "
             floor = float(np.median(floors))
+            # the input floor holds for any controller: each run's own, and the ratio of
+            # the run that is furthest above its own
+            inputs = [(r["input_floor"], _time(r)) for r in sel if r.get("input_floor")]
+            in_text = "– | –"
+            if len(inputs) == len(sel):
+                ratios = [t / f for f, t in inputs]
+                in_text = (
+                    f"{np.median([f for f, _ in inputs]):.4g} "
+                    f"| {bound}{np.median(ratios):.3g} ({bound}{max(ratios):.3g})"
+                )
             lines.append(
                 f"| {M:g} | {label} | {len(sel)} | {ok} | {bound}{med:.4g} "
-                f"| {bound}{max(times):.4g} | {floor:.3g} | {bound}{med / floor:.3g} |"
+                f"| {bound}{max(times):.4g} | {floor:.3g} | {bound}{med / floor:.3g} "
+                f"| {in_text} |"
             )
             Ns = sorted({r["n_agents"] for r in sel})
             ys = [np.median([_time(r) for r in sel if r["n_agents"] == N]) for N in Ns]
@@ -182,6 +195,13 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             "k--",
             label="network floor",
         )
+        if all(r.get("input_floor") for r in sel):
+            ax.plot(
+                Ns,
+                [np.median([r["input_floor"] for r in sel if r["n_agents"] == N]) for N in Ns],
+                "k:",
+                label="input floor",
+            )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("N")
@@ -192,10 +212,11 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             if "paper" in medians:
                 p, p_ok = medians["paper"]
                 lines.append(
-                    f"| {M:g} | paper / {label} | | | {'' if p_ok else '≥ '}{p / t:.3g}× | | | |"
+                    f"| {M:g} | paper / {label} | | | {'' if p_ok else '≥ '}{p / t:.3g}× "
+                    "| | | | | |"
                 )
             lines.append(
-                f"| {M:g} | default / {label} | | | {medians['default'][0] / t:.3g}× | | | |"
+                f"| {M:g} | default / {label} | | | {medians['default'][0] / t:.3g}× | | | | | |"
             )
     axes[0].set_ylabel("median settling time (rel. error 1e-3); △ = lower bound")
     axes[-1].legend(fontsize="small")

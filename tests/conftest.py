@@ -58,3 +58,28 @@ def designs() -> dict[int, ss.Design]:
         number: ss.design(agent_for(kind, coupling), coupling=coupling)
         for number, kind, coupling in ALL_PROTOCOLS
     }
+
+
+def rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
+    """Largest state deviation over the records, relative to the initial sync error."""
+    scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()
+    return float(np.abs(a.x - b.x).max() / scale)
+
+
+#: Record times of the saturated comparison runs.
+SATURATED_T = np.linspace(0.0, 40.0, 9)
+_SATURATED: dict[int, tuple[ss.Network, dict, ss.Simulation]] = {}
+
+
+def saturated_case(d: ss.Design, number: int) -> tuple[ss.Network, dict, ss.Simulation]:
+    """Protocol ``number`` on a 12-agent tree from entries of size 5-20 (its inputs
+    saturate): the network, the simulation options and SciPy's DOP853 at rtol 1e-12 (the
+    reference every engine is checked against; computed once per session)."""
+    if number not in _SATURATED:
+        net = ss.networks.random_tree(12, extra_edges=6, seed=number)
+        kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=SATURATED_T,
+                  progress=False)  # fmt: skip
+        ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+        assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
+        _SATURATED[number] = (net, kw, ref)
+    return _SATURATED[number]

@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 
 import campaign_faults
-from scalesync._campaign._run import run_task
+from scalesync._campaign._run import RECORD_FIELDS, run_task
 from scalesync._campaign._spec import parse_campaign
+from scalesync._campaign._store import Store
 from scalesync._cli import main
 from scalesync._toml import ScenarioError
 from scalesync.campaigns import (
@@ -152,12 +153,39 @@ def test_sweep_stores_every_run_with_its_provenance(small_results):
     assert len(records) == 8 and all(r["converged"] for r in records)
     for r in records:
         assert r["settling_time"] > 0 and r["floor"] > 0 and r["n_steps"] > 0
+        # no protocol beats what its saturated inputs allow
+        assert r["settling_time"] >= r["input_floor"] > 0
         assert 0 < r["saturated_fraction"] <= 1 or r["ic_magnitude"] == 1
     with sqlite3.connect(c.folder / "campaign.sqlite") as db:
         assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         meta = dict(db.execute("SELECT k, v FROM meta").fetchall())
     assert "scalesync" in meta["versions"] and "distributed" in meta["versions"]
     assert 'name = "small"' in meta["campaign_file"]
+
+
+def test_store_of_an_older_version_gains_the_new_fields(small_results, tmp_path):
+    """A store written before `input_floor` existed opens, keeps its runs, and reads the
+    new field as missing."""
+    old = tmp_path / "old"
+    old.mkdir()
+    fields = [f for f in RECORD_FIELDS if f != "input_floor"]
+    record = small_results.records()[0]
+    with sqlite3.connect(old / Store.FILENAME) as db:
+        db.execute(
+            f"CREATE TABLE runs ({', '.join(fields)}, finished_at REAL, "
+            "PRIMARY KEY (key, config_hash))"
+        )
+        db.execute(
+            f"INSERT INTO runs ({', '.join(fields)}, finished_at) VALUES "
+            f"({', '.join('?' for _ in range(len(fields) + 1))})",
+            [record[f] for f in fields] + [0.0],
+        )
+    with Store(old) as store:
+        (back,) = store.records()
+        assert back["input_floor"] is None and back["key"] == record["key"]
+        store.put(record)  # the new field is written from now on
+        (back,) = store.records()
+        assert back["input_floor"] == pytest.approx(record["input_floor"])
 
 
 def test_rerun_skips_what_is_stored(small_results):

@@ -10,39 +10,28 @@ import pytest
 from scipy import linalg
 
 import scalesync as ss
-from conftest import ALL_PROTOCOLS
+from conftest import ALL_PROTOCOLS, SATURATED_T, rel_dev, saturated_case
 from scalesync._simulate import _fast
 from scalesync._simulate._fast import from_error, to_error
 from scalesync._simulate._kernel import kernel_for
 from scalesync._simulate._simulate import choose_engine, network_rate, stiffness_rate
 
-T_EVAL = np.linspace(0.0, 40.0, 9)
-
-
-def _rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
-    """Largest state deviation over the records, relative to the initial sync error."""
-    scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()
-    return float(np.abs(a.x - b.x).max() / scale)
-
 
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
 def test_compiled_engine_matches_the_reference_under_saturation(designs, number, kind, coupling):
     d = designs[number]
-    net = ss.networks.random_tree(12, extra_edges=6, seed=number)
-    kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=T_EVAL, progress=False)
-    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+    net, kw, ref = saturated_case(d, number)
     fast = ss.simulate(d, net, engine="numba", rtol=1e-11, **kw)
     whole = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-11, **kw)
     default = ss.simulate(d, net, **kw)
-    assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
     assert fast.settings["engine"] == default.settings["engine"] == "numba"
     assert fast.settings["method"] == default.settings["method"] == "MR"
     # saturated transients amplify rounding: agreement to about the tolerance's square root
-    assert _rel_dev(fast, ref) < 1e-6
-    assert _rel_dev(whole, ref) < 1e-6
+    assert rel_dev(fast, ref) < 1e-6
+    assert rel_dev(whole, ref) < 1e-6
     # the default tolerances keep the trajectory within 1e-3 of the tight reference
     assert default.settings["rtol"] == 1e-8
-    assert _rel_dev(default, ref) < 1e-3
+    assert rel_dev(default, ref) < 1e-3
     np.testing.assert_allclose(fast.controller, ref.controller, atol=1e-5 * np.abs(ref.x[0]).max())
 
 
@@ -127,7 +116,7 @@ def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
     monkeypatch.setattr(_fast, "locality_order", spy)
     renumbered = ss.simulate(d, net, engine="numba", **kw)
     assert seen  # the renumbering ran
-    assert _rel_dev(renumbered, plain) < 1e-6
+    assert rel_dev(renumbered, plain) < 1e-6
 
 
 def test_runge_kutta_chebyshev_on_a_stiff_network():
@@ -138,7 +127,7 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
     ref = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-10, **kw)
     rkc = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-6, **kw)
     assert rkc.success and rkc.settings["method"] == "RKC"
-    assert _rel_dev(rkc, ref) < 1e-4
+    assert rel_dev(rkc, ref) < 1e-4
     assert rkc.stats["nfev"] < ref.stats["nfev"] / 2
     # the default for a stiff loop too large for the implicit solver: RKC, with a warning
     big = ss.networks.scale_free(4000, m=2, hubs="receive", seed=1)
@@ -174,14 +163,14 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     assert stiffness_rate(loop) > 100 > 50 > network_rate(loop)
     assert choose_engine(loop, "auto") == ("numba", "MR")
     assert choose_engine(loop, "auto", 1e-3) == ("numba", "MR")  # even at loose tolerances
-    kw = dict(t_final=40.0, seed=4, t_eval=T_EVAL, progress=False)
+    kw = dict(t_final=40.0, seed=4, t_eval=SATURATED_T, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ss.StiffnessWarning)
         auto = ss.simulate(loop.design, loop.network, **kw)
     assert auto.settings["method"] == "MR"
     ref = ss.simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
                       **kw)  # fmt: skip
-    assert _rel_dev(auto, ref) < 1e-4
+    assert rel_dev(auto, ref) < 1e-4
 
 
 @pytest.mark.parametrize(

@@ -6,35 +6,25 @@ import numpy as np
 import pytest
 
 import scalesync as ss
-from conftest import ALL_PROTOCOLS
+from conftest import ALL_PROTOCOLS, SATURATED_T, rel_dev, saturated_case
 from scalesync._simulate import _jax
 
 pytest.importorskip("jax")
-
-T_EVAL = np.linspace(0.0, 40.0, 9)
-
-
-def _rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
-    scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()
-    return float(np.abs(a.x - b.x).max() / scale)
 
 
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
 def test_jax_engine_matches_the_reference_under_saturation(designs, number, kind, coupling):
     d = designs[number]
-    net = ss.networks.random_tree(12, extra_edges=6, seed=number)
-    kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=T_EVAL, progress=False)
-    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
+    net, kw, ref = saturated_case(d, number)
     jx = ss.simulate(d, net, engine="jax", rtol=1e-11, **kw)
-    assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
     assert jx.success and jx.settings["engine"] == "jax" and jx.settings["method"] == "RK45"
-    np.testing.assert_array_equal(jx.t, T_EVAL)  # records from the dense output
-    assert _rel_dev(jx, ref) < 1e-6
+    np.testing.assert_array_equal(jx.t, SATURATED_T)  # records from the dense output
+    assert rel_dev(jx, ref) < 1e-6
     np.testing.assert_allclose(jx.controller, ref.controller, atol=1e-5 * np.abs(ref.x[0]).max())
     # the default tolerance keeps the trajectory within 1e-3 of the tight reference
     default = ss.simulate(d, net, engine="jax", **kw)
     assert default.settings["rtol"] == 1e-8
-    assert _rel_dev(default, ref) < 1e-3
+    assert rel_dev(default, ref) < 1e-3
 
 
 def test_jax_engine_steps_like_the_compiled_rk45():
@@ -48,7 +38,7 @@ def test_jax_engine_steps_like_the_compiled_rk45():
     compiled = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-8, **kw)
     jx = ss.simulate(d, net, engine="jax", rtol=1e-8, **kw)
     assert abs(jx.stats["n_steps"] - compiled.stats["n_steps"]) <= 0.03 * compiled.stats["n_steps"]
-    assert _rel_dev(jx, ref) < 1e-4 and _rel_dev(compiled, ref) < 1e-4
+    assert rel_dev(jx, ref) < 1e-4 and rel_dev(compiled, ref) < 1e-4
 
 
 def test_jax_event_and_settling_time_agree_with_the_reference():

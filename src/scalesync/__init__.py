@@ -15,7 +15,7 @@ Design
     :func:`design`, :class:`Design`, :class:`Gains`, :class:`Controller`,
     :data:`PROTOCOLS`, :class:`ProtocolSpec`
 Tuning
-    :func:`tune`, :class:`Tuning` (also ``design(..., tune="fast")``)
+    :func:`tune`, :class:`Tuning` (also ``design(..., tune="fast")``), :func:`input_floor`
 Simulation
     :func:`simulate`, :class:`Simulation`, :func:`simulate_batch`, :class:`Batch`,
     :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`
@@ -32,6 +32,7 @@ from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
 from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design
 from ._errors import AssumptionError, DimensionError, GainError, NetworkError, ScalesyncError
 from ._examples import PaperExample, example
+from ._floor import input_floor
 from ._network import Network
 from ._saturation import saturate
 from ._simulate import (
@@ -74,6 +75,7 @@ __all__ = [
     "classify",
     "design",
     "example",
+    "input_floor",
     "networks",
     "saturate",
     "simulate",

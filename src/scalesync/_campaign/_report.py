@@ -1,7 +1,8 @@
 """``report``: tables and figures of what a campaign store holds, and a one-page HTML.
 
 Figures (PNG): settling time against N per family (median and range of the converged
-runs, with the median network floor ``ln(1/tol)/min Re λ(L̄)``), the success rate per
+runs, with the median network floor ``ln(1/tol)/min Re λ(L̄)`` and the median input floor
+of :func:`scalesync.input_floor`), the success rate per
 family and initial-condition magnitude, and the distribution of settling times. The HTML
 page embeds them (base64), so it is one self-contained file that opens in any browser.
 """
@@ -43,12 +44,16 @@ def _fig_settling_vs_n(records: list[dict[str, Any]], path: Path) -> Path:
     for ax, M in zip(axes[0], mags, strict=True):
         sel = [r for r in records if float(r["ic_magnitude"]) == M]
         by_family: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-        floors: dict[int, list[float]] = defaultdict(list)
+        floors: dict[str, dict[int, list[float]]] = {
+            "floor": defaultdict(list),
+            "input_floor": defaultdict(list),
+        }
         for r in sel:
             if r["converged"] and r["settling_time"] is not None:
                 by_family[r["family"]][r["n_agents"]].append(float(r["settling_time"]))
-            if r.get("floor") is not None:
-                floors[r["n_agents"]].append(float(r["floor"]))
+            for key, by_n in floors.items():
+                if r.get(key) is not None:
+                    by_n[r["n_agents"]].append(float(r[key]))
         for family, by_n in sorted(by_family.items()):
             Ns = sorted(by_n)
             med = [float(np.median(by_n[N])) for N in Ns]
@@ -60,9 +65,14 @@ def _fig_settling_vs_n(records: list[dict[str, Any]], path: Path) -> Path:
                 color=line.get_color(),
                 alpha=0.15,
             )
-        if floors:
-            Ns = sorted(floors)
-            ax.plot(Ns, [float(np.median(floors[N])) for N in Ns], "k--", label="network floor")
+        for key, style, label in (
+            ("floor", "k--", "network floor"),
+            ("input_floor", "k:", "input floor"),
+        ):
+            by_n = floors[key]
+            Ns = sorted(N for N in by_n if max(by_n[N]) > 0)
+            if Ns:
+                ax.plot(Ns, [float(np.median(by_n[N])) for N in Ns], style, label=label)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("number of agents N")

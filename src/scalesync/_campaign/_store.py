@@ -33,6 +33,7 @@ _TYPES = {
     "peak_error": "REAL",
     "settling_time": "REAL",
     "floor": "REAL",
+    "input_floor": "REAL",
     "saturated_fraction": "REAL",
     "sim_time": "REAL",
     "wall_time": "REAL",
@@ -58,6 +59,11 @@ class Store:
                 "PRIMARY KEY (key, config_hash))"
             )
             self._db.execute("CREATE TABLE IF NOT EXISTS meta (k TEXT PRIMARY KEY, v TEXT)")
+            # a store written by an older version lacks the newer fields: add them (NULL)
+            have = {row[1] for row in self._db.execute("PRAGMA table_info(runs)")}
+            for f in RECORD_FIELDS:
+                if f not in have:
+                    self._db.execute(f"ALTER TABLE runs ADD COLUMN {f} {_TYPES.get(f, 'TEXT')}")
 
     def close(self) -> None:
         self._db.close()

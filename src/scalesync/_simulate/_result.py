@@ -147,13 +147,27 @@ class Simulation:
 
         return simulation_to_csv(self, path)
 
+    def input_floor(self, tol: float = 1e-3) -> float:
+        """The settling time no controller with these saturation levels could beat from
+        this run's initial errors (:func:`scalesync.input_floor`)."""
+        from .._floor import input_floor
+
+        return input_floor(
+            self.design.agent,
+            self.x[0] - self.xr[0],
+            saturation=self.settings.get("saturation", 1.0),
+            tol=tol,
+        )
+
     def summary(self) -> str:
-        """One paragraph: what ran, how it ended, the synchronization reached."""
+        """One paragraph: what ran, how it ended, the synchronization reached, beside the
+        two floors of its settling time (the network's and the inputs')."""
         rel = self.sync_error(relative=True)
         floor = self.network.settling_floor(1e-3) if self.network.n_agents <= 2000 else None
-        floor_text = (
-            "" if floor is None else f" (network floor {floor / self.design.coupling_gain:.4g})"
-        )
+        floors = [f"input floor {self.input_floor(1e-3):.4g}"]
+        if floor is not None:
+            floors.insert(0, f"network floor {floor / self.design.coupling_gain:.4g}")
+        floor_text = f" ({', '.join(floors)})"
         return (
             f"{self.design.protocol.name} on {self.network!r}: {self.status} "
             f"({self.message}); t = {self.t[-1]:.6g}, relative sync error {rel[-1]:.3e} "
