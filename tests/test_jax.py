@@ -81,6 +81,14 @@ def test_jax_divergence_is_reported(fill, divergence, steps):
     assert out.n_steps == steps
 
 
+def test_jax_warns_on_a_stiff_network():
+    d = ss.design(ss.example(1).agent)
+    hub = ss.networks.star(200, direction="both")  # the hub hears 199 agents
+    with pytest.warns(ss.StiffnessWarning, match="the JAX engine has only RK45.*engine='numba'"):
+        sim = ss.simulate(d, hub, t_final=0.2, seed=0, engine="jax", progress=False)
+    assert sim.success and sim.settings["method"] == "RK45"
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [

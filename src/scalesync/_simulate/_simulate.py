@@ -313,11 +313,18 @@ def simulate(
                 stacklevel=2,
             )
         elif rate > _STIFF_RATE and method == "RK45":
+            why, fix = (
+                ("the JAX engine has only RK45", "pass engine='numba' or 'auto' instead")
+                if engine == "jax"
+                else (
+                    f"too large (state size {loop.size}) for the implicit solver",
+                    "pass method='BDF' to force the implicit solver",
+                )
+            )
             warnings.warn(
                 f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
-                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and too "
-                f"large (state size {loop.size}) for the implicit solver: RK45 will take steps "
-                f"of about {3.0 / rate:.2g}; pass method='BDF' to force the implicit solver",
+                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and "
+                f"{why}: RK45 will take steps of about {3.0 / rate:.2g}; {fix}",
                 StiffnessWarning,
                 stacklevel=2,
             )
