@@ -38,7 +38,8 @@ class StiffnessWarning(UserWarning):
 
 
 #: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
-#: default) and ``"scipy"`` (SciPy's ODE solvers, the reference).
+#: default), ``"scipy"`` (SciPy's ODE solvers, the reference) and ``"jax"`` (the same
+#: error coordinates with JAX, for GPUs; the ``gpu`` extra).
 ENGINES: tuple[str, ...] = ("numba", "scipy", "jax")
 #: Methods of the compiled engine: multirate Dormand-Prince (``"MR"``: global steps on the
 #: linear network part, every agent's saturated part on its own steps; the default),
@@ -101,9 +102,11 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
 
     RKC when the network part is stiff; else the multirate method, except at loose
     tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
-    Dormand-Prince on the whole state is faster at the same accuracy: there the global
-    steps are as long as the agents' own would be, so the multirate method's separate
-    per-agent integration only adds a second pass over the agents each step.
+    Dormand-Prince on the whole state is faster (1.2-2.2× on 10⁵-10⁶ agents) at an
+    accuracy of the same order (up to twice the error at 10⁶ agents: its RMS norm lets a
+    few agents' errors grow): there the global steps are as long as the agents' own
+    would be, so the multirate method's separate per-agent integration only adds a second
+    pass over the agents each step. See docs/simulation.md.
     """
     if network_rate(loop) > _STIFF_RATE:
         return "RKC"
