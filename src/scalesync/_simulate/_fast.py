@@ -87,41 +87,29 @@ def _permuted(csr: sparse.csr_array, perm: NDArray[np.int64] | None) -> sparse.c
     return out
 
 
-def locality_order(
-    kernel: Kernel, Lbar: sparse.csr_array, roots: NDArray[np.int64], W: Array
-) -> NDArray[np.int64] | None:
-    """A renumbering of the agents under which one right-hand side runs fastest.
+def locality_order(kernel: Kernel, Lbar: sparse.csr_array, W: Array) -> NDArray[np.int64] | None:
+    """A renumbering of the agents under which one right-hand side runs faster.
 
     Every stage gathers each agent's in-neighbours' values; on a large network these
-    scattered reads miss the caches and can cost more than the rest of the step. The
-    candidates are the given order, breadth-first order from the roots along the edges
-    (parents and siblings of a tree become neighbours in memory) and reverse
-    Cuthill-McKee; each is timed on one evaluation at ``W`` and the fastest is kept
-    (``None``: the given order). The choice changes only the order of floating-point sums.
+    scattered reads miss the caches. The candidate is reverse Cuthill-McKee on the
+    symmetrised graph (neighbours become close in memory); it is kept if one evaluation at
+    ``W`` runs at least 10 % faster than in the given order (``None``: the given order).
+    Breadth-first order from the roots was measured as well and was never faster than
+    reverse Cuthill-McKee (10⁶ agents: 35.5 against 35.3 ms on a scale-free network, 43.9
+    against 39.8 ms on a random tree), at twice the cost of finding it. The choice
+    changes only the order of floating-point sums.
     """
     from scipy.sparse import csgraph
 
     N = Lbar.shape[0]
     csr = sparse.csr_array(Lbar)
-    senders = sparse.csr_array(csr.T)  # row j: the agents that hear j
-    src = np.concatenate(
-        [np.repeat(np.arange(N), np.diff(senders.indptr)), np.full(roots.size, N)]
-    )
-    dst = np.concatenate([senders.indices, roots])
-    g = sparse.csr_array((np.ones(src.size), (src, dst)), shape=(N + 1, N + 1))
-    bfs = csgraph.breadth_first_order(g, N, directed=True, return_predecessors=False)
-    bfs = bfs[bfs < N].astype(np.int64)
-    if bfs.size < N:  # agents that hear no root keep their relative order, last
-        seen = np.zeros(N, dtype=bool)
-        seen[bfs] = True
-        bfs = np.concatenate([bfs, np.nonzero(~seen)[0]])
-    sym = sparse.csr_array(abs(csr) + abs(csr).T)
+    sym = sparse.csr_array(csr + csr.T)  # off-diagonal entries are all <= 0: no cancelling
     rcm = csgraph.reverse_cuthill_mckee(sym, symmetric_mode=True).astype(np.int64)
     mod = kernel.module
     G = np.empty((N, mod.EXCHANGE))
     D = np.empty_like(W)
     best, best_time = None, np.inf
-    for perm in (None, bfs, rcm):
+    for perm in (None, rcm):
         P = _permuted(csr, perm)
         Wp = W if perm is None else np.ascontiguousarray(W[perm])
         args = (P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data)
@@ -143,7 +131,7 @@ def integrate_fast(
     *,
     gstart: NDArray[np.int64],
     scale: Array,
-    roots: NDArray[np.int64] | None = None,
+    reorder: bool = False,
     method: str = "RK45",
     rho: float = 0.0,
     t_final: float,
@@ -168,7 +156,8 @@ def integrate_fast(
     thinned by halves beyond ``max_points``. ``scale[b]`` is network ``b``'s initial
     synchronization error. ``method`` is ``"RK45"`` (Dormand-Prince 5(4)) or ``"RKC"``
     (Runge-Kutta-Chebyshev, for one network; ``rho`` bounds the Jacobian's spectral
-    radius).
+    radius). ``reorder``: renumber one large network for memory locality
+    (:func:`locality_order`; from ``REORDER_MIN`` agents on).
     """
     if method in ("RKC", "MR") and gstart.size != 2:
         raise ValueError(f"method {method!r} integrates one network at a time")
@@ -178,8 +167,8 @@ def integrate_fast(
     n = design.agent.n
     csr = sparse.csr_array(Lbar)
     perm = None
-    if gstart.size == 2 and csr.shape[0] >= REORDER_MIN and roots is not None:
-        perm = locality_order(kernel, csr, roots, np.ascontiguousarray(W0, dtype=np.float64))
+    if reorder and gstart.size == 2 and csr.shape[0] >= REORDER_MIN:
+        perm = locality_order(kernel, csr, np.ascontiguousarray(W0, dtype=np.float64))
     if perm is not None:
         W0 = W0[perm]
     csr = _permuted(csr, perm)

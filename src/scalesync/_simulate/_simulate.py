@@ -500,7 +500,7 @@ def _integrate_error_rows(
             W0,
             gstart=np.array([0, N], dtype=np.int64),
             scale=np.array([s0]),
-            roots=np.asarray(loop.network.roots, dtype=np.int64),
+            reorder=True,
             method=method,
             rho=stiffness_rate(loop),
             record_states=True,
