@@ -102,7 +102,7 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
 
     RKC when the network part is stiff; else the multirate method, except at loose
     tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
-    Dormand-Prince on the whole state is faster (1.2-2.2× on 10⁵-10⁶ agents) at an
+    Dormand-Prince on the whole state is faster (1.1-2.2× on 10⁵-10⁶ agents) at an
     accuracy of the same order (up to twice the error at 10⁶ agents: its RMS norm lets a
     few agents' errors grow): there the global steps are as long as the agents' own
     would be, so the multirate method's separate per-agent integration only adds a second
