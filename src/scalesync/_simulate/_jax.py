@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from scipy import integrate, sparse
 
 from .._design import Design
-from ._fast import CODES, FastOutcome, _progress
+from ._fast import FastOutcome, _progress
 
 __all__ = ["available", "integrate_jax"]
 
@@ -400,8 +400,6 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
     elif code == 4:
         status = "diverged"
         message = f"the state became NaN, infinite or larger than {bound:.3g} near t = {t_end:.6g}"
-    elif code == 0:
-        status = CODES[0]
     states = np.asarray(rec_W[:got])
     t_rec = rec_t[:got].copy()
     err_rec = np.asarray(rec_err[:got])
