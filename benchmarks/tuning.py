@@ -161,13 +161,14 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             floor = float(np.median(floors))
             # the input floor holds for any controller: each run's own, and the ratio of
             # the run that is furthest above its own
-            inputs = [(r["input_floor"], _time(r)) for r in sel if r.get("input_floor")]
-            in_text = "– | –"
+            inputs = [
+                (r["input_floor"], _time(r)) for r in sel if r.get("input_floor") is not None
+            ]
+            in_text = "– | –"  # records of an older version, without the field
             if len(inputs) == len(sel):
-                ratios = [t / f for f, t in inputs]
-                in_text = (
-                    f"{np.median([f for f, _ in inputs]):.4g} "
-                    f"| {bound}{np.median(ratios):.3g} ({bound}{max(ratios):.3g})"
+                ratios = [t / f for f, t in inputs if f > 0]  # 0: A invertible, no floor
+                in_text = f"{np.median([f for f, _ in inputs]):.4g} | " + (
+                    f"{bound}{np.median(ratios):.3g} ({bound}{max(ratios):.3g})" if ratios else "–"
                 )
             lines.append(
                 f"| {M:g} | {label} | {len(sel)} | {ok} | {bound}{med:.4g} "
@@ -195,7 +196,7 @@ def summarise(case: str, results: dict[str, list[dict]], out: Path) -> list[str]
             "k--",
             label="network floor",
         )
-        if all(r.get("input_floor") for r in sel):
+        if all(r.get("input_floor") for r in sel):  # absent, or 0 (no floor): no line
             ax.plot(
                 Ns,
                 [np.median([r["input_floor"] for r in sel if r["n_agents"] == N]) for N in Ns],
