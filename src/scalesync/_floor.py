@@ -30,29 +30,17 @@ import functools
 import itertools
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ._agent import Agent
 from ._errors import DimensionError
+from ._saturation import saturation_levels
 
 __all__ = ["input_floor"]
 
 #: Relative tolerance of the rank decisions (left null space of A, vertex systems).
 _RANK_RTOL = 1e-10
-
-
-def _levels(saturation: float | ArrayLike, m: int) -> NDArray[np.float64]:
-    arr = np.asarray(saturation, dtype=np.float64)
-    try:
-        level = np.broadcast_to(arr, (m,)).copy()
-    except ValueError:
-        raise DimensionError(
-            f"`saturation` must be one level or one per input ({m}); got shape {arr.shape}"
-        ) from None
-    if not np.all(np.isfinite(level)) or np.any(level <= 0):
-        raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
-    return level
 
 
 @functools.lru_cache(maxsize=32)
@@ -124,7 +112,7 @@ def input_floor(
         raise ValueError("`errors` has NaN or infinite entries")
     if not 0 < tol < 1:
         raise ValueError(f"`tol` must lie in (0, 1); got {tol!r}")
-    level = _levels(saturation, m)
+    level = saturation_levels(saturation, m)
     A = np.ascontiguousarray(agent.A, dtype=np.float64)
     B = np.ascontiguousarray(agent.B, dtype=np.float64)
     W = _directions(A.tobytes(), B.tobytes(), n, m, tuple(level.tolist()))

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["saturate"]
+from ._errors import DimensionError
+
+__all__ = ["saturate", "saturation_levels"]
 
 
 def saturate(v: ArrayLike, level: ArrayLike = 1.0) -> NDArray[np.float64]:
@@ -16,3 +18,17 @@ def saturate(v: ArrayLike, level: ArrayLike = 1.0) -> NDArray[np.float64]:
     """
     lv = np.asarray(level, dtype=np.float64)
     return np.clip(np.asarray(v, dtype=np.float64), -lv, lv)
+
+
+def saturation_levels(saturation: float | ArrayLike, m: int) -> NDArray[np.float64]:
+    """One level per input from ``saturation`` (a scalar or ``m`` values), checked."""
+    arr = np.asarray(saturation, dtype=np.float64)
+    try:
+        level = np.broadcast_to(arr, (m,)).copy()
+    except ValueError:
+        raise DimensionError(
+            f"`saturation` must be one level or one per input ({m}); got shape {arr.shape}"
+        ) from None
+    if not np.all(np.isfinite(level)) or np.any(level <= 0):
+        raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
+    return level

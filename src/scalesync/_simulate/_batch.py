@@ -14,6 +14,7 @@ from scipy import linalg, sparse
 
 from .._design import Design
 from .._network import Network
+from .._saturation import saturation_levels
 from .._validation import as_positive_float
 from ._fast import CODES, from_error, integrate_each, to_error
 from ._initial import draw_entries
@@ -164,9 +165,7 @@ def simulate_batch(
     rtol = as_positive_float(rtol, "rtol")
     if until is not None:
         until = as_positive_float(until, "until")
-    level = np.broadcast_to(np.asarray(saturation, dtype=np.float64), (design.agent.m,)).copy()
-    if not np.all(np.isfinite(level)) or np.any(level <= 0):
-        raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
+    level = saturation_levels(saturation, design.agent.m)
     n = design.agent.n
     partial = design.coupling == "partial"
     nc = 2 * n if partial else n

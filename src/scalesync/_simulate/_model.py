@@ -28,6 +28,7 @@ from scipy import sparse
 
 from .._design import Design
 from .._network import Network
+from .._saturation import saturation_levels
 
 __all__ = ["ClosedLoop"]
 
@@ -54,11 +55,7 @@ class ClosedLoop:
     saturation: NDArray[np.float64] = field(default_factory=lambda: np.ones(1))
 
     def __post_init__(self) -> None:
-        level = np.broadcast_to(
-            np.asarray(self.saturation, dtype=np.float64), (self.design.agent.m,)
-        ).copy()
-        if not np.all(np.isfinite(level)) or np.any(level <= 0):
-            raise ValueError(f"`saturation` levels must be finite and > 0; got {level}")
+        level = saturation_levels(self.saturation, self.design.agent.m)
         object.__setattr__(self, "saturation", level)
         Lbar = self.network.expanded_laplacian()
         object.__setattr__(self, "_Lbar", Lbar)
