@@ -5,8 +5,10 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
 
 - ``large-sf``, ``large-tree``: N = 10⁶ on a directed scale-free network (hubs send) and
   on a random tree with 10⁶ extra edges, t in [0, 30], rtol 1e-3, end to end (network,
-  design, simulation) with the peak memory of the process; accuracy against the same run
-  at rtol 1e-6 (RMS of the final states over the initial synchronization error).
+  design, simulation; the kernels already compiled, as after an agent's first run) with
+  the peak memory of the process; accuracy against the same run at rtol 1e-6 (RMS of the
+  final states over the initial synchronization error). One thread (the default) and
+  ``threads=2`` alternately, twice each, the faster run of each counted.
 - ``accurate``: N = 10⁵ (scale-free), the default tolerance (rtol 1e-8), against a run
   at rtol 1e-10.
 - ``stiff``: N = 10⁵ on a scale-free network whose hubs *receive* (λ_max(L̄) ≈ max
@@ -85,16 +87,27 @@ def _run(design, net, **kw):
     return sim, time.perf_counter() - t0
 
 
-def _warm(design) -> None:
+def _warm(design, threads: int = 1) -> None:
     """Compile (or load) the kernel outside the timings."""
     import scalesync as ss
 
     for method in ("MR", "RK45", "RKC"):
         ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
-                    engine="numba", method=method, progress=False)  # fmt: skip
+                    engine="numba", method=method, threads=threads, progress=False)  # fmt: skip
+
+
+def _two_threads() -> int:
+    from numba import config
+
+    return min(2, int(config.NUMBA_NUM_THREADS))
 
 
 def case_large(family: str) -> dict:
+    """End to end at N = 10⁶: building the network and the design, then the simulation.
+
+    One thread (the default) and two threads are run alternately, twice each, in this
+    process; each figure is the faster of its two runs (this machine's timings vary by
+    about 10-20 % from run to run)."""
     start = time.perf_counter()
     import scalesync as ss
 
@@ -104,25 +117,35 @@ def case_large(family: str) -> dict:
     else:
         net = ss.networks.random_tree(N, extra_edges=N, seed=1)
     design = ss.design(ss.example(1).agent, coupling="partial")
-    _warm(design)
     built = time.perf_counter() - start
-    sim, wall = _run(design, net, rtol=1e-3)
-    total = time.perf_counter() - start
+    two = _two_threads()
+    for threads in sorted({1, two}):
+        _warm(design, threads)
+    runs: dict[int, list] = {1: [], two: []}
+    for threads in [1, two, 1, two] if two > 1 else [1, 1]:
+        runs[threads].append(_run(design, net, rtol=1e-3, threads=threads))
     peak = _peak_gib()
     ref, ref_wall = _run(design, net, rtol=1e-6)
-    return {
+    out = {
         "N": N,
         "edges": int(net.n_edges),
         "setup_s": built,
-        "simulate_s": wall,
-        "end_to_end_s": total,
         "peak_gib": peak,
-        "steps": sim.stats["n_steps"],
-        "method": sim.settings["method"],
-        "accuracy_vs_rtol_1e-6": _accuracy(sim, ref),
         "reference_s": ref_wall,
         "reference_steps": ref.stats["n_steps"],
     }
+    for threads, done in runs.items():
+        sim, wall = min(done, key=lambda r: r[1])
+        key = "" if threads == 1 else f"_threads{threads}"
+        out |= {
+            f"simulate_s{key}": wall,
+            f"simulate_all_s{key}": [w for _, w in done],
+            f"end_to_end_s{key}": built + wall,
+            f"steps{key}": sim.stats["n_steps"],
+            f"method{key}": sim.settings["method"],
+            f"accuracy_vs_rtol_1e-6{key}": _accuracy(sim, ref),
+        }
+    return out
 
 
 def case_accurate() -> dict:
@@ -339,6 +362,34 @@ def case_passes() -> dict:
         out[f"{part}_derivative_s"] = best_of(m.derivative, W, G[0], *csr, K[1], PR)
         out[f"{part}_dp_step_s"] = best_of(m.dp_step, W, Y, K, slot, G, 0.2, 0.01, *csr,
                                            1e-9, 1e-3, gstart, errsq, status, PR)  # fmt: skip
+        if part == "full":
+            # the same pass with each agent's neighbours just before it in memory: what
+            # the scattered reads cost
+            rows = np.repeat(np.arange(N), np.diff(L.indptr))
+            slot_in_row = np.arange(L.nnz) - L.indptr[rows]
+            near = sparse.csr_array(
+                (L.data, np.maximum(rows - 1 - slot_in_row, 0), L.indptr), shape=L.shape
+            )
+            near_csr = (near.indptr.astype(np.int64), near.indices.astype(np.int64), near.data)
+            out["full_derivative_neighbours_adjacent_s"] = best_of(
+                m.derivative, W, G[0], *near_csr, K[1], PR
+            )
+            two = _two_threads()
+            if two > 1:
+                import numba
+
+                kp = kernel_for(design, np.ones(1), part, parallel=True)
+                before = numba.get_num_threads()
+                numba.set_num_threads(two)
+                try:
+                    kp.module.dp_step(W, Y, K, slot, G, 0.2, 0.01, *csr, 1e-9, 1e-3, gstart,
+                                      errsq, status, kp.params)  # fmt: skip
+                    out[f"full_dp_step_s_threads{two}"] = best_of(
+                        kp.module.dp_step, W, Y, K, slot, G, 0.2, 0.01, *csr, 1e-9, 1e-3,
+                        gstart, errsq, status, kp.params,
+                    )  # fmt: skip
+                finally:
+                    numba.set_num_threads(before)
     # the per-agent chi over one global step of 0.5 (what MR adds to each step)
     n, tab = design.agent.n, integrate.RK45
     X = rng.standard_normal((N, n))
@@ -422,7 +473,7 @@ def summary(results: dict) -> str:
         f"Machine: {m.get('processor')}, {m.get('cpus')} cores, {m.get('platform')}; "
         f"Python {m.get('python')}, NumPy {m.get('numpy')}, SciPy {m.get('scipy')}, "
         f"Numba {m.get('numba')}; {m.get('date')}. Example 1, partial-state, default design, "
-        "initial entries of size 1-10, one thread.",
+        "initial entries of size 1-10, one thread unless a line says otherwise.",
         "",
     ]
     c = results.get("cases", {})
@@ -432,13 +483,22 @@ def summary(results: dict) -> str:
     ):
         if key in c:
             r = c[key]
-            lines.append(
+            line = (
                 f"- N = 10⁶, {label}, t ∈ [0, 30], rtol 1e-3: **{r['end_to_end_s']:.1f} s end "
-                f"to end** (simulation {r['simulate_s']:.1f} s, {r['steps']} steps of "
-                f"{r.get('method', 'MR')}, the default there), peak "
-                f"{r['peak_gib']:.2f} GiB; final states within {r['accuracy_vs_rtol_1e-6']:.1e} "
-                f"(RMS / initial sync error) of the rtol 1e-6 run ({r['reference_s']:.0f} s)."
+                f"to end** (network and design {r['setup_s']:.1f} s, simulation "
+                f"{r['simulate_s']:.1f} s, {r['steps']} steps of {r.get('method', 'MR')}, the "
+                f"default there), peak {r['peak_gib']:.2f} GiB; final states within "
+                f"{r['accuracy_vs_rtol_1e-6']:.1e} (RMS / initial sync error) of the rtol 1e-6 "
+                f"run ({r['reference_s']:.0f} s)."
             )
+            if "end_to_end_s_threads2" in r:
+                line += (
+                    f" With `threads=2`: **{r['end_to_end_s_threads2']:.1f} s** (simulation "
+                    f"{r['simulate_s_threads2']:.1f} s, {r['steps_threads2']} steps, "
+                    f"{r['simulate_s'] / r['simulate_s_threads2']:.2f}× one thread's, accuracy "
+                    f"{r['accuracy_vs_rtol_1e-6_threads2']:.1e})."
+                )
+            lines.append(line)
     if "accurate" in c:
         r = c["accurate"]
         lines.append(
@@ -494,6 +554,19 @@ def summary(results: dict) -> str:
             f"{r['network_dp_step_s'] * 1e3:.0f} ms on the network rows "
             f"({r['network_rows_per_agent']}); the per-agent χ over a step of 0.5 "
             f"{r['chi_per_step_s'] * 1e3:.0f} ms."
+            + (
+                f" The derivative pass with each agent's in-neighbours just before it in "
+                f"memory: {r['full_derivative_neighbours_adjacent_s'] * 1e3:.0f} ms (the rest "
+                f"of the {r['full_derivative_s'] * 1e3:.0f} ms is waiting on scattered reads)."
+                if "full_derivative_neighbours_adjacent_s" in r
+                else ""
+            )
+            + (
+                f" A Dormand-Prince step with `threads=2`: "
+                f"{r['full_dp_step_s_threads2'] * 1e3:.0f} ms."
+                if "full_dp_step_s_threads2" in r
+                else ""
+            )
         )
     if "jax" in c:
         r = c["jax"]

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numba import config as numba_config
 from scipy import linalg
 
 import scalesync as ss
@@ -183,6 +184,45 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     ],
 )
 def test_bad_engine_input(kwargs, match):
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ValueError, match=match):
+        ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
+
+
+@pytest.mark.skipif(numba_config.NUMBA_NUM_THREADS < 2, reason="Numba sees one core")
+@pytest.mark.parametrize(("method", "hubs", "rtol"), [("RK45", "send", 1e-8), ("MR", "send", 1e-8),
+                                                      ("RKC", "receive", 1e-6)])  # fmt: skip
+def test_threads_agree_with_one_thread(method, hubs, rtol):
+    d = ss.design(ss.example(1).agent, coupling="partial")
+    net = ss.networks.scale_free(2000, m=2, hubs=hubs, seed=4)
+    kw = dict(t_final=10.0, seed=1, t_eval=[0.0, 5.0, 10.0], progress=False, engine="numba")
+    ref = ss.simulate(d, net, method="RK45" if method == "RKC" else "MR", rtol=1e-11, **kw)
+    one = ss.simulate(d, net, method=method, rtol=rtol, **kw)
+    two = ss.simulate(d, net, method=method, rtol=rtol, threads=2, **kw)
+    assert two.success and two.settings["threads"] == 2 and one.settings["threads"] == 1
+    assert two.settings["method"] == method
+    # the same accuracy; the error norm is summed in another order, so not bit for bit
+    assert rel_dev(two, ref) < max(3 * rel_dev(one, ref), 1e-9)
+    assert abs(two.stats["n_steps"] - one.stats["n_steps"]) <= 0.05 * one.stats["n_steps"]
+    assert "PARALLEL = True" in Path(kernel_for(d, np.ones(1), parallel=True).module.__file__
+                                     ).read_text()  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"threads": 0}, r"`threads` must be a positive integer; got 0"),
+        ({"threads": 1.5}, r"`threads` must be a positive integer; got 1.5"),
+        ({"threads": True}, r"`threads` must be a positive integer; got True"),
+        ({"threads": "2"}, r"`threads` must be a positive integer; got '2'"),
+        ({"threads": 10**6}, r"more than the \d+ threads Numba can run.*pass at most"),
+        ({"threads": 2, "engine": "scipy"}, r"`threads` applies to the compiled engine.*'scipy'"),
+        ({"threads": 2, "method": "DOP853"}, r"`threads` applies to the compiled engine"),
+    ],
+)
+def test_bad_threads(kwargs, match):
+    if kwargs.get("threads") == 2 and numba_config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("Numba sees one core")
     d = ss.design(ss.example(1).agent)
     with pytest.raises(ValueError, match=match):
         ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)

@@ -86,6 +86,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "max_points",
         "max_steps",
         "max_wall_time",
+        "threads",
         "x0",
         "xr0",
         "controller0",

@@ -148,6 +148,7 @@ def integrate_fast(
     divergence: float = 1e12,
     progress: bool = False,
     values: str = "runtime",
+    threads: int = 1,
 ) -> FastOutcome:
     """Integrate rows ``W0`` (error coordinates) from 0 to ``t_final``.
 
@@ -157,12 +158,19 @@ def integrate_fast(
     synchronization error. ``method`` is ``"RK45"`` (Dormand-Prince 5(4)) or ``"RKC"``
     (Runge-Kutta-Chebyshev, for one network; ``rho`` bounds the Jacobian's spectral
     radius). ``reorder``: renumber one large network for memory locality
-    (:func:`locality_order`; from ``REORDER_MIN`` agents on).
+    (:func:`locality_order`; from ``REORDER_MIN`` agents on). ``threads > 1``: the passes
+    over the agents run on that many of Numba's threads (the parallel kernel).
     """
     if method in ("RKC", "MR") and gstart.size != 2:
         raise ValueError(f"method {method!r} integrates one network at a time")
     multirate = method == "MR"
-    kernel = kernel_for(design, saturation, "network" if multirate else "full", values=values)
+    kernel = kernel_for(
+        design,
+        saturation,
+        "network" if multirate else "full",
+        values=values,
+        parallel=threads > 1,
+    )
     mod, PR = kernel.module, kernel.params
     n = design.agent.n
     csr = sparse.csr_array(Lbar)
@@ -233,6 +241,7 @@ def integrate_fast(
     chunk = 8
     code = 0
     status, message = "finished", f"reached t_final = {t_final:g}"
+    threads_before = _set_threads(threads) if threads > 1 else None
     try:
         while True:
             limit = chunk
@@ -287,6 +296,7 @@ def integrate_fast(
             per_step = elapsed / max(1, limit)
             chunk = int(min(100_000, max(8, 0.25 / max(per_step, 1e-9))))
     finally:
+        _set_threads(threads_before)
         if bar is not None:
             bar.close()
     final = np.hstack([X, W]) if multirate else W
@@ -396,6 +406,18 @@ def integrate_each(
         kernel.params,
     )  # fmt: skip
     return EachOutcome(W, rec_err, codes, t_end, t_event, steps.astype(np.int64))
+
+
+def _set_threads(threads: int | None) -> int | None:
+    """Set the number of threads Numba's parallel kernels run on (``None``: leave it);
+    returns the number before."""
+    if threads is None:
+        return None
+    import numba
+
+    before = int(numba.get_num_threads())
+    numba.set_num_threads(threads)
+    return before
 
 
 def _sync_errors(rows: Array, n: int, gstart: NDArray[np.int64]) -> Array:

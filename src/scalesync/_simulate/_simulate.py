@@ -132,6 +132,22 @@ def choose_engine(loop: ClosedLoop, method: str, rtol: float | None = None) -> t
     return "numba", fast_method(loop, rtol)
 
 
+def _threads(value: Any) -> int:
+    """``threads``, checked: an int from 1 to the number of threads Numba can run."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"`threads` must be a positive integer; got {value!r}")
+    if value > 1:
+        import numba
+
+        most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+        if value > most:
+            raise ValueError(
+                f"`threads={value}` is more than the {most} threads Numba can run on this "
+                f"machine: pass at most {most} (or set NUMBA_NUM_THREADS before the import)"
+            )
+    return int(value)
+
+
 def _block(
     value: ArrayLike | None, shape: tuple[int, ...], name: str
 ) -> NDArray[np.float64] | None:
@@ -165,6 +181,7 @@ def simulate(
     max_steps: int | None = None,
     max_wall_time: float | None = None,
     saturation: float | ArrayLike = 1.0,
+    threads: int = 1,
     progress: bool = True,
 ) -> Simulation:
     """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
@@ -224,6 +241,13 @@ def simulate(
         Budgets; a run that exhausts one ends with ``status="budget"``.
     saturation : float or array of shape (m,), default 1
         Saturation level(s) of ``σ`` (the paper's is 1).
+    threads : int, default 1
+        The compiled engine's passes over the agents (stages, gathers, each agent's
+        saturated part) run on this many of Numba's threads, at most the number of cores
+        Numba sees. Worth it from about 10⁵ agents (1.9× on two cores at 10⁶); the first
+        run with ``threads > 1`` compiles a parallel kernel. Results agree with one
+        thread's to the tolerance, not bit for bit: the error norm is summed in another
+        order, which can change the step sizes.
     progress : bool, default True
         Show a progress bar for runs longer than two seconds.
 
@@ -277,6 +301,7 @@ def simulate(
         raise ValueError(f"`max_steps` must be a positive integer; got {max_steps!r}")
     if max_wall_time is not None:
         max_wall_time = as_positive_float(max_wall_time, "max_wall_time")
+    threads = _threads(threads)
     loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     x0_ = _block(x0, (N, n), "x0")
@@ -331,6 +356,11 @@ def simulate(
                 StiffnessWarning,
                 stacklevel=2,
             )
+    if threads > 1 and engine != "numba":
+        raise ValueError(
+            f"`threads` applies to the compiled engine; this run uses engine {engine!r} "
+            f"(method {method!r}): pass engine='numba' or leave threads=1"
+        )
     if rtol is None:
         rtol = DEFAULT_RTOL[engine]
     if atol is None:
@@ -355,6 +385,7 @@ def simulate(
             max_steps=max_steps,
             max_wall_time=max_wall_time,
             progress=progress,
+            threads=threads,
         )
     else:
         out = _integrate_scipy(
@@ -391,6 +422,7 @@ def simulate(
         "saturation": loop.saturation.tolist(),
         "max_steps": max_steps,
         "max_wall_time": max_wall_time,
+        "threads": threads,
     }
     return Simulation(
         t=out.t,
@@ -472,6 +504,7 @@ def _integrate_error_rows(
     max_steps: int | None,
     max_wall_time: float | None,
     progress: bool,
+    threads: int = 1,
 ) -> Outcome:
     N = loop.n_agents
     Lbar = loop.network.expanded_laplacian()
@@ -504,6 +537,7 @@ def _integrate_error_rows(
             method=method,
             rho=stiffness_rate(loop),
             record_states=True,
+            threads=threads,
             **common,
         )
     assert out.W is not None
