@@ -26,8 +26,10 @@ Cases (Example 1, partial-state, the default design, initial entries of size 1-1
   serves every gain of an agent) against the kernel with them compiled in as literals,
   each the best of three alternating runs; and the cost of compiling a new agent.
 - ``passes``: where a step's time goes at N = 10⁶ (scale-free): one derivative pass
-  (gathers and right-hand side), one Dormand-Prince step on the whole state and on the
-  network rows alone, and the multirate method's per-agent χ integration over a step.
+  (gathers and right-hand side), and the same pass with each agent's in-neighbours just
+  before it in memory (what the scattered reads cost), one Dormand-Prince step on the
+  whole state (one thread and two) and on the network rows alone, and the multirate
+  method's per-agent χ integration over a step.
 - ``jax``: the JAX engine (``engine="jax"``, Dormand-Prince on the whole state) on the
   device JAX sees, scale-free, t in [0, 30], rtol 1e-3, against the compiled engine's
   RK45 (the same method and rows, one CPU thread) in the same run, and its accuracy
@@ -123,7 +125,11 @@ def case_large(family: str) -> dict:
         _warm(design, threads)
     runs: dict[int, list] = {1: [], two: []}
     for threads in [1, two, 1, two] if two > 1 else [1, 1]:
-        runs[threads].append(_run(design, net, rtol=1e-3, threads=threads))
+        sim, wall = _run(design, net, rtol=1e-3, threads=threads)
+        # keep what the figures need, not the run: the peak stays one run's
+        runs[threads].append((wall, sim.stats["n_steps"], sim.settings["method"],
+                              sim.x[-1].copy()))  # fmt: skip
+        del sim
     peak = _peak_gib()
     ref, ref_wall = _run(design, net, rtol=1e-6)
     out = {
@@ -135,15 +141,17 @@ def case_large(family: str) -> dict:
         "reference_steps": ref.stats["n_steps"],
     }
     for threads, done in runs.items():
-        sim, wall = min(done, key=lambda r: r[1])
+        wall, steps, method, final = min(done, key=lambda r: r[0])
         key = "" if threads == 1 else f"_threads{threads}"
         out |= {
             f"simulate_s{key}": wall,
-            f"simulate_all_s{key}": [w for _, w in done],
+            f"simulate_all_s{key}": [r[0] for r in done],
             f"end_to_end_s{key}": built + wall,
-            f"steps{key}": sim.stats["n_steps"],
-            f"method{key}": sim.settings["method"],
-            f"accuracy_vs_rtol_1e-6{key}": _accuracy(sim, ref),
+            f"steps{key}": steps,
+            f"method{key}": method,
+            f"accuracy_vs_rtol_1e-6{key}": float(
+                np.sqrt(np.mean((final - ref.x[-1]) ** 2)) / _scale(ref)
+            ),
         }
     return out
 
@@ -465,6 +473,10 @@ def run_case(name: str) -> dict:
     return cases[name]()
 
 
+def _seconds(values: list) -> str:
+    return " and ".join(f"{v:.1f} s" for v in values)
+
+
 def summary(results: dict) -> str:
     m = results.get("machine", {})
     lines = [
@@ -496,7 +508,9 @@ def summary(results: dict) -> str:
                     f" With `threads=2`: **{r['end_to_end_s_threads2']:.1f} s** (simulation "
                     f"{r['simulate_s_threads2']:.1f} s, {r['steps_threads2']} steps, "
                     f"{r['simulate_s'] / r['simulate_s_threads2']:.2f}× one thread's, accuracy "
-                    f"{r['accuracy_vs_rtol_1e-6_threads2']:.1e})."
+                    f"{r['accuracy_vs_rtol_1e-6_threads2']:.1e}). Simulations, in the order "
+                    f"run: one thread {_seconds(r['simulate_all_s'])}, two threads "
+                    f"{_seconds(r['simulate_all_s_threads2'])}."
                 )
             lines.append(line)
     if "accurate" in c:
