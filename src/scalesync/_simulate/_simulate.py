@@ -244,8 +244,9 @@ def simulate(
     threads : int, default 1
         The compiled engine's passes over the agents (stages, gathers, each agent's
         saturated part) run on this many of Numba's threads, at most the number of cores
-        Numba sees. Worth it from about 10⁵ agents (1.9× on two cores at 10⁶); the first
-        run with ``threads > 1`` compiles a parallel kernel. Results agree with one
+        Numba sees. Worth it from about 10⁵ agents (at 10⁶ a Dormand-Prince step is 1.7×
+        faster on two cores); the first run with ``threads > 1`` compiles a parallel
+        kernel. Results agree with one
         thread's to the tolerance, not bit for bit: the error norm is summed in another
         order, which can change the step sizes.
     progress : bool, default True
@@ -327,6 +328,11 @@ def simulate(
         method = "RK45"
     elif method == "auto":
         method = choose_method(loop) if engine == "scipy" else fast_method(loop, rtol)
+    if threads > 1 and engine != "numba":
+        raise ValueError(
+            f"`threads` applies to the compiled engine; this run uses engine {engine!r} "
+            f"(method {method!r}): pass engine='numba' or leave threads=1"
+        )
     if requested == "auto":
         rate = stiffness_rate(loop)
         if rate > _STIFF_RATE and method == "RKC":
@@ -356,11 +362,6 @@ def simulate(
                 StiffnessWarning,
                 stacklevel=2,
             )
-    if threads > 1 and engine != "numba":
-        raise ValueError(
-            f"`threads` applies to the compiled engine; this run uses engine {engine!r} "
-            f"(method {method!r}): pass engine='numba' or leave threads=1"
-        )
     if rtol is None:
         rtol = DEFAULT_RTOL[engine]
     if atol is None:
