@@ -76,8 +76,10 @@ def _scale(ref) -> float:
 
 
 def _accuracy(sim, ref) -> float:
-    """RMS of the final states of ``sim`` against ``ref``, over the initial sync error."""
-    return float(np.sqrt(np.mean((sim.x[-1] - ref.x[-1]) ** 2)) / _scale(ref))
+    """RMS of the final states of ``sim`` against ``ref``, over the initial sync error;
+    ``sim`` may also be the final states themselves."""
+    final = sim if isinstance(sim, np.ndarray) else sim.x[-1]
+    return float(np.sqrt(np.mean((final - ref.x[-1]) ** 2)) / _scale(ref))
 
 
 def _run(design, net, **kw):
@@ -149,9 +151,7 @@ def case_large(family: str) -> dict:
             f"end_to_end_s{key}": built + wall,
             f"steps{key}": steps,
             f"method{key}": method,
-            f"accuracy_vs_rtol_1e-6{key}": float(
-                np.sqrt(np.mean((final - ref.x[-1]) ** 2)) / _scale(ref)
-            ),
+            f"accuracy_vs_rtol_1e-6{key}": _accuracy(final, ref),
         }
     return out
 
@@ -338,6 +338,7 @@ def case_passes() -> dict:
     from scipy import integrate, sparse
 
     import scalesync as ss
+    from scalesync._simulate._fast import _set_threads
     from scalesync._simulate._kernel import kernel_for
 
     N = 10**6
@@ -384,11 +385,8 @@ def case_passes() -> dict:
             )
             two = _two_threads()
             if two > 1:
-                import numba
-
                 kp = kernel_for(design, np.ones(1), part, parallel=True)
-                before = numba.get_num_threads()
-                numba.set_num_threads(two)
+                before = _set_threads(two)
                 try:
                     kp.module.dp_step(W, Y, K, slot, G, 0.2, 0.01, *csr, 1e-9, 1e-3, gstart,
                                       errsq, status, kp.params)  # fmt: skip
@@ -397,7 +395,7 @@ def case_passes() -> dict:
                         gstart, errsq, status, kp.params,
                     )  # fmt: skip
                 finally:
-                    numba.set_num_threads(before)
+                    _set_threads(before)
     # the per-agent chi over one global step of 0.5 (what MR adds to each step)
     n, tab = design.agent.n, integrate.RK45
     X = rng.standard_normal((N, n))
