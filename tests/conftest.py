@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import settings
+from scipy import linalg
 
 import scalesync as ss
+
+# Property tests are deterministic: the same examples on every machine and every run.
+settings.register_profile("scalesync", derandomize=True, deadline=None, print_blob=True)
+settings.load_profile("scalesync")
 
 
 def hide(A, B, C, *, cond: float, seed: int):
@@ -33,6 +39,50 @@ def double_integrator_model(m: int = 1):
     B = np.vstack([Z, I])
     C = np.hstack([I, Z])
     return A, B, C
+
+
+def _oscillators(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """``count`` 2×2 rotation generators with distinct frequencies in [0.3, 3]."""
+    omegas = 0.3 + 2.7 * (np.arange(count) + rng.uniform(0.1, 0.9, count)) / max(count, 1)
+    return [np.array([[0.0, w], [-w, 0.0]]) for w in rng.permutation(omegas)]
+
+
+def random_model(kind: str, seed: int, *, cond: float = 30.0):
+    """A random ``(A, B, C)`` of class ``kind``: the class's block structure with random
+    sizes and frequencies, generic (Gaussian) B and C, hidden by a random similarity
+    transform of condition number ``cond``.
+
+    * ``"neutrally_stable"``: 1-2 oscillators, 0-m integrator modes, 0-2 stable modes;
+    * ``"double_integrator"``: ``[[0, I_m], [0, 0]]`` with m = 1 or 2;
+    * ``"mixed"``: q double-integrator pairs, m - q single integrators (m inputs, q <= m)
+      and 0-2 oscillators.
+
+    Outputs: p = m or m + 1 rows (generic C observes every mode then).
+    """
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 3))
+    if kind == "neutrally_stable":
+        blocks = _oscillators(rng, int(rng.integers(1, 3)))
+        blocks += [np.zeros((1, 1))] * int(rng.integers(0, m + 1))
+        stable = int(rng.integers(0, 3))
+        if stable == 2:
+            a = rng.uniform(0.5, 2.0)
+            blocks.append(np.array([[-a, 1.0], [0.0, -a]]))  # defective, stable
+        elif stable == 1:
+            blocks.append(np.array([[-rng.uniform(0.5, 2.0)]]))
+    elif kind == "double_integrator":
+        blocks = [np.block([[np.zeros((m, m)), np.eye(m)], [np.zeros((m, 2 * m))]])]
+    elif kind == "mixed":
+        q = int(rng.integers(0, m + 1))
+        blocks = [np.array([[0.0, 1.0], [0.0, 0.0]])] * q + [np.zeros((1, 1))] * (m - q)
+        blocks += _oscillators(rng, int(rng.integers(0, 3)))
+    else:
+        raise ValueError(kind)
+    A = linalg.block_diag(*blocks)
+    n = A.shape[0]
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((m + int(rng.integers(0, 2)), n))
+    return hide(A, B, C, cond=cond, seed=seed + 10_000)
 
 
 #: One agent model of each class, partial-state outputs.

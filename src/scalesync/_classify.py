@@ -32,7 +32,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._errors import AssumptionError, DimensionError
-from ._linalg import cluster_eigenvalues, power_ranks, rank_decision
+from ._linalg import (
+    AMBIGUITY_FACTOR,
+    RankDecision,
+    cluster_eigenvalues,
+    power_ranks,
+    rank_decision,
+)
 from ._validation import as_matrix
 
 __all__ = [
@@ -62,7 +68,15 @@ class Tolerances:
         eigenvalue is split by ``eig`` into such a cluster.
     imaginary : float
         A cluster whose mean has ``|Re| <= imaginary`` lies on the imaginary axis
-        (default ``1e-7``).
+        (default ``1e-7``); one whose ``|Re|`` is within a factor 10 of it is ambiguous.
+
+    Notes
+    -----
+    Every decision has an ambiguity band: a singular value or a real part within a factor
+    10 of its threshold, or an eigenvalue within ``cluster`` of zero that the ranks of the
+    powers of ``A`` do not count as zero, makes its check fail as *numerically ambiguous*,
+    with the numbers behind it, instead of guessing a side that another machine's
+    rounding could flip.
     """
 
     rank: float = 1e-9
@@ -202,6 +216,16 @@ def check_shapes(
     return A, B, C
 
 
+def _in_band(value: float, threshold: float) -> bool:
+    """Whether ``value`` lies within :data:`AMBIGUITY_FACTOR` of ``threshold``: a decision
+    ``value > threshold`` made there would change with the rounding of another machine."""
+    return bool(threshold / AMBIGUITY_FACTOR < value < threshold * AMBIGUITY_FACTOR)
+
+
+def _ambiguous_prefix(*decisions: RankDecision) -> str:
+    return "numerically ambiguous: " if any(d.ambiguous for d in decisions) else ""
+
+
 def _fmt(z: complex) -> str:
     z = complex(z)
     if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
@@ -257,8 +281,21 @@ def _neutral_checks(
 ) -> list[Check]:
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    unstable = [mu for mu, _ in clusters if mu.real > tol.imaginary * scale]
-    if unstable:
+    threshold = tol.imaginary * scale
+    unstable = [mu for mu, _ in clusters if mu.real > threshold]
+    unclear = [mu for mu, _ in clusters if _in_band(abs(mu.real), threshold)]
+    if unclear:
+        lhp = Check(
+            "closed_left_half_plane",
+            False,
+            "numerically ambiguous: eigenvalue(s) "
+            + ", ".join(_fmt(z) for z in unclear)
+            + f" have |Re| within a factor {AMBIGUITY_FACTOR:g} of the imaginary-axis "
+            f"threshold {threshold:.2e} (Tolerances.imaginary × max(1, ||A||)): they can be "
+            "neither placed on the axis nor off it",
+            tuple(unclear),
+        )
+    elif unstable:
         lhp = Check(
             "closed_left_half_plane",
             False,
@@ -267,7 +304,7 @@ def _neutral_checks(
         )
     else:
         lhp = Check("closed_left_half_plane", True, "every eigenvalue has Re <= 0")
-    axis = [(mu, k) for mu, k in clusters if abs(mu.real) <= tol.imaginary * scale]
+    axis = [(mu, k) for mu, k in clusters if abs(mu.real) <= threshold]
     defective: list[complex] = []
     notes: list[str] = []
     for mu, k in axis:
@@ -278,9 +315,10 @@ def _neutral_checks(
         geometric = n - r1.rank
         if r1.rank != r2.rank or r1.ambiguous or r2.ambiguous or geometric != k:
             defective.append(mu_axis)
+            unclear_rank = " numerically ambiguous;" if r1.ambiguous or r2.ambiguous else ""
             notes.append(
-                f"{_fmt(mu_axis)} (algebraic multiplicity {k}, geometric {geometric}; "
-                f"A-λI {r1.describe()}; (A-λI)² {r2.describe()})"
+                f"{_fmt(mu_axis)} ({unclear_rank} algebraic multiplicity {k}, geometric "
+                f"{geometric}; A-λI {r1.describe()}; (A-λI)² {r2.describe()})"
             )
     if defective:
         semi = Check(
@@ -321,7 +359,9 @@ def _double_integrator_checks(
         Check(
             "A_squared_zero",
             ok,
-            f"A² has {r2.describe()}" + ("" if ok else "; a double integrator has A² = 0"),
+            _ambiguous_prefix(r2)
+            + f"A² has {r2.describe()}"
+            + ("" if ok else "; a double integrator has A² = 0"),
             ()
             if ok
             else tuple(complex(z) for z in np.linalg.eigvals(A) if abs(z) > tol.cluster * scale),
@@ -333,19 +373,24 @@ def _double_integrator_checks(
 def _mixed_checks(
     A: NDArray[np.float64],
     m: int,
+    eigenvalues: NDArray[np.complex128],
     clusters: list[tuple[complex, int]],
     tol: Tolerances,
 ) -> list[Check]:
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    r1, r2, r3 = power_ranks(A, 3, rtol=tol.rank, scale=scale)
+    # ranks of A, A², ..., A^max(3, n): rank A^n is n minus the zero eigenvalue's
+    # algebraic multiplicity, counted without eigenvalues
+    ranks = power_ranks(A, max(3, n), rtol=tol.rank, scale=scale)
+    r1, r2, r3 = ranks[:3]
     out: list[Check] = []
     geometric = n - r1.rank
     out.append(
         Check(
             "zero_geometric_multiplicity",
             geometric == m and not r1.ambiguous,
-            f"dim ker A = {geometric} (A has {r1.describe()}); Assumption 2 needs m = {m}",
+            _ambiguous_prefix(r1)
+            + f"dim ker A = {geometric} (A has {r1.describe()}); Assumption 2 needs m = {m}",
             () if geometric == m else (0j,),
         )
     )
@@ -354,20 +399,47 @@ def _mixed_checks(
         Check(
             "zero_jordan_blocks_at_most_2",
             ok3,
-            f"rank A² = {r2.rank}, rank A³ = {r3.rank} (A²: {r2.describe()}; A³: {r3.describe()})"
+            _ambiguous_prefix(r2, r3)
+            + f"rank A² = {r2.rank}, rank A³ = {r3.rank} (A²: {r2.describe()}; A³: "
+            f"{r3.describe()})"
             + ("" if ok3 else ": the zero eigenvalue has a Jordan block of size 3 or more"),
             () if ok3 else (0j,),
         )
     )
     q = r1.rank - r2.rank
-    algebraic = n - r2.rank if ok3 else n - r3.rank
-    out.append(
-        Check(
-            "zero_algebraic_multiplicity",
-            ok3 and algebraic == m + q,
-            f"algebraic multiplicity {algebraic} = m + q with q = {q} Jordan block(s) of size 2",
+    algebraic = n - ranks[-1].rank
+    near_zero = np.sort_complex(eigenvalues[np.abs(eigenvalues) <= tol.cluster * scale])
+    if near_zero.size != algebraic or any(d.ambiguous for d in ranks[3:]):
+        # eigenvalues that eig puts next to zero but the ranks do not count as zero: an
+        # eigenvalue too small to tell from zero at these tolerances
+        by_size = near_zero[np.argsort(-np.abs(near_zero))]
+        extra = by_size[: max(near_zero.size - algebraic, 0)]
+        out.append(
+            Check(
+                "zero_algebraic_multiplicity",
+                False,
+                f"numerically ambiguous: A has {near_zero.size} eigenvalue(s) within "
+                f"{tol.cluster * scale:.2e} of zero (Tolerances.cluster × max(1, ||A||)) but "
+                f"the ranks of its powers count {algebraic} zero eigenvalue(s) (A^{len(ranks)}: "
+                f"{ranks[-1].describe()}); eigenvalue(s) "
+                + ", ".join(_fmt(z) for z in extra)
+                + " can be told neither from zero nor from it: move them away from zero or "
+                "set them exactly to zero",
+                tuple(complex(z) for z in extra),
+            )
         )
-    )
+    else:
+        out.append(
+            Check(
+                "zero_algebraic_multiplicity",
+                ok3 and algebraic == m + q,
+                f"algebraic multiplicity {algebraic} = m + q with q = {q} Jordan block(s) of "
+                "size 2"
+                if ok3 and algebraic == m + q
+                else f"algebraic multiplicity {algebraic}; Assumption 2 needs m + q = {m + q} "
+                f"(m = {m} inputs, q = {q} Jordan block(s) of size 2)",
+            )
+        )
     others = [(mu, k) for mu, k in clusters if abs(mu) > tol.cluster * scale]
     off_axis = [mu for mu, _ in others if abs(mu.real) > tol.imaginary * scale]
     repeated = [mu for mu, k in others if k > 1]
@@ -435,7 +507,7 @@ def classify(
     checks = {
         "neutrally_stable": (ctrb, obsv, *_neutral_checks(A, clusters, tol)),
         "double_integrator": (*_double_integrator_checks(A, B, tol), ctrb, obsv),
-        "mixed": (ctrb, obsv, *_mixed_checks(A, m, clusters, tol)),
+        "mixed": (ctrb, obsv, *_mixed_checks(A, m, eigs, clusters, tol)),
     }
     classes = tuple(k for k in KINDS if all(c.passed for c in checks[k]))
     return ClassificationReport(

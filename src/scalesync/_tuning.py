@@ -46,6 +46,7 @@ from . import _network as networks
 from ._agent import Agent
 from ._design import Design, design
 from ._network import Network
+from ._progress import progress_bar
 from ._simulate import simulate
 
 __all__ = ["Tuning", "training_networks", "tune"]
@@ -269,8 +270,6 @@ def tune(
         The tuned design (it passed every check of :func:`scalesync.design`), with
         :attr:`Design.tuning` saying what was optimised and what it reached.
     """
-    from tqdm.auto import tqdm
-
     start_time = time.perf_counter()
     base = design(agent, coupling=coupling)
     nets = list(training) if training is not None else training_networks(seed)
@@ -281,7 +280,7 @@ def tune(
     means: list[dict[float, float]] = []
     cap = {"t": float(t_cap)}
     mags = tuple(float(m) for m in magnitudes)
-    bar = tqdm(total=evaluations, desc="tune", unit="eval", disable=not progress)
+    bar = progress_bar(total=evaluations, desc="tune", unit="eval", enabled=progress)
 
     def objective(x: np.ndarray) -> float:
         values = {n: float(np.exp(v)) for n, v in zip(names, np.clip(x, -7.0, 7.0), strict=True)}

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import versions
+from .._progress import progress_bar
 from ._run import RECORD_FIELDS, run_task
 from ._spec import CampaignSpec, RunTask, load_campaign
 from ._store import Store
@@ -212,7 +213,6 @@ def _execute(
     from distributed import as_completed
     from distributed.client import FutureCancelledError
     from distributed.scheduler import KilledWorker
-    from tqdm.auto import tqdm
 
     failed = 0
     with _client(scheduler, n_workers, max_worker_deaths) as client:
@@ -220,7 +220,9 @@ def _execute(
             client.submit(runner, task, key=f"run-{task.config_hash}-{task.key}", pure=False): task
             for task in todo
         }
-        bar = tqdm(total=total, initial=already, desc="sweep", unit="run", disable=not progress)
+        bar = progress_bar(
+            total=total, initial=already, desc="sweep", unit="run", enabled=progress
+        )
         try:
             for future in as_completed(futures):
                 task = futures[future]

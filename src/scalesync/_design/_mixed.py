@@ -52,6 +52,10 @@ _DECAY_PENALTY = 50.0
 _R_FLOOR = 1e-2
 #: Number of deterministic starting points of the search.
 _STARTS = 2
+#: Bound on every log-scale parameter of the search (the log-diagonals of P_d's and R's
+#: Cholesky factors, the log-weights of the oscillators): an unbounded search can drift to
+#: a member with cond(Γ_x) ~ 1e14, where (cond1) no longer holds in floating point.
+_LOG_BOUND = 8.0
 
 
 @dataclass(frozen=True)
@@ -106,7 +110,7 @@ def _unpack(theta: Matrix, q: int, m: int, pairs: int) -> tuple[Matrix, Matrix, 
         idx = np.tril_indices(size)
         L[idx] = theta[i : i + idx[0].size]
         i += idx[0].size
-        L[np.diag_indices(size)] = np.exp(L[np.diag_indices(size)])
+        L[np.diag_indices(size)] = np.exp(_bounded(L[np.diag_indices(size)]))
         return L @ L.T
 
     P_d = chol(q)
@@ -118,8 +122,14 @@ def _unpack(theta: Matrix, q: int, m: int, pairs: int) -> tuple[Matrix, Matrix, 
     S[idx] = theta[i : i + idx[0].size]
     i += idx[0].size
     S = S - S.T
-    weights = np.exp(theta[i : i + pairs])
+    weights = np.exp(_bounded(theta[i : i + pairs]))
     return P_d, R, S, weights
+
+
+def _bounded(log_values: Matrix) -> Matrix:
+    """``log_values`` mapped smoothly into ``(-_LOG_BOUND, _LOG_BOUND)`` (near identity
+    around 0, so the search's starting member is unchanged)."""
+    return _LOG_BOUND * np.tanh(np.asarray(log_values) / _LOG_BOUND)
 
 
 def design_K_mixed(

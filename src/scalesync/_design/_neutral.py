@@ -48,8 +48,9 @@ def _semisimple_weight(A22: Matrix, tol: Tolerances) -> Matrix:
             continue  # the conjugate of a cluster already handled
         mult = group.size
         if abs(omega) <= tol.cluster * scale:
+            # the null space of A22: the last `mult` right singular vectors (rows of vh)
             _, _, vh = np.linalg.svd(A22)
-            cols.extend(vh[k - mult :].T)
+            cols.extend(vh[k - mult :])
             continue
         _, _, vh = np.linalg.svd(A22 - 1j * omega * np.eye(k))
         basis = vh[k - mult :].conj().T

@@ -11,11 +11,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import integrate, optimize
+
+from .._progress import time_bar
 
 __all__ = ["METHODS", "Outcome", "integrate_loop"]
 
@@ -94,7 +95,7 @@ def integrate_loop(
     g_old = event(z0) if event is not None else None
     status, message, t_event = "finished", f"reached t_final = {t_final:g}", None
     start = time.perf_counter()
-    bar = _progress(t_final) if progress else None
+    bar = time_bar(t_final) if progress else None
     n_steps = 0
     try:
         while solver.status == "running":
@@ -187,10 +188,3 @@ def _locate(
 ) -> float:
     """The time in ``[t0, t1]`` where ``event`` crosses zero, on the step's dense output."""
     return float(optimize.brentq(lambda s: event(dense(s)), t0, t1, xtol=1e-10 * max(1.0, t1)))
-
-
-def _progress(total: float) -> Any:
-    from tqdm.auto import tqdm
-
-    # Shown only for runs longer than two seconds.
-    return tqdm(total=total, delay=2.0, unit="t", unit_scale=True, leave=False, desc="simulate")

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import integrate, sparse
 
 from .._design import Design
+from .._progress import time_bar
 from ._kernel import Kernel, kernel_for
 
 __all__ = [
@@ -237,7 +237,7 @@ def integrate_fast(
     bound = divergence * (1.0 + float(np.abs(W0).max()))
     tab = (integrate.RK45.A, integrate.RK45.B, integrate.RK45.E, integrate.RK45.P)
     start = time.perf_counter()
-    bar = _progress(t_final) if progress else None
+    bar = time_bar(t_final) if progress else None
     chunk = 8
     code = 0
     status, message = "finished", f"reached t_final = {t_final:g}"
@@ -433,9 +433,3 @@ def _unpermute(rows: Array, perm: NDArray[np.int64], axis: int = 0) -> Array:
     else:
         out[:, perm] = rows
     return out
-
-
-def _progress(total: float) -> Any:
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, delay=2.0, unit="t", unit_scale=True, leave=False, desc="simulate")

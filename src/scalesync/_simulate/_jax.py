@@ -30,7 +30,8 @@ from numpy.typing import NDArray
 from scipy import integrate, sparse
 
 from .._design import Design
-from ._fast import FastOutcome, _progress
+from .._progress import time_bar
+from ._fast import FastOutcome
 
 __all__ = ["available", "integrate_jax"]
 
@@ -335,7 +336,7 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
     bound = divergence * (1.0 + float(np.abs(W0).max()))
     rec_t_j = jnp.asarray(rec_t)
     keys = tuple(carry)
-    bar = _progress(t_final) if progress else None
+    bar = time_bar(t_final) if progress else None
     start = time.perf_counter()
     chunk, code = 8, 2
     status, message = "finished", f"reached t_final = {t_final:g}"
