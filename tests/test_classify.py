@@ -133,3 +133,45 @@ def test_require_unknown_kind():
 def test_tolerances_are_validated():
     with pytest.raises(ValueError, match="tolerance `rank` must lie in"):
         ss.Tolerances(rank=0.0)
+
+
+def test_eigenvalue_next_to_zero_is_ambiguous_not_mixed():
+    """An unstable eigenvalue at +1e-6 sits inside the cluster tolerance of zero (1e-5)
+    and within a factor 10 of the imaginary-axis threshold (1e-7): every class that looks
+    at it fails as ambiguous, with the numbers, and design names the reason."""
+    A = [[0.0, 1.0], [0.0, 1e-6]]
+    report = ss.classify(A, [[0.0], [1.0]], [[1.0, 0.0]])
+    assert report.kind is None and report.classes == ()
+    mixed = _failure(report, "mixed", "zero_algebraic_multiplicity")
+    assert not mixed.passed and "numerically ambiguous" in mixed.detail
+    assert "1e-06" in mixed.detail and "count 1 zero eigenvalue" in mixed.detail
+    lhp = _failure(report, "neutrally_stable", "closed_left_half_plane")
+    assert not lhp.passed and "numerically ambiguous" in lhp.detail
+    with pytest.raises(ss.AssumptionError, match="mixed: .*numerically ambiguous"):
+        ss.Agent(A, [[0.0], [1.0]], [[1.0, 0.0]])
+
+
+@pytest.mark.parametrize("eps", [1e-3, 1e-10])
+def test_eigenvalues_clear_of_the_band_are_decided(eps):
+    """Outside the band the decision is made: +1e-3 is unstable (not mixed), and +1e-10 is
+    far below every threshold, so the model is a double integrator up to rounding."""
+    A = [[0.0, 1.0], [0.0, eps]]
+    report = ss.classify(A, [[0.0], [1.0]], [[1.0, 0.0]])
+    if eps > 1e-5:
+        assert report.kind is None
+        assert (
+            "positive real part"
+            in _failure(report, "neutrally_stable", "closed_left_half_plane").detail
+        )
+    else:
+        assert "mixed" in report.classes
+
+
+def test_ambiguous_rank_says_so_in_the_mixed_checks():
+    """A second singular value of A right at the rank threshold (1e-9): the geometric
+    multiplicity check fails and says it is ambiguous."""
+    A = np.diag([0.0, 2e-9, 0.0, 0.0])
+    A[2, 3] = 1.0
+    report = ss.classify(A, np.eye(4)[:, :2] + 0.1, np.eye(4))
+    check = _failure(report, "mixed", "zero_geometric_multiplicity")
+    assert not check.passed and check.detail.startswith("numerically ambiguous")
