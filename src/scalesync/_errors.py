@@ -11,6 +11,7 @@ __all__ = [
     "AssumptionError",
     "DimensionError",
     "GainError",
+    "MemoryLimitError",
     "NetworkError",
     "ScalesyncError",
 ]
@@ -54,3 +55,18 @@ class NetworkError(ScalesyncError, ValueError):
 
 class GainError(ScalesyncError, ValueError):
     """A protocol gain violates a condition of the paper, or a design option is invalid."""
+
+
+class MemoryLimitError(ScalesyncError, MemoryError):
+    """A piece of work would need more memory than the machine has; refused up front.
+
+    Attributes
+    ----------
+    needed, available : int
+        The estimate and the memory available, in bytes.
+    """
+
+    def __init__(self, message: str, *, needed: int, available: int) -> None:
+        super().__init__(message)
+        self.needed = needed
+        self.available = available

@@ -36,6 +36,7 @@ from ._design import Design, design
 from ._examples import example
 from ._network import Network
 from ._toml import ScenarioError, Source, call, read_toml
+from ._validation import as_positive_float
 
 __all__ = ["Scenario", "ScenarioError", "load_model", "load_scenario"]
 
@@ -255,6 +256,27 @@ def load_scenario(path: str | Path) -> Scenario:
             "missing `seed = <int>`: initial conditions are drawn (or give x0, xr0 and "
             "controller0)",
         )
+    _check_options(options, src)
     if "ic_size" in options:
         options["ic_size"] = tuple(options["ic_size"])
     return Scenario(d, net, options, Path(path), src)
+
+
+def _check_options(options: dict[str, Any], src: Source) -> None:
+    """Check the [simulation] values that need no design or network, naming the line."""
+    from ._simulate import _options as opt
+
+    checks: dict[str, Callable[[Any], Any]] = {
+        "until": opt.check_until,
+        "rtol": opt.check_rtol,
+        "ic_size": opt.check_ic_size,
+        "seed": opt.check_seed,
+        "max_points": opt.check_max_points,
+        "t_final": lambda v: as_positive_float(v, "t_final"),
+    }
+    for key, check in checks.items():
+        if key in options:
+            try:
+                check(options[key])
+            except (ValueError, TypeError) as exc:
+                raise src.error("simulation", key, str(exc)) from exc

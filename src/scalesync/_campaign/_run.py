@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .._memory import memory_cap
 from ._spec import RunTask
 
 __all__ = ["RECORD_FIELDS", "run_task"]
@@ -65,10 +66,12 @@ def _design(agent_json: str, design_json: str, rho: float) -> Any:
 
 
 def run_task(task: RunTask) -> dict[str, Any]:
-    """Run one task and return its record (see :data:`RECORD_FIELDS`)."""
-    from .._simulate import simulate
-    from ._families import FAMILIES
+    """Run one task and return its record (see :data:`RECORD_FIELDS`).
 
+    Memory is checked before anything is allocated, against the smaller of what the
+    machine has and the worker's memory limit: a run too large to fit is stored as
+    ``error`` with the estimate, and costs no worker.
+    """
     start = time.perf_counter()
     record: dict[str, Any] = {
         "key": task.key,
@@ -81,49 +84,8 @@ def run_task(task: RunTask) -> dict[str, Any]:
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
     try:
-        sim_opts = dict(task.simulation)
-        tol = float(sim_opts.pop("tol"))
-        d = _design(
-            json.dumps(task.agent, sort_keys=True),
-            json.dumps(task.design, sort_keys=True),
-            task.rho,
-        )
-        net_seed, ic_seed = task.seeds()
-        net = FAMILIES[task.family].build(task.n_agents, net_seed, task.family_params)
-        M = task.ic_magnitude
-        sim = simulate(
-            d,
-            net,
-            until=tol,
-            seed=ic_seed,
-            ic_size=(M / 10.0, M),
-            progress=False,
-            **sim_opts,
-        )
-        rel = sim.sync_error(relative=True)
-        record.update(
-            n_edges=net.n_edges,
-            status=sim.status,
-            converged=sim.status == "synchronized",
-            final_error=float(rel[-1]),
-            peak_error=float(rel.max()),
-            settling_time=sim.settling_time(tol),
-            floor=net.settling_floor(tol),
-            input_floor=sim.input_floor(tol),
-            saturated_fraction=sim.saturated_fraction(),
-            sim_time=float(sim.t[-1]),
-            n_steps=sim.stats["n_steps"],
-            nfev=sim.stats["nfev"],
-            njev=sim.stats["njev"],
-            message=sim.message,
-            traceback=None,
-        )
-        if task.trajectory_dir is not None:
-            path = Path(task.trajectory_dir) / (
-                task.key.replace("/", "__") + f"__{task.config_hash}.h5"
-            )
-            sim.save(path)  # atomic: a temporary file renamed into place
-            record["trajectory"] = str(path)
+        with memory_cap(_worker_memory_limit()):
+            _run_into(task, record)
     except Exception as exc:  # a problem of this run: record it, keep the campaign going
         record.update(
             status="error",
@@ -133,3 +95,64 @@ def run_task(task: RunTask) -> dict[str, Any]:
         )
     record["wall_time"] = time.perf_counter() - start
     return {k: record.get(k) for k in RECORD_FIELDS}
+
+
+def _worker_memory_limit() -> float | None:
+    """The memory limit of the Dask worker running this task (None outside a worker)."""
+    try:
+        from distributed import get_worker
+
+        limit = get_worker().memory_manager.memory_limit
+    except (ImportError, ValueError, AttributeError):
+        return None
+    return float(limit) if limit else None
+
+
+def _run_into(task: RunTask, record: dict[str, Any]) -> None:
+    """Build, simulate and measure one run; fill ``record``. Raises on any problem."""
+    from .._simulate import simulate
+    from ._families import FAMILIES
+
+    sim_opts = dict(task.simulation)
+    tol = float(sim_opts.pop("tol"))
+    d = _design(
+        json.dumps(task.agent, sort_keys=True),
+        json.dumps(task.design, sort_keys=True),
+        task.rho,
+    )
+    net_seed, ic_seed = task.seeds()
+    net = FAMILIES[task.family].build(task.n_agents, net_seed, task.family_params)
+    M = task.ic_magnitude
+    sim = simulate(
+        d,
+        net,
+        until=tol,
+        seed=ic_seed,
+        ic_size=(M / 10.0, M),
+        progress=False,
+        **sim_opts,
+    )
+    rel = sim.sync_error(relative=True)
+    record.update(
+        n_edges=net.n_edges,
+        status=sim.status,
+        converged=sim.status == "synchronized",
+        final_error=float(rel[-1]),
+        peak_error=float(rel.max()),
+        settling_time=sim.settling_time(tol),
+        floor=net.settling_floor(tol),
+        input_floor=sim.input_floor(tol),
+        saturated_fraction=sim.saturated_fraction(),
+        sim_time=float(sim.t[-1]),
+        n_steps=sim.stats["n_steps"],
+        nfev=sim.stats["nfev"],
+        njev=sim.stats["njev"],
+        message=sim.message,
+        traceback=None,
+    )
+    if task.trajectory_dir is not None:
+        path = Path(task.trajectory_dir) / (
+            task.key.replace("/", "__") + f"__{task.config_hash}.h5"
+        )
+        sim.save(path)  # atomic: a temporary file renamed into place
+        record["trajectory"] = str(path)

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -274,9 +275,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
     rhos = _positive_list(src, data, "rho", float)
     sim = dict(_SIM_DEFAULTS)
     for k, v in data.get("simulation", {}).items():
-        if k != "method" and (isinstance(v, bool) or not isinstance(v, int | float) or not v > 0):
-            raise src.error("simulation", k, f"must be a number > 0; got {v!r}")
-        sim[k] = v
+        sim[k] = _simulation_value(src, k, v)
     trajectories = camp.get("trajectories", False)
     if not isinstance(trajectories, bool):
         raise src.error("campaign", "trajectories", f"must be true or false; got {trajectories!r}")
@@ -295,6 +294,42 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         source_text=text,
         source_path=str(p),
     )
+
+
+#: [simulation] keys that are integers, and the smallest value of each.
+_INT_KEYS = {"max_steps": 1, "max_points": 2}
+
+
+def _simulation_value(src: Source, key: str, value: Any) -> Any:
+    """One [simulation] value, checked as every run would check it (so a bad value is one
+    error now, not one stored ``error`` per run after the cluster started)."""
+    from .._simulate._driver import METHODS
+    from .._simulate._options import SMALLEST_RTOL
+    from .._simulate._simulate import FAST_METHODS
+
+    if key == "method":
+        known = ["auto", *METHODS, *(m for m in FAST_METHODS if m not in METHODS)]
+        if value not in known:
+            raise src.error("simulation", key, f"unknown method {value!r}; choose one of {known}")
+        return value
+    if key in _INT_KEYS:
+        if isinstance(value, bool) or not isinstance(value, int) or value < _INT_KEYS[key]:
+            raise src.error(
+                "simulation", key, f"must be an integer >= {_INT_KEYS[key]}; got {value!r}"
+            )
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < math.inf:
+        raise src.error("simulation", key, f"must be a finite number > 0; got {value!r}")
+    if key == "tol" and not value < 1:
+        raise src.error(
+            "simulation",
+            key,
+            f"is a relative synchronization error (1 at t = 0) and must lie in (0, 1); got "
+            f"{value!r}: e.g. 1e-3",
+        )
+    if key == "rtol" and not SMALLEST_RTOL <= value < 1:
+        raise src.error("simulation", key, f"must lie in [{SMALLEST_RTOL:.1e}, 1); got {value!r}")
+    return value
 
 
 def load_campaign(path_or_name: str | Path) -> CampaignSpec:

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from .._errors import NetworkError
+from .._memory import require_memory
 from ._network import Network
 
 __all__ = [
@@ -37,12 +38,32 @@ def _rng(seed: Seed) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
+def _count(value: Any, name: str, minimum: int = 0) -> int:
+    """``value`` as an int ``>= minimum``, or an error naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"`{name}` must be an integer; got {value!r}")
+    if value < minimum:
+        raise ValueError(f"`{name}` must be >= {minimum}; got {value}")
+    return int(value)
+
+
 def _size(n_agents: Any, minimum: int = 1) -> int:
-    if isinstance(n_agents, bool) or not isinstance(n_agents, int | np.integer):
-        raise TypeError(f"`n_agents` must be an integer; got {n_agents!r}")
-    if n_agents < minimum:
-        raise ValueError(f"`n_agents` must be >= {minimum}; got {n_agents}")
-    return int(n_agents)
+    return _count(n_agents, "n_agents", minimum)
+
+
+#: Bytes per node and per edge while a network is generated: edge arrays, the COO and CSR
+#: copies, masks and the reachability search.
+_BYTES_PER_NODE = 64
+_BYTES_PER_EDGE = 96
+
+
+def _require(N: int, edges: float) -> None:
+    """Refuse a network whose generation cannot fit in memory, before allocating it."""
+    require_memory(
+        _BYTES_PER_NODE * N + _BYTES_PER_EDGE * edges,
+        what=f"a network of {N} agents and about {int(edges)} edges",
+        fix="use fewer agents or edges",
+    )
 
 
 def _build(
@@ -73,6 +94,7 @@ def _extra_edges(
 def path(n_agents: int) -> Network:
     """The directed path ``0 -> 1 -> ... -> N-1``, root 0."""
     N = _size(n_agents)
+    _require(N, N)
     k = np.arange(N - 1)
     return _build(N, k, k + 1, (0,), f"path({N})")
 
@@ -80,6 +102,7 @@ def path(n_agents: int) -> Network:
 def ring(n_agents: int) -> Network:
     """The directed ring ``0 -> 1 -> ... -> N-1 -> 0``, root 0 (N >= 2)."""
     N = _size(n_agents, 2)
+    _require(N, N)
     k = np.arange(N)
     return _build(N, k, (k + 1) % N, (0,), f"ring({N})")
 
@@ -91,6 +114,7 @@ def star(n_agents: int, *, direction: str = "out") -> Network:
     the hub (the hub then has in-degree N-1, a stiff case).
     """
     N = _size(n_agents, 2)
+    _require(N, 2 * N)
     leaves = np.arange(1, N)
     hub = np.zeros(N - 1, dtype=np.int64)
     if direction == "out":
@@ -113,6 +137,8 @@ def random_tree(n_agents: int, *, extra_edges: int = 0, seed: Seed = None) -> Ne
     uniformly random distinct pairs (duplicates of existing edges are merged).
     """
     N = _size(n_agents)
+    extra_edges = _count(extra_edges, "extra_edges")
+    _require(N, N + extra_edges)
     rng = _rng(seed)
     return _recursive_forest(
         N, 1, rng, extra_edges, f"random_tree({N}, extra_edges={extra_edges})"
@@ -127,8 +153,11 @@ def forest(n_agents: int, *, n_roots: int, extra_edges: int = 0, seed: Seed = No
     separate).
     """
     N = _size(n_agents)
+    n_roots = _count(n_roots, "n_roots", 1)
     if not 1 <= n_roots <= N:
         raise ValueError(f"`n_roots` must be in 1..{N}; got {n_roots}")
+    extra_edges = _count(extra_edges, "extra_edges")
+    _require(N, N + extra_edges)
     rng = _rng(seed)
     return _recursive_forest(
         N, n_roots, rng, extra_edges, f"forest({N}, n_roots={n_roots})", protect_roots=True
@@ -177,8 +206,8 @@ def scale_free(n_agents: int, *, m: int = 2, hubs: str = "send", seed: Seed = No
         receives from one uniformly drawn older node so every agent still hears the root.
     """
     N = _size(n_agents, 2)
-    if m < 1:
-        raise ValueError(f"`m` must be >= 1; got {m}")
+    m = _count(m, "m", 1)
+    _require(N, 2 * (N - 1) * m + N)
     if hubs not in ("send", "receive"):
         raise ValueError(f"`hubs` must be 'send' or 'receive'; got {hubs!r}")
     rng = _rng(seed)
@@ -233,8 +262,15 @@ def erdos_renyi(
         If ``max_tries`` draws all leave a node unreachable (increase ``p``).
     """
     N = _size(n_agents, 1)
-    if not 0 <= p <= 1:
-        raise ValueError(f"`p` must lie in [0, 1]; got {p}")
+    if (
+        isinstance(p, bool)
+        or not isinstance(p, int | float | np.floating | np.integer)
+        or not (0 <= p <= 1)
+    ):
+        raise ValueError(f"`p` must be a number in [0, 1]; got {p!r}")
+    max_tries = _count(max_tries, "max_tries", 1)
+    # rejection draws an index array of all N(N-1) pairs for small networks
+    _require(N, p * N * (N - 1) + (N * (N - 1) if N * (N - 1) <= 10**7 else 0))
     rng = _rng(seed)
     pairs = N * (N - 1)
     for _ in range(max_tries):

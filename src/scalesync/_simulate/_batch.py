@@ -18,6 +18,16 @@ from .._saturation import saturation_levels
 from .._validation import as_positive_float
 from ._fast import CODES, from_error, integrate_each, to_error
 from ._initial import draw_entries
+from ._options import (
+    check_ic_size,
+    check_initial_magnitude,
+    check_max_points,
+    check_rtol,
+    check_seed,
+    check_t_eval,
+    check_until,
+    require_run_memory,
+)
 
 __all__ = ["Batch", "simulate_batch"]
 
@@ -79,6 +89,7 @@ class Batch:
         The event time where ``tol`` is the ``until`` level, else the last recorded
         crossing, interpolated in log-error as :meth:`Simulation.settling_time`.
         """
+        tol = check_until(tol, "tol")
         until = self.settings.get("until")
         out = np.empty(len(self))
         for b, err in enumerate(self.sync_error):
@@ -162,19 +173,32 @@ def simulate_batch(
                 f"`networks[{k}]` must be a scalesync.Network; got {type(net).__name__}"
             )
     t_final = as_positive_float(t_final, "t_final")
-    rtol = as_positive_float(rtol, "rtol")
-    if until is not None:
-        until = as_positive_float(until, "until")
+    rtol = check_rtol(rtol)
+    assert rtol is not None
+    until = check_until(until)
+    t_eval_ = check_t_eval(t_eval, t_final)
+    max_points = check_max_points(max_points)
+    ic_size = check_ic_size(ic_size)
+    seed = check_seed(seed)
     level = saturation_levels(saturation, design.agent.m)
     n = design.agent.n
     partial = design.coupling == "partial"
     nc = 2 * n if partial else n
     B = len(nets)
+    require_run_memory(
+        n_agents=sum(net.n_agents for net in nets),
+        n_states=3 * n,
+        n_records=0,
+        n_edges=sum(net.n_edges for net in nets),
+        what=f"a batch of {B} networks",
+    )
     if initial is None:
         if seed is None:
             raise ValueError("pass `seed=` (an int) or `initial=` (one triple per network)")
         children = (
-            np.random.SeedSequence(seed).spawn(B) if isinstance(seed, int) else seed.spawn(B)
+            seed.spawn(B)
+            if isinstance(seed, np.random.SeedSequence)
+            else np.random.SeedSequence(seed).spawn(B)
         )
         initial = []
         for net, child in zip(nets, children, strict=True):
@@ -199,6 +223,9 @@ def simulate_batch(
                 raise ValueError(
                     f"`initial[{b}]`: {name} must have shape {shape}; got {arr.shape}"
                 )
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"`initial[{b}]`: {name} has NaN or infinite entries")
+            check_initial_magnitude([(f"initial[{b}]: {name}", arr)])
         rows.append(to_error(x0, c0, xr0, laps[b], partial))
         err0 = float(np.linalg.norm(x0 - xr0, axis=1).max())
         scales.append(err0 if err0 > 0 else 1.0)
@@ -215,11 +242,7 @@ def simulate_batch(
         )
         atol = 1e-3 * rtol * max(1.0, biggest)
     atol = as_positive_float(atol, "atol")
-    grid = (
-        np.linspace(0.0, t_final, max(2, min(max_points, 201)))
-        if t_eval is None
-        else np.asarray(t_eval, dtype=np.float64)
-    )
+    grid = np.linspace(0.0, t_final, min(max_points, 201)) if t_eval_ is None else t_eval_
     start = time.perf_counter()
     out = integrate_each(
         design,

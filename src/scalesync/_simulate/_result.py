@@ -13,6 +13,8 @@ from numpy.typing import NDArray
 
 from .._design import Design
 from .._network import Network
+from .._validation import as_positive_float
+from ._options import check_until
 
 __all__ = ["Simulation"]
 
@@ -98,6 +100,7 @@ class Simulation:
 
         Returns ``inf`` when the error is above ``tol`` at the last recorded time.
         """
+        tol = check_until(tol, "tol") if relative else as_positive_float(tol, "tol")
         err = self.sync_error(relative=relative).copy()
         until = self.settings.get("until")
         if relative and self.status == "synchronized" and until is not None and tol >= until:

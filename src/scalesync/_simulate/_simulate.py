@@ -20,6 +20,17 @@ from ._fast import from_error, integrate_fast, to_error
 from ._initial import draw_entries
 from ._jax import integrate_jax
 from ._model import ClosedLoop
+from ._options import (
+    check_ic_size,
+    check_initial_magnitude,
+    check_max_points,
+    check_progress,
+    check_rtol,
+    check_seed,
+    check_t_eval,
+    check_until,
+    require_run_memory,
+)
 from ._result import Simulation
 
 __all__ = [
@@ -292,22 +303,39 @@ def simulate(
             "engine='numba' or 'scipy' for the others"
         )
     t_final = as_positive_float(t_final, "t_final")
-    if rtol is not None:
-        rtol = as_positive_float(rtol, "rtol")
-    if until is not None:
-        until = as_positive_float(until, "until")
-    if max_steps is not None and (
-        isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer) or max_steps < 1
-    ):
-        raise ValueError(f"`max_steps` must be a positive integer; got {max_steps!r}")
+    rtol = check_rtol(rtol)
+    until = check_until(until)
+    if max_steps is not None:
+        if (
+            isinstance(max_steps, bool)
+            or not isinstance(max_steps, int | np.integer)
+            or max_steps < 1
+        ):
+            raise ValueError(f"`max_steps` must be a positive integer; got {max_steps!r}")
+        max_steps = int(max_steps)
     if max_wall_time is not None:
         max_wall_time = as_positive_float(max_wall_time, "max_wall_time")
     threads = _threads(threads)
+    t_eval_ = check_t_eval(t_eval, t_final)
+    max_points = check_max_points(max_points)
+    ic_size = check_ic_size(ic_size)
+    seed = check_seed(seed)
+    progress = check_progress(progress)
     loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
+    require_run_memory(
+        n_agents=N,
+        n_states=n + nc + 2 * design.agent.m,
+        n_records=max_points if t_eval_ is None else t_eval_.size,
+        n_edges=network.n_edges,
+        what=f"simulating {N} agents",
+    )
     x0_ = _block(x0, (N, n), "x0")
     xr0_ = _block(xr0, (n,), "xr0")
     c0_ = _block(controller0, (N, nc), "controller0")
+    check_initial_magnitude(
+        [(k, v) for k, v in (("x0", x0_), ("xr0", xr0_), ("controller0", c0_)) if v is not None]
+    )
     if any(v is None for v in (x0_, xr0_, c0_)):
         if seed is None:
             raise ValueError(
@@ -380,7 +408,7 @@ def simulate(
             rtol=rtol,
             atol=atol,
             method=method,
-            t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
+            t_eval=t_eval_,
             max_points=max_points,
             until=until,
             max_steps=max_steps,
@@ -398,7 +426,7 @@ def simulate(
             method=method,
             rtol=rtol,
             atol=atol,
-            t_eval=t_eval,
+            t_eval=t_eval_,
             max_points=max_points,
             until=until,
             max_steps=max_steps,
