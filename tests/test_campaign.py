@@ -113,7 +113,12 @@ def test_run_errors_and_budgets_are_records_not_exceptions():
         ("seed = 11", "seed = -1", r":4: \[campaign\] seed: needs `seed"),
         ("rho = [1.0]", "rho = [0.0]", r"\[sweep\] rho: entries must be > 0"),
         ("seeds = 2", "seeds = 0", r"\[sweep\] seeds: must be an integer >= 1"),
-        ("tol = 1e-2", "tol = -1", r"\[simulation\] tol: must be a number > 0"),
+        ("tol = 1e-2", "tol = -1", r"\[simulation\] tol: must be a finite number > 0"),
+        ("tol = 1e-2", "tol = 2.0", r":\d+: \[simulation\] tol: is a relative .* \(0, 1\)"),
+        ("tol = 1e-2", "tol = 1e-2\nrtol = 1.5", r"\[simulation\] rtol: must lie in"),
+        ("tol = 1e-2", "tol = 1e-2\nmethod = 'RK99'", r"\[simulation\] method: unknown"),
+        ("tol = 1e-2", "tol = 1e-2\nmax_steps = 2.5", r"max_steps: must be an integer"),
+        ("t_final = 5000.0", "t_final = inf", r"t_final: must be a finite number"),
         (
             "[simulation]",
             "[families.ring]\nm = 2\n[simulation]",

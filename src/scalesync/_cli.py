@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,16 +17,80 @@ if TYPE_CHECKING:
 __all__ = ["main"]
 
 
-def _write_outputs(sim: Simulation, out: Path, prefix: str = "") -> list[Path]:
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}")
+    return value
+
+
+def _prepare_out(out: Path) -> Path:
+    """Before any work: ``out`` is a writable folder and the figures can be drawn."""
+    from ._io import check_writable_folder
+    from .plotting import _pyplot
+
+    folder = check_writable_folder(out)
+    _pyplot()  # raises the extra to install when Matplotlib is missing
+    return folder
+
+
+#: Above this size the CSV's size is announced before it is written.
+_CSV_NOTICE_BYTES = 32 * 2**20
+
+
+def _write_outputs(
+    sim: Simulation, out: Path, args: argparse.Namespace, prefix: str = ""
+) -> list[Path]:
+    """Write the run's files; if that fails, keep the run in a safe place and say where."""
+    from ._io import csv_plan
+    from ._memory import format_bytes
     from .plotting import save_figures
 
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [sim.save(out / f"{prefix}simulation.h5"), sim.to_csv(out / f"{prefix}simulation.csv")]
-    paths += save_figures(sim, out, prefix=prefix)
-    summary = out / f"{prefix}summary.txt"
-    summary.write_text(sim.summary() + "\n\n" + sim.design.summary() + "\n")
-    paths.append(summary)
+    try:
+        paths = [sim.save(out / f"{prefix}simulation.h5")]
+        if not args.no_csv:
+            _, _, size = csv_plan(sim, every=args.csv_every)
+            if size > _CSV_NOTICE_BYTES:
+                print(
+                    f"writing {prefix}simulation.csv: about {format_bytes(size)} (--csv-every K "
+                    "keeps every K-th record, --no-csv writes none)",
+                    file=sys.stderr,
+                )
+            paths.append(
+                sim.to_csv(
+                    out / f"{prefix}simulation.csv", every=args.csv_every, progress=not args.quiet
+                )
+            )
+        paths += save_figures(sim, out, prefix=prefix)
+        summary = out / f"{prefix}summary.txt"
+        from ._io import atomic_path
+
+        with atomic_path(summary, suffix=".txt") as tmp:
+            tmp.write_text(sim.summary() + "\n\n" + sim.design.summary() + "\n")
+        paths.append(summary)
+    except OSError as exc:
+        raise _RunKept(sim, exc) from exc
     return paths
+
+
+class _RunKept(Exception):
+    """Writing the results failed after the run; the run is saved elsewhere."""
+
+    def __init__(self, sim: Simulation, exc: OSError) -> None:
+        import tempfile
+
+        fd, name = tempfile.mkstemp(prefix="scalesync-", suffix=".h5")
+        os.close(fd)
+        try:
+            sim.save(name)
+            where = f"the run is kept in {name}"
+        except OSError as again:  # pragma: no cover - the temporary folder is broken too
+            where = f"and it could not be kept in {name} either ({again})"
+        super().__init__(f"could not write the results ({exc}); {where}")
 
 
 def _cmd_example(args: argparse.Namespace) -> int:
@@ -34,6 +99,7 @@ def _cmd_example(args: argparse.Namespace) -> int:
     from ._examples import example
     from ._simulate import simulate
 
+    out = _prepare_out(Path(args.out or f"output/example{args.number}_{args.agents}agents"))
     ex = example(args.number)
     net = networks.paper_network(1 if args.agents == 3 else 2)
     d = ex.design() if args.gains == "paper" else design(ex.agent)
@@ -46,8 +112,7 @@ def _cmd_example(args: argparse.Namespace) -> int:
         ic_size=tuple(args.ic_size),
         progress=not args.quiet,
     )
-    out = Path(args.out or f"output/example{args.number}_{args.agents}agents")
-    paths = _write_outputs(sim, out)
+    paths = _write_outputs(sim, out, args)
     print(sim.summary())
     print(f"wrote {len(paths)} files to {out.resolve()}:")
     for p in paths:
@@ -77,9 +142,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    out = _prepare_out(Path(args.out))
     sim = scenario.run(progress=not args.quiet)
-    out = Path(args.out)
-    paths = _write_outputs(sim, out)
+    paths = _write_outputs(sim, out, args)
     print(sim.summary())
     print(f"wrote {len(paths)} files to {out.resolve()}")
     return 0 if sim.success else 1
@@ -88,6 +153,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from ._campaign import sweep
 
+    if args.parquet:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError as exc:
+            raise ImportError("--parquet needs pyarrow: pip install 'scalesync[sweep]'") from exc
     campaign = sweep(
         args.campaign,
         out=args.out,
@@ -100,7 +170,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"results stored in {Path(args.out).resolve() / 'campaign.sqlite'}")
     if args.parquet:
         print(f"table exported to {campaign.to_parquet()}")
-    return 0 if campaign.complete else 1
+    broken = [r for r in campaign.records() if r["status"] in ("error", "failed")]
+    if broken:
+        print(
+            f"scalesync: {len(broken)} of {campaign.n_runs} runs ended in error or were "
+            f"quarantined; first: {broken[0]['key']}: {broken[0]['message']}",
+            file=sys.stderr,
+        )
+    return 0 if campaign.complete and not broken else 1
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -162,7 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("--out", help="output folder (default output/example<N>_<agents>agents)")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
-    ex.set_defaults(func=_cmd_example)
+    _csv_options(ex)
+    ex.set_defaults(func=_cmd_example, kept="nothing was written (the run had not finished)")
 
     de = sub.add_parser(
         "design",
@@ -176,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE.json",
         help="also export the per-agent controllers (FILE_agent.json, FILE_root.json)",
     )
-    de.set_defaults(func=_cmd_design)
+    de.set_defaults(func=_cmd_design, kept="nothing was written")
 
     si = sub.add_parser(
         "simulate",
@@ -187,7 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     si.add_argument("scenario", help="scenario file (TOML)")
     si.add_argument("--out", required=True, help="output folder")
     si.add_argument("--quiet", action="store_true", help="no progress bar")
-    si.set_defaults(func=_cmd_simulate)
+    _csv_options(si)
+    si.set_defaults(func=_cmd_simulate, kept="nothing was written (the run had not finished)")
 
     sw = sub.add_parser(
         "sweep",
@@ -200,17 +279,22 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", required=True, help="results folder (its store makes reruns resume)")
     sw.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://host:8786")
     sw.add_argument(
-        "--workers", type=int, help="workers of the local cluster (default: one per core)"
+        "--workers",
+        type=_positive_int,
+        help="workers of the local cluster (default: one per core)",
     )
     sw.add_argument(
         "--max-worker-deaths",
-        type=int,
+        type=_positive_int,
         default=3,
         help="a run whose worker dies this many times is stored as failed (default 3)",
     )
     sw.add_argument("--parquet", action="store_true", help="also export the table to runs.parquet")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
-    sw.set_defaults(func=_cmd_sweep)
+    sw.set_defaults(
+        func=_cmd_sweep,
+        kept="every finished run is in the store; rerun the same command to resume",
+    )
 
     rp = sub.add_parser(
         "report",
@@ -220,21 +304,60 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("results", help="results folder of a campaign")
     rp.add_argument("--out", help="output folder (default RESULTS/report)")
-    rp.set_defaults(func=_cmd_report)
+    rp.set_defaults(func=_cmd_report, kept="the report was not written")
     return parser
 
 
+def _csv_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--csv-every",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="write every K-th record to simulation.csv (default 1: all)",
+    )
+    parser.add_argument(
+        "--no-csv", action="store_true", help="write no CSV (the HDF5 file has everything)"
+    )
+
+
+#: Exit codes: 0 success, 1 a run that did not succeed, 2 bad input or a failed write,
+#: 70 an internal error, 130 interrupted (Ctrl-C), 141 output closed (a broken pipe).
+EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 70, 130, 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``scalesync`` command."""
+    """Entry point of the ``scalesync`` command.
+
+    Every failure is one line on standard error and a conventional exit code (see
+    ``EXIT_*``); set ``SCALESYNC_DEBUG=1`` to see the traceback of an internal error.
+    """
     from ._errors import ScalesyncError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScalesyncError, ValueError, FileNotFoundError) as exc:
+    except KeyboardInterrupt:
+        print(f"scalesync: interrupted; {args.kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader went away (e.g. `| head`): stop writing, quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except (ScalesyncError, ValueError, TypeError, OSError, ImportError, _RunKept) as exc:
         print(f"scalesync: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if os.environ.get("SCALESYNC_DEBUG"):
+            raise
+        print(
+            f"scalesync: internal error: {type(exc).__name__}: {exc} (set SCALESYNC_DEBUG=1 "
+            "for the traceback, and please report it)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,14 +26,55 @@ FORMAT = "scalesync.simulation"
 FORMAT_VERSION = 1
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_writable_folder(folder: str | os.PathLike[str], *, what: str = "`--out`") -> Path:
+    """Create ``folder`` if needed and prove a file can be written there, before any work.
+
+    Raises
+    ------
+    ScalesyncError
+        If ``folder`` is a file, cannot be created or is not writable; the message names it.
+    """
+    from ._errors import ScalesyncError
+
+    path = Path(folder)
+    if path.exists() and not path.is_dir():
+        raise ScalesyncError(f"{what} {path} is a file, not a folder: pass a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".scalesync-probe.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ScalesyncError(
+            f"{what} {path} cannot be written ({exc.strerror or exc}): pass a folder you "
+            "can write to"
+        ) from exc
+    return path
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], *, suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` on success only."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success only.
+
+    The file gets the permissions the umask gives (as ``open`` would), not the 0600 of a
+    temporary file. A target that is a folder is refused before anything is written.
+    """
+    from ._errors import ScalesyncError
+
     target = Path(path)
+    if target.is_dir():
+        raise ScalesyncError(f"{target} is a folder: pass a file name inside it")
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(
         prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
     )
+    os.fchmod(fd, 0o666 & ~_umask())
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -161,31 +202,82 @@ def load_simulation(path: str | os.PathLike[str]) -> Any:
         )
 
 
-def simulation_to_csv(sim: Any, path: str | os.PathLike[str]) -> Path:
-    """One row per recorded time: t, the sync error, x_r, every x_i, u_i and sat(u_i)."""
+#: Characters per number in the CSV (``%.17g`` and a comma), for the size estimate.
+_CSV_CHARS = 24
+
+
+def csv_plan(
+    sim: Any, *, every: int = 1, agents: Any = None
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The records and agents :func:`simulation_to_csv` writes, and its size in bytes."""
+    if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+        raise ValueError(f"`every` must be a positive integer; got {every!r}")
     T, N, n = sim.x.shape
     m = sim.u.shape[2]
+    rows = np.arange(0, T, int(every))
+    if T and rows[-1] != T - 1:
+        rows = np.append(rows, T - 1)  # always the last record
+    if agents is None:
+        cols = np.arange(N)
+    else:
+        cols = np.unique(np.asarray(agents, dtype=np.int64).ravel())
+        if cols.size == 0 or cols[0] < 0 or cols[-1] >= N:
+            raise ValueError(f"`agents` must be indices in 0..{N - 1}; got {agents!r}")
+    width = 2 + n + cols.size * (n + 2 * m)
+    return rows, cols, int(rows.size * width * _CSV_CHARS)
+
+
+def simulation_to_csv(
+    sim: Any,
+    path: str | os.PathLike[str],
+    *,
+    every: int = 1,
+    agents: Any = None,
+    progress: bool = False,
+) -> Path:
+    """One row per recorded time: t, the sync error, x_r, every x_i, u_i and sat(u_i).
+
+    ``every`` keeps every k-th record (and the last), ``agents`` a subset of the agents
+    (the sync error is still over all of them). Rows are written in blocks, with a
+    progress bar when ``progress`` and standard error is a terminal.
+    """
+    from ._progress import progress_bar
+
+    rows, cols, size = csv_plan(sim, every=every, agents=agents)
+    n = sim.x.shape[2]
+    m = sim.u.shape[2]
     header = ["t", "sync_error"] + [f"xr_{k}" for k in range(n)]
-    header += [f"x_{i}_{k}" for i in range(N) for k in range(n)]
-    header += [f"u_{i}_{k}" for i in range(N) for k in range(m)]
-    header += [f"sat_u_{i}_{k}" for i in range(N) for k in range(m)]
-    data = np.column_stack(
-        [
-            sim.t,
-            sim.sync_error(),
-            sim.xr,
-            sim.x.reshape(T, N * n),
-            sim.u.reshape(T, N * m),
-            sim.sat_u.reshape(T, N * m),
-        ]
-    )
-    return _write_text(path, lambda fh: _write_rows(fh, header, data))
+    header += [f"x_{i}_{k}" for i in cols for k in range(n)]
+    header += [f"u_{i}_{k}" for i in cols for k in range(m)]
+    header += [f"sat_u_{i}_{k}" for i in cols for k in range(m)]
+    err = sim.sync_error()
 
+    def write(fh: IO[str]) -> None:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        block = max(1, int(2**24 // max(len(header) * _CSV_CHARS, 1)))  # ~16 MB of text
+        bar = progress_bar(
+            total=size, desc=Path(path).name, unit="B", unit_scale=True, enabled=progress,
+            leave=False, delay=1.0,
+        )  # fmt: skip
+        with bar:
+            for start in range(0, rows.size, block):
+                r = rows[start : start + block]
+                k = r.size
+                data = np.column_stack(
+                    [
+                        sim.t[r],
+                        err[r],
+                        sim.xr[r],
+                        sim.x[r][:, cols].reshape(k, -1),
+                        sim.u[r][:, cols].reshape(k, -1),
+                        sim.sat_u[r][:, cols].reshape(k, -1),
+                    ]
+                )
+                writer.writerows(np.char.mod("%.17g", data).tolist())
+                bar.update(k * len(header) * _CSV_CHARS)
 
-def _write_rows(fh: IO[str], header: list[str], data: np.ndarray) -> None:
-    writer = csv.writer(fh)
-    writer.writerow(header)
-    writer.writerows(np.char.mod("%.17g", data).tolist())
+    return _write_text(path, write)
 
 
 def _write_text(path: str | os.PathLike[str], write: Callable[[IO[str]], None]) -> Path:

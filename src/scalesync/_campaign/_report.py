@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_path
+from .._io import atomic_path, check_writable_folder
 from ._sweep import Campaign, open_campaign
 
 __all__ = ["report"]
@@ -186,9 +186,10 @@ def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) ->
         Where to write (default ``<results folder>/report``).
     """
     camp = campaign if isinstance(campaign, Campaign) else open_campaign(campaign)
+    folder = check_writable_folder(
+        Path(out) if out is not None else camp.folder / "report", what="the report folder"
+    )
     records = camp.records()
-    folder = Path(out) if out is not None else camp.folder / "report"
-    folder.mkdir(parents=True, exist_ok=True)
     figures = [
         (
             "Settling time against N",

@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from .._errors import ScalesyncError
 from ._run import RECORD_FIELDS
 
 __all__ = ["Store"]
@@ -45,10 +46,18 @@ class Store:
 
     FILENAME = "campaign.sqlite"
 
-    def __init__(self, folder: str | Path) -> None:
+    def __init__(self, folder: str | Path, *, create: bool = True) -> None:
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
         self.path = self.folder / self.FILENAME
+        if not create and not self.path.is_file():
+            # reading never creates a store
+            raise FileNotFoundError(
+                f"{self.folder} holds no campaign store ({self.FILENAME}): pass the --out "
+                "folder of a `scalesync sweep`"
+            )
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ScalesyncError(f"{self.folder} is a file, not a results folder")
+        self.folder.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(self.path, timeout=30.0)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
@@ -83,6 +92,23 @@ class Store:
 
     def meta(self) -> dict[str, str]:
         return dict(self._db.execute("SELECT k, v FROM meta").fetchall())
+
+    def claim(self, name: str) -> None:
+        """Make sure this store belongs to campaign ``name`` (or to none yet).
+
+        Raises
+        ------
+        ScalesyncError
+            If it holds another campaign's runs: one store, one campaign.
+        """
+        held = self.meta().get("name")
+        if held is not None and held != name:
+            stored = self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            raise ScalesyncError(
+                f"{self.folder} holds the store of campaign {held!r} ({stored} runs); a store "
+                f"belongs to one campaign: write {name!r} into another --out folder, or "
+                f"delete {self.path} to start over"
+            )
 
     def done(self) -> set[tuple[str, str]]:
         """(key, config_hash) of every stored run."""

@@ -27,13 +27,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .._io import versions
+from .._errors import ScalesyncError
+from .._io import check_writable_folder, versions
 from .._progress import progress_bar
 from ._run import RECORD_FIELDS, run_task
 from ._spec import CampaignSpec, RunTask, load_campaign
 from ._store import Store
 
 __all__ = ["Campaign", "sweep"]
+
+#: Seconds to wait for an existing Dask scheduler before giving up.
+SCHEDULER_TIMEOUT = 10.0
 
 
 @dataclass(frozen=True)
@@ -65,7 +69,7 @@ class Campaign:
     def records(self) -> list[dict[str, Any]]:
         """Every stored record of this campaign (current config hashes only)."""
         wanted = {(t.key, t.config_hash) for t in self.spec.tasks()}
-        with Store(self.folder) as store:
+        with Store(self.folder, create=False) as store:
             return store.records(keys=wanted)
 
     def table(self) -> Any:
@@ -104,7 +108,16 @@ def _client(scheduler: str | None, n_workers: int | None, max_worker_deaths: int
 
     with dask.config.set({"distributed.scheduler.allowed-failures": max_worker_deaths - 1}):
         if scheduler is not None:
-            with Client(scheduler) as client:
+            try:
+                client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise ScalesyncError(
+                    f"cannot reach the Dask scheduler at {scheduler} within "
+                    f"{SCHEDULER_TIMEOUT:g} s ({type(exc).__name__}): check the address and "
+                    "that the scheduler runs, or leave --scheduler out for a local cluster; "
+                    "every run stored so far is kept"
+                ) from exc
+            with client:
                 yield client
             return
         workers = n_workers or os.cpu_count() or 1
@@ -158,18 +171,37 @@ def sweep(
     Campaign
     """
     spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign(campaign)
-    folder = Path(out)
+    if isinstance(n_workers, bool) or (
+        n_workers is not None and (not isinstance(n_workers, int) or n_workers < 1)
+    ):
+        raise ValueError(f"`n_workers` must be a positive integer; got {n_workers!r}")
+    if n_workers is not None and scheduler is not None:
+        raise ValueError(
+            "`n_workers` sizes the local cluster; with `scheduler` the cluster has its own "
+            "workers: pass one or the other"
+        )
+    if (
+        isinstance(max_worker_deaths, bool)
+        or not isinstance(max_worker_deaths, int)
+        or max_worker_deaths < 1
+    ):
+        raise ValueError(
+            f"`max_worker_deaths` must be a positive integer; got {max_worker_deaths!r}"
+        )
+    folder = check_writable_folder(out)
     traj_dir = folder / "trajectories"
-    if spec.trajectories:
-        traj_dir.mkdir(parents=True, exist_ok=True)
     tasks = spec.tasks(trajectory_dir=str(traj_dir))
+    dask_versions = _dask_versions()  # before the store: no store without Dask
     with Store(folder) as store:
+        store.claim(spec.name)
+        if spec.trajectories:
+            traj_dir.mkdir(parents=True, exist_ok=True)
         store.set_meta(
             {
                 "name": spec.name,
                 "campaign_file": spec.source_text,
                 "campaign_path": spec.source_path,
-                "versions": versions() | _dask_versions(),
+                "versions": versions() | dask_versions,
                 "n_runs": len(tasks),
             }
         )
@@ -266,7 +298,7 @@ def open_campaign(folder: str | Path) -> Campaign:
     """The campaign stored in ``folder`` (its campaign file is read back from the store)."""
     from ._spec import parse_campaign
 
-    with Store(folder) as store:
+    with Store(folder, create=False) as store:
         meta = store.meta()
         if "campaign_file" not in meta:
             raise FileNotFoundError(f"{folder} holds no campaign store ({Store.FILENAME})")

@@ -113,10 +113,11 @@ class Controller:
 
     def save(self, path: str | Path) -> Path:
         """Write :meth:`to_dict` as JSON to ``path`` (atomically) and return the path."""
+        from .._io import atomic_path
+
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        tmp.replace(path)
+        with atomic_path(path, suffix=".json") as tmp:
+            tmp.write_text(json.dumps(self.to_dict(), indent=2))
         return path
 
 

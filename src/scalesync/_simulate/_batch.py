@@ -21,6 +21,7 @@ from ._initial import draw_entries
 from ._options import (
     check_ic_size,
     check_initial_magnitude,
+    check_level,
     check_max_points,
     check_rtol,
     check_seed,
@@ -89,7 +90,7 @@ class Batch:
         The event time where ``tol`` is the ``until`` level, else the last recorded
         crossing, interpolated in log-error as :meth:`Simulation.settling_time`.
         """
-        tol = check_until(tol, "tol")
+        tol = check_level(tol, "tol")
         until = self.settings.get("until")
         out = np.empty(len(self))
         for b, err in enumerate(self.sync_error):
@@ -173,8 +174,7 @@ def simulate_batch(
                 f"`networks[{k}]` must be a scalesync.Network; got {type(net).__name__}"
             )
     t_final = as_positive_float(t_final, "t_final")
-    rtol = check_rtol(rtol)
-    assert rtol is not None
+    rtol = check_rtol(rtol) or 1e-8
     until = check_until(until)
     t_eval_ = check_t_eval(t_eval, t_final)
     max_points = check_max_points(max_points)

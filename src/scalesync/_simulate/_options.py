@@ -18,6 +18,7 @@ __all__ = [
     "LARGEST_STATE",
     "check_ic_size",
     "check_initial_magnitude",
+    "check_level",
     "check_max_points",
     "check_progress",
     "check_rtol",
@@ -35,17 +36,20 @@ LARGEST_STATE = 1e150
 SMALLEST_RTOL = 100 * float(np.finfo(float).eps)
 
 
-def check_until(until: Any, name: str = "until") -> float | None:
-    """``until``: a relative error level in (0, 1), or None."""
-    if until is None:
-        return None
-    value = as_positive_float(until, name)
+def check_level(level: Any, name: str) -> float:
+    """A relative synchronization error level in (0, 1)."""
+    value = as_positive_float(level, name)
     if value >= 1:
         raise ValueError(
             f"`{name}` is a relative synchronization error (1 at t = 0) and must lie in "
-            f"(0, 1); got {until!r}: pass e.g. 1e-3"
+            f"(0, 1); got {level!r}: pass e.g. 1e-3"
         )
     return value
+
+
+def check_until(until: Any) -> float | None:
+    """``until``: a relative error level in (0, 1), or None."""
+    return None if until is None else check_level(until, "until")
 
 
 def check_rtol(rtol: Any) -> float | None:

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from .._design import Design
 from .._network import Network
 from .._validation import as_positive_float
-from ._options import check_until
+from ._options import check_level
 
 __all__ = ["Simulation"]
 
@@ -100,7 +100,7 @@ class Simulation:
 
         Returns ``inf`` when the error is above ``tol`` at the last recorded time.
         """
-        tol = check_until(tol, "tol") if relative else as_positive_float(tol, "tol")
+        tol = check_level(tol, "tol") if relative else as_positive_float(tol, "tol")
         err = self.sync_error(relative=relative).copy()
         until = self.settings.get("until")
         if relative and self.status == "synchronized" and until is not None and tol >= until:
@@ -144,11 +144,35 @@ class Simulation:
         sim: Simulation = load_simulation(path)
         return sim
 
-    def to_csv(self, path: str | os.PathLike[str]) -> Path:
-        """Export t, the sync error, x_r, every x_i, u_i and sat(u_i) as CSV (atomically)."""
+    def to_csv(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        every: int = 1,
+        agents: Any = None,
+        progress: bool = False,
+    ) -> Path:
+        """Export t, the sync error, x_r, every x_i, u_i and sat(u_i) as CSV (atomically).
+
+        Parameters
+        ----------
+        path : path
+            The CSV file.
+        every : int, default 1
+            Keep every ``every``-th record (and always the last): CSV text takes about
+            24 bytes a number, so a 2,000-agent run's full record is hundreds of MB.
+        agents : sequence of int, optional
+            Write only these agents' columns (the sync error stays over all agents).
+        progress : bool, default False
+            A progress bar (on a terminal) while writing.
+
+        Returns
+        -------
+        Path
+        """
         from .._io import simulation_to_csv
 
-        return simulation_to_csv(self, path)
+        return simulation_to_csv(self, path, every=every, agents=agents, progress=progress)
 
     def input_floor(self, tol: float = 1e-3) -> float:
         """The settling time no controller with these saturation levels could beat from

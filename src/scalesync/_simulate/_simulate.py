@@ -439,6 +439,12 @@ def simulate(
     xc = np.moveaxis(xc, -1, 0)
     xr = np.moveaxis(xr, -1, 0)
     u = loop.inputs(xc[:, :, -n:])
+    status, message = out.status, out.message
+    if status in ("finished", "synchronized") and not (
+        np.all(np.isfinite(x)) and np.all(np.isfinite(np.linalg.norm(x - xr[:, None], axis=2)))
+    ):
+        status = "diverged"
+        message = "overflow: a state or the synchronization error passed the float64 range"
     settings: dict[str, Any] = {
         "engine": engine,
         "t_final": t_final,
@@ -463,8 +469,8 @@ def simulate(
         design=design,
         network=network,
         settings=settings,
-        status=out.status,
-        message=out.message,
+        status=status,
+        message=message,
         stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall},
     )
 
