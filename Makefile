@@ -3,14 +3,28 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# The versions the suite was last run against; `make lock` refreshes them.
+CONSTRAINTS := requirements/constraints.txt
 
-.PHONY: demo test bench lint typecheck venv browser clean
+.PHONY: demo test test-quick bench lint typecheck venv browser lock clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet -c $(CONSTRAINTS) -e ".[dev]"
 	touch $(STAMP)
+
+# Newest versions within pyproject.toml's ranges, in a fresh environment, written to
+# $(CONSTRAINTS); run `make test` afterwards and commit both if it passes.
+lock:
+	rm -rf build/lock-venv
+	$(PYTHON) -m venv build/lock-venv
+	build/lock-venv/bin/python -m pip install --quiet --upgrade pip
+	build/lock-venv/bin/python -m pip install --quiet -e ".[dev]"
+	{ sed -n '1,3p' $(CONSTRAINTS); build/lock-venv/bin/python -m pip freeze --exclude-editable \
+	  | grep -v '^scalesync'; } > $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
+	rm -rf build/lock-venv
 
 venv: $(STAMP)
 
@@ -40,6 +54,10 @@ browser:
 
 test: $(STAMP) browser lint typecheck
 	$(BIN)/python -m pytest -q
+
+# The suite without the tests marked slow (each over about 20 s): a few minutes.
+test-quick: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

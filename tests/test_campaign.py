@@ -279,7 +279,26 @@ def test_a_run_that_always_kills_its_worker_is_quarantined(tmp_path, monkeypatch
     assert len(deaths) == 2 and len(set(deaths)) == 2
 
 
+def _stored_runs(store: Path) -> int:
+    """Runs in the store so far; 0 until the driver has created the file and its table
+    (the file appears before the table: the wait is on the table, not the file)."""
+    if not store.exists():
+        return 0
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    try:
+        has_table = db.execute(
+            "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'runs'"
+        ).fetchone()
+        return int(db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]) if has_table else 0
+    except sqlite3.OperationalError:  # the driver holds a write lock, or the file is new
+        return 0
+    finally:
+        db.close()
+
+
 def test_a_killed_driver_resumes_with_identical_results(tmp_path):
+    """The driver is killed once three runs are stored (a condition waited on, up to 120
+    s), and the rerun completes with records identical to an uninterrupted campaign's."""
     text = SMALL.replace("seeds = 2", "seeds = 3")
     path = _write(tmp_path, text)
     out = tmp_path / "killed"
@@ -305,11 +324,9 @@ def test_a_killed_driver_resumes_with_identical_results(tmp_path):
     stored = 0
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if store.exists():
-                with sqlite3.connect(store, timeout=10) as db:
-                    stored = db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-                if stored >= 3:
-                    break
+            stored = _stored_runs(store)
+            if stored >= 3:
+                break
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)

@@ -147,7 +147,7 @@ def test_eigenvalue_next_to_zero_is_ambiguous_not_mixed():
     assert "1e-06" in mixed.detail and "count 1 zero eigenvalue" in mixed.detail
     lhp = _failure(report, "neutrally_stable", "closed_left_half_plane")
     assert not lhp.passed and "numerically ambiguous" in lhp.detail
-    with pytest.raises(ss.AssumptionError, match="mixed: .*numerically ambiguous"):
+    with pytest.raises(ss.AssumptionError, match=r"mixed: .*numerically ambiguous"):
         ss.Agent(A, [[0.0], [1.0]], [[1.0, 0.0]])
 
 

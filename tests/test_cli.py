@@ -69,6 +69,7 @@ SCENARIO = """
 """
 
 
+@pytest.mark.slow
 def test_simulate_command(tmp_path, capsys):
     path = _write(tmp_path, SCENARIO)
     out = tmp_path / "run"
