@@ -279,3 +279,21 @@ def test_coupling_gain_is_validated_and_kept():
     np.testing.assert_allclose(d.controller().D_c[2:, :2], -3.0 * np.eye(2))
     with pytest.raises(ValueError, match=r"`coupling_gain` must be a finite number > 0"):
         ss.design(agent, coupling_gain=0.0)
+
+
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+def test_neutral_agent_with_an_integrator_beside_oscillators(coupling):
+    """Two oscillators and an integrator mode: the eigenspace weight of the zero
+    eigenvalue has the right length (it once had the wrong one and NumPy refused to
+    stack it), and every condition of Protocols 1-2 holds."""
+    from scipy import linalg
+
+    rng = np.random.default_rng(7)
+    A = linalg.block_diag([[0, 2.42], [-2.42, 0]], [[0, 0.815], [-0.815, 0]], [[0]])
+    B = rng.standard_normal((5, 2))
+    C = rng.standard_normal((3, 5))
+    d = ss.design(ss.Agent(A, B, None if coupling == "full" else C), coupling=coupling)
+    assert d.protocol.kind == "neutrally_stable" and all(c.passed for c in d.checks)
+    P = d.gains.P
+    lyap = P @ A + A.T @ P
+    assert np.linalg.eigvalsh(lyap).max() <= 1e-10 * np.linalg.norm(P)

@@ -23,14 +23,21 @@ The paper
     :func:`example`, :class:`PaperExample`
 Errors
     :class:`ScalesyncError`, :class:`DimensionError`, :class:`AssumptionError`,
-    :class:`NetworkError`, :class:`GainError`
+    :class:`NetworkError`, :class:`GainError`, :class:`MemoryLimitError`
 """
 
 from . import _network as networks
 from ._agent import Agent
 from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
 from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design
-from ._errors import AssumptionError, DimensionError, GainError, NetworkError, ScalesyncError
+from ._errors import (
+    AssumptionError,
+    DimensionError,
+    GainError,
+    MemoryLimitError,
+    NetworkError,
+    ScalesyncError,
+)
 from ._examples import PaperExample, example
 from ._floor import input_floor
 from ._network import Network
@@ -63,6 +70,7 @@ __all__ = [
     "DimensionError",
     "GainError",
     "Gains",
+    "MemoryLimitError",
     "Network",
     "NetworkError",
     "PaperExample",

@@ -33,6 +33,7 @@ import numpy as np
 from . import _network as networks
 from ._agent import Agent
 from ._design import Design, design
+from ._errors import MemoryLimitError
 from ._examples import example
 from ._network import Network
 from ._toml import ScenarioError, Source, call, read_toml
@@ -202,11 +203,13 @@ def _network(data: dict[str, Any], src: Source) -> Network:
             "network", extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})"
         )
     kwargs = {k: spec[k] for k in params if k in spec and k != "n_agents"}
+    if "roots" in kwargs and not isinstance(kwargs["roots"], list):
+        raise src.error("network", "roots", f"must be a list of agents; got {kwargs['roots']!r}")
     if "roots" in kwargs:
         kwargs["roots"] = tuple(kwargs["roots"])
     try:
         return fn(spec["n_agents"], **kwargs)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, MemoryLimitError) as exc:
         bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
         raise src.error("network", bad, str(exc)) from exc
 

@@ -93,5 +93,5 @@ def call(src: Source, table: str, key: str | None, fn: Any, *args: Any, **kwargs
         return fn(*args, **kwargs)
     except ScenarioError:
         raise
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, MemoryError) as exc:
         raise src.error(table, key, str(exc)) from exc

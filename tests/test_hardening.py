@@ -1,0 +1,357 @@
+"""Bad input meets one clear error before any work; nothing computed is lost; files and
+logs behave like a Unix tool's."""
+
+from __future__ import annotations
+
+import os
+import stat
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import scalesync as ss
+from scalesync import _simulate
+from scalesync._campaign import _sweep, open_campaign, sweep
+from scalesync._campaign._run import run_task
+from scalesync._campaign._spec import parse_campaign
+from scalesync._cli import main
+from scalesync._progress import progress_bar
+from scalesync._scenario import ScenarioError, load_scenario
+
+SCENARIO = """
+    [agent]
+    example = 1
+    [network]
+    generator = "paper"
+    number = 1
+    [simulation]
+    t_final = 20.0
+    seed = 7
+"""
+
+CAMPAIGN = """
+    [campaign]
+    name = "hard"
+    seed = 3
+    [agent]
+    example = 1
+    [design]
+    gains = "paper"
+    [sweep]
+    families = ["random_tree"]
+    sizes = [4]
+    seeds = 1
+    ic_magnitudes = [1]
+    rho = [1.0]
+    [simulation]
+    t_final = 2000.0
+    tol = 1e-2
+"""
+
+
+def _write(folder: Path, text: str, name: str) -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Make any integration fail loudly: errors must come before the work."""
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the simulation started although the input was bad")
+
+    monkeypatch.setattr(_simulate._simulate, "_integrate_error_rows", forbidden)
+    monkeypatch.setattr(_simulate._simulate, "_integrate_scipy", forbidden)
+
+
+@pytest.fixture(scope="module")
+def d():
+    return ss.design(ss.example(1).agent)
+
+
+NET = ss.networks.paper_network(1)
+
+
+@pytest.mark.parametrize(
+    ("t_eval", "match"),
+    [
+        ([3.0, 1.0, 2.0], r"strictly increasing; t_eval\[1\] = 1 follows t_eval\[0\] = 3"),
+        ([1.0, 1.0], "strictly increasing"),
+        ([-1.0, 2.0], r"must lie in \[0, t_final\] = \[0, 10\]; got times from -1 to 2"),
+        ([0.0, 30.0], r"must lie in \[0, t_final\].*raise `t_final`"),
+        ([0.0, np.nan], "NaN or infinite"),
+        ([[0.0, 1.0]], "non-empty 1-D"),
+        ([], "non-empty 1-D"),
+        ("soon", "must be an array of times"),
+    ],
+)
+def test_bad_t_eval_is_refused_by_every_entry_point(d, no_work, t_eval, match):
+    for engine in ("numba", "scipy"):
+        with pytest.raises(ValueError, match=match):
+            ss.simulate(d, NET, t_final=10.0, seed=0, t_eval=t_eval, engine=engine)
+    with pytest.raises(ValueError, match=match):
+        ss.simulate_batch(d, [NET], t_final=10.0, seed=0, t_eval=t_eval)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"until": 2.0}, ValueError, r"`until` is a relative .* must lie in \(0, 1\)"),
+        ({"until": 1.0}, ValueError, r"`until` .*\(0, 1\)"),
+        ({"rtol": 1.5}, ValueError, r"`rtol` must lie in \[2\.2e-14, 1\)"),
+        ({"rtol": 1e-20}, ValueError, r"at least 100 machine epsilons"),
+        ({"max_points": 0}, ValueError, "`max_points` must be an integer >= 2"),
+        ({"max_points": 2.5}, ValueError, "`max_points` must be an integer >= 2"),
+        ({"ic_size": (5.0, 1.0)}, ValueError, r"`ic_size` must be \(lo, hi\) with 0 <= lo"),
+        ({"ic_size": (1.0,)}, ValueError, r"`ic_size` must be two numbers"),
+        ({"ic_size": (1.0, 1e200)}, ValueError, "overflows float64"),
+        ({"seed": -1}, TypeError, "`seed` must be a non-negative int"),
+        ({"seed": np.random.default_rng(0)}, TypeError, "a Generator cannot be recorded"),
+        ({"progress": "yes"}, TypeError, "`progress` must be True or False"),
+        ({"x0": np.full((3, 2), 1e200)}, ValueError, r"`x0` has an entry of size 1e\+200"),
+        ({"x0": np.full((3, 2), 1e308)}, ValueError, "overflows float64"),
+        ({"max_steps": np.int64(0)}, ValueError, "`max_steps` must be a positive integer"),
+    ],
+)
+def test_bad_simulation_options_before_any_work(d, no_work, kwargs, error, match):
+    args = {"t_final": 10.0, "seed": 0, "progress": False} | kwargs
+    with pytest.raises(error, match=match):
+        ss.simulate(d, NET, **args)
+
+
+def test_max_steps_given_as_numpy_int_is_recorded_as_int(d, tmp_path):
+    sim = ss.simulate(d, NET, t_final=5.0, seed=0, max_steps=np.int64(10_000), progress=False)
+    assert type(sim.settings["max_steps"]) is int
+    sim.save(tmp_path / "run.h5")  # the settings are JSON
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"until": 1.0}, r"`until` .*\(0, 1\)"),
+        ({"seed": np.int64(3), "ic_size": (3.0, 1.0)}, "`ic_size` must be"),
+        ({"initial": [(np.full((3, 2), np.nan), np.zeros(2), np.zeros((3, 4)))], "seed": None},
+         r"`initial\[0\]`: x0 has NaN"),
+        ({"max_points": 1}, "`max_points` must be an integer >= 2"),
+    ],
+)  # fmt: skip
+def test_bad_batch_options(d, kwargs, match):
+    args = {"t_final": 10.0, "seed": 0} | kwargs
+    with pytest.raises((ValueError, TypeError), match=match):
+        ss.simulate_batch(d, [NET], **args)
+
+
+def test_settling_time_levels(d):
+    sim = ss.simulate(d, NET, t_final=5.0, seed=0, progress=False)
+    for bad in (2.0, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="`tol`"):
+            sim.settling_time(bad)
+    batch = ss.simulate_batch(d, [NET], t_final=5.0, seed=0)
+    with pytest.raises(ValueError, match=r"`tol` is a relative"):
+        batch.settling_times(1.5)
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_with_the_estimate(d, no_work, tmp_path):
+    with pytest.raises(ss.MemoryLimitError, match=r"1000000000 agents .* needs about .*GiB"):
+        ss.networks.random_tree(10**9, seed=0)
+    big = ss.networks.random_tree(100_000, seed=0)
+    with pytest.raises(ss.MemoryLimitError, match=r"simulating 100000 agents needs about"):
+        ss.simulate(d, big, t_final=1.0, seed=0, t_eval=np.linspace(0.0, 1.0, 10**6))
+    # in a scenario file: the file, the line and the key
+    text = SCENARIO.replace(
+        'generator = "paper"\n    number = 1', 'generator = "path"\n    n_agents = 1000000000'
+    )
+    path = _write(tmp_path, text, "big.toml")
+    with pytest.raises(ScenarioError, match=r"big\.toml:\d+: \[network\].*needs about"):
+        load_scenario(path)
+
+
+def test_a_campaign_run_too_large_is_stored_as_error_without_costing_a_worker(tmp_path, capsys):
+    spec = parse_campaign(
+        textwrap.dedent(CAMPAIGN).replace("sizes = [4]", "sizes = [4, 1000000000]"), "c.toml"
+    )
+    big = next(t for t in spec.tasks() if t.n_agents == 10**9)
+    record = run_task(big)
+    assert record["status"] == "error" and "MemoryLimitError" in record["message"]
+    assert "needs about" in record["message"]
+    path = _write(tmp_path, CAMPAIGN.replace("sizes = [4]", "sizes = [1000000000]"), "c.toml")
+    code = main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet", "--workers", "1"])
+    captured = capsys.readouterr()
+    assert code == 1  # every run errored: not a success
+    assert "1 of 1 runs ended in error" in captured.err and "needs about" in captured.err
+    assert open_campaign(tmp_path / "out").counts == {"error": 1}
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "two"])
+@pytest.mark.parametrize("option", ["--workers", "--max-worker-deaths"])
+def test_sweep_worker_counts_must_be_positive(tmp_path, capsys, option, value):
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "example1", "--out", str(tmp_path), option, value])
+    assert exc.value.code == 2
+    assert "must be a positive integer" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="`n_workers` must be a positive integer"):
+        sweep("example1", out=tmp_path, n_workers=0)
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("scalesync: error:") and "\n" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("command", ["example", "simulate", "sweep", "report"])
+def test_an_output_folder_that_is_a_file_is_refused_before_the_work(
+    tmp_path, capsys, no_work, monkeypatch, command
+):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    scenario = _write(tmp_path, SCENARIO, "s.toml")
+    campaign = _write(tmp_path, CAMPAIGN, "c.toml")
+    if command == "report":  # a real store to report on, into a folder that is a file
+        assert main(["sweep", str(campaign), "--out", str(tmp_path / "res"), "--quiet"]) == 0
+        capsys.readouterr()
+    monkeypatch.setattr(_sweep, "_execute", lambda *a, **k: pytest.fail("the sweep started"))
+    argv = {
+        "example": ["example", "1", "--out", str(blocker)],
+        "simulate": ["simulate", str(scenario), "--out", str(blocker)],
+        "sweep": ["sweep", str(campaign), "--out", str(blocker)],
+        "report": ["report", str(tmp_path / "res"), "--out", str(blocker)],
+    }[command]
+    assert main([*argv, "--quiet"] if command != "report" else argv) == 2
+    assert "is a file, not a folder" in _one_line_error(capsys)
+
+
+def test_a_write_that_fails_at_the_end_keeps_the_run(tmp_path, capsys, monkeypatch):
+    scenario = _write(tmp_path, SCENARIO, "s.toml")
+
+    def full_disk(self, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ss.Simulation, "to_csv", full_disk)
+    assert main(["simulate", str(scenario), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = _one_line_error(capsys)
+    assert "No space left on device" in err and "the run is kept in" in err
+    kept = Path(err.split("the run is kept in ")[1].strip())
+    try:
+        assert ss.Simulation.load(kept).network.n_agents == 3
+    finally:
+        kept.unlink()
+
+
+def test_reading_a_folder_never_creates_a_store(tmp_path, capsys):
+    empty = tmp_path / "nothing"
+    empty.mkdir()
+    assert main(["report", str(empty)]) == 2
+    assert "holds no campaign store" in _one_line_error(capsys)
+    assert list(empty.iterdir()) == []
+    assert main(["report", str(tmp_path / "missing")]) == 2
+    assert not (tmp_path / "missing").exists()
+
+
+def test_a_store_belongs_to_one_campaign(tmp_path, capsys):
+    first = _write(tmp_path, CAMPAIGN, "a.toml")
+    second = _write(tmp_path, CAMPAIGN.replace('name = "hard"', 'name = "other"'), "b.toml")
+    out = tmp_path / "out"
+    assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["sweep", str(second), "--out", str(out), "--quiet"]) == 2
+    err = _one_line_error(capsys)
+    assert "holds the store of campaign 'hard' (1 runs)" in err and "another --out" in err
+    assert open_campaign(out).spec.name == "hard"  # untouched
+    assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0  # resuming is fine
+
+
+def test_ctrl_c_and_a_closed_pipe_end_in_one_line_and_conventional_codes(
+    tmp_path, capsys, monkeypatch
+):
+    from scalesync import _cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    def closed(args):
+        raise BrokenPipeError
+
+    campaign = _write(tmp_path, CAMPAIGN, "c.toml")
+    monkeypatch.setattr(_cli, "_cmd_sweep", interrupted)
+    assert main(["sweep", str(campaign), "--out", str(tmp_path / "o")]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "scalesync: interrupted; every finished run is in the store; rerun the same "
+        "command to resume"
+    )
+    monkeypatch.setattr(_cli, "_cmd_example", closed)
+    assert main(["example", "1"]) == 141
+    assert capsys.readouterr().err == ""  # a closed pipe is not an error to report
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(_sweep, "SCHEDULER_TIMEOUT", 1.0)
+    campaign = _write(tmp_path, CAMPAIGN, "c.toml")
+    code = main(
+        ["sweep", str(campaign), "--out", str(tmp_path / "o"), "--quiet",
+         "--scheduler", "tcp://127.0.0.1:9"]
+    )  # fmt: skip
+    assert code == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9 within 1 s" in (
+        _one_line_error(capsys)
+    )
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_files_get_the_permissions_the_umask_gives(d, tmp_path, umask):
+    from scalesync.plotting import save_figures
+
+    old = os.umask(umask)
+    try:
+        sim = ss.simulate(d, NET, t_final=5.0, seed=0, progress=False)
+        paths = [sim.save(tmp_path / "r.h5"), sim.to_csv(tmp_path / "r.csv")]
+        paths += save_figures(sim, tmp_path)
+        paths.append(d.controller().save(tmp_path / "c.json"))
+    finally:
+        os.umask(old)
+    for p in paths:
+        assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask, p
+
+
+def test_progress_bars_stay_off_when_nobody_watches(capsys):
+    bar = progress_bar(total=10, desc="sweep", unit="run", enabled=True)
+    bar.update(10)
+    bar.close()
+    assert bar.disable  # standard error is not a terminal under pytest
+    assert capsys.readouterr().err == ""
+    assert progress_bar(total=1, desc="x", unit="u", enabled=False).disable
+
+
+def test_large_csv_is_announced_and_can_be_thinned(tmp_path, capsys, monkeypatch):
+    from scalesync import _cli
+
+    scenario = _write(tmp_path, SCENARIO, "s.toml")
+    monkeypatch.setattr(_cli, "_CSV_NOTICE_BYTES", 0)
+    out = tmp_path / "out"
+    assert main(["simulate", str(scenario), "--out", str(out), "--quiet", "--csv-every", "5"]) == 0
+    err = capsys.readouterr().err
+    assert "writing simulation.csv: about" in err and "--csv-every K" in err
+    sim = ss.Simulation.load(out / "simulation.h5")
+    rows = (out / "simulation.csv").read_text().splitlines()
+    assert len(rows) - 1 == len(range(0, sim.t.size, 5)) + ((sim.t.size - 1) % 5 != 0)
+    assert (
+        rows[-1].split(",")[0] == repr(float(sim.t[-1]))
+        or float(rows[-1].split(",")[0]) == sim.t[-1]
+    )
+    assert (
+        main(["simulate", str(scenario), "--out", str(tmp_path / "o2"), "--quiet", "--no-csv"])
+        == 0
+    )
+    assert not (tmp_path / "o2" / "simulation.csv").exists()
+    two = sim.to_csv(tmp_path / "two.csv", agents=[0, 2])
+    header = two.read_text().splitlines()[0].split(",")
+    assert "x_1_0" not in header and "x_2_0" in header
+    with pytest.raises(ValueError, match=r"`agents` must be indices in 0\.\.2"):
+        sim.to_csv(tmp_path / "bad.csv", agents=[5])
+    with pytest.raises(ValueError, match="`every` must be a positive integer"):
+        sim.to_csv(tmp_path / "bad.csv", every=0)
