@@ -355,3 +355,28 @@ def test_large_csv_is_announced_and_can_be_thinned(tmp_path, capsys, monkeypatch
         sim.to_csv(tmp_path / "bad.csv", agents=[5])
     with pytest.raises(ValueError, match="`every` must be a positive integer"):
         sim.to_csv(tmp_path / "bad.csv", every=0)
+
+
+def test_tune_checks_its_options_before_designing():
+    agent = ss.example(1).agent
+    for kwargs, match in [
+        ({"tol": 1.5}, r"`tol` is a relative"),
+        ({"magnitudes": []}, "`magnitudes` is empty"),
+        ({"magnitudes": [-1.0]}, "`magnitudes` must be a finite number > 0"),
+        ({"evaluations": 0}, "`evaluations` must be a positive integer"),
+        ({"t_cap": 0.0}, "`t_cap` must be a finite number > 0"),
+        ({"training": []}, "`training` is empty"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            ss.tune(agent, **kwargs)
+
+
+def test_network_inputs_that_overflow_or_are_not_integers():
+    with pytest.raises(ss.NetworkError, match="in-degree of node 2 overflows"):
+        ss.Network.from_edges(3, [(0, 1, 1.0), (0, 2, 1e308), (1, 2, 1e308)], roots=[0])
+    with pytest.raises((TypeError, ValueError), match="roots"):
+        ss.Network.from_edges(3, [(0, 1), (1, 2)], roots=[0.5])
+    with pytest.raises(TypeError, match="`extra_edges` must be an integer"):
+        ss.networks.random_tree(5, extra_edges=1.5, seed=0)
+    with pytest.raises(TypeError, match="`tolerances` must be a scalesync.Tolerances"):
+        ss.classify([[0.0]], [[1.0]], tolerances=1e-9)

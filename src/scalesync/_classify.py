@@ -381,7 +381,9 @@ def _mixed_checks(
     scale = max(1.0, float(np.linalg.norm(A, 2)))
     # ranks of A, A², ..., A^max(3, n): rank A^n is n minus the zero eigenvalue's
     # algebraic multiplicity, counted without eigenvalues
-    ranks = power_ranks(A, max(3, n), rtol=tol.rank, scale=scale)
+    ranks = power_ranks(A, 3, rtol=tol.rank, scale=scale)
+    if ranks[2].rank != ranks[1].rank:  # a longer chain at zero: go on until stable
+        ranks += power_ranks(A, n, rtol=tol.rank, scale=scale, stop_when_stable=True)[3:]
     r1, r2, r3 = ranks[:3]
     out: list[Check] = []
     geometric = n - r1.rank
@@ -495,6 +497,10 @@ def classify(
     ('double_integrator', 'mixed')
     """
     A, B, C = check_shapes(A, B, C)
+    if tolerances is not None and not isinstance(tolerances, Tolerances):
+        raise TypeError(
+            f"`tolerances` must be a scalesync.Tolerances; got {type(tolerances).__name__}"
+        )
     tol = tolerances or Tolerances()
     n, m = B.shape
     eigs, clusters = _clusters(A, tol)

@@ -119,8 +119,12 @@ def power_ranks(
     *,
     rtol: float,
     scale: float,
+    stop_when_stable: bool = False,
 ) -> list[RankDecision]:
     """Rank decisions for ``M, M², ..., M^k``, each made at the scale of ``M``.
+
+    With ``stop_when_stable``, stop at the first power whose rank equals the previous
+    one's (every higher power then has that rank too), so the list may be shorter.
 
     ``rank M^j = rank(M U)`` where ``U`` is an orthonormal basis of ``range M^(j-1)``, so no
     power is formed: forming ``M^j`` would measure its singular values against
@@ -137,6 +141,8 @@ def power_ranks(
         u, _, _ = np.linalg.svd(image, full_matrices=False)
         basis = u[:, : decision.rank]
         out.append(decision)
+        if stop_when_stable and len(out) > 1 and out[-1].rank == out[-2].rank:
+            break
     return out
 
 

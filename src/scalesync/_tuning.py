@@ -48,6 +48,8 @@ from ._design import Design, design
 from ._network import Network
 from ._progress import progress_bar
 from ._simulate import simulate
+from ._simulate._options import check_level
+from ._validation import as_positive_float
 
 __all__ = ["Tuning", "training_networks", "tune"]
 
@@ -271,6 +273,18 @@ def tune(
         :attr:`Design.tuning` saying what was optimised and what it reached.
     """
     start_time = time.perf_counter()
+    tol = check_level(tol, "tol")
+    t_cap = as_positive_float(t_cap, "t_cap")
+    if isinstance(evaluations, bool) or not isinstance(evaluations, int) or evaluations < 1:
+        raise ValueError(f"`evaluations` must be a positive integer; got {evaluations!r}")
+    try:
+        mags_ = [as_positive_float(m, "magnitudes") for m in magnitudes]
+    except TypeError as exc:
+        raise ValueError(f"`magnitudes` must be a list of numbers; got {magnitudes!r}") from exc
+    if not mags_:
+        raise ValueError("`magnitudes` is empty: pass at least one, e.g. (10, 100)")
+    if training is not None and not list(training):
+        raise ValueError("`training` is empty: pass networks, or leave it out for the default")
     base = design(agent, coupling=coupling)
     nets = list(training) if training is not None else training_networks(seed)
     names = _names(base.protocol.kind, base.coupling)

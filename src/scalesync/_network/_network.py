@@ -70,6 +70,14 @@ class Network:
                 f"edge weights must be non-negative; a_{i}{j} = {adj[i, j]:g} (edge {j} -> {i})"
             )
         adj.eliminate_zeros()
+        with np.errstate(over="ignore"):
+            degree = np.asarray(adj.sum(axis=1)).ravel()
+        if degree.size and not np.all(np.isfinite(degree)):
+            k = int(np.nonzero(~np.isfinite(degree))[0][0])
+            raise NetworkError(
+                f"the weighted in-degree of node {k} overflows float64 (sum of its weights); "
+                "rescale the weights"
+            )
         diag = adj.diagonal()
         if np.any(diag != 0):
             k = int(np.nonzero(diag)[0][0])
@@ -171,7 +179,7 @@ class Network:
                 "with the combined weight"
             )
         adj = sparse.csr_array((w, (dst_i, src_i)), shape=(N, N))
-        return cls(adj, tuple(int(r) for r in roots), name)
+        return cls(adj, tuple(roots), name)
 
     @classmethod
     def from_adjacency(
@@ -190,7 +198,7 @@ class Network:
             if not np.all(np.isfinite(arr)):
                 raise NetworkError("`adjacency` has NaN or inf entries; weights must be finite")
             adj = sparse.csr_array(arr)
-        return cls(adj, tuple(int(r) for r in roots), name)
+        return cls(adj, tuple(roots), name)
 
     @classmethod
     def from_networkx(
