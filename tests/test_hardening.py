@@ -378,5 +378,5 @@ def test_network_inputs_that_overflow_or_are_not_integers():
         ss.Network.from_edges(3, [(0, 1), (1, 2)], roots=[0.5])
     with pytest.raises(TypeError, match="`extra_edges` must be an integer"):
         ss.networks.random_tree(5, extra_edges=1.5, seed=0)
-    with pytest.raises(TypeError, match="`tolerances` must be a scalesync.Tolerances"):
+    with pytest.raises(TypeError, match=r"`tolerances` must be a scalesync\.Tolerances"):
         ss.classify([[0.0]], [[1.0]], tolerances=1e-9)
