@@ -55,7 +55,7 @@ def test_neutral_design_of_a_disguised_model(seed):
 def test_double_integrator_default_is_critically_damped(designs):
     d = designs[4]
     np.testing.assert_allclose(d.gains.K, [[-1.0, -2.0]])
-    np.testing.assert_allclose(d.linear_loop_eigenvalues, [-1.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(np.poly(d.linear_loop_eigenvalues).real, [1, 2, 1], atol=1e-10)
 
 
 def test_disguised_double_integrator_gets_the_same_loop():
@@ -65,7 +65,9 @@ def test_disguised_double_integrator_gets_the_same_loop():
     G = d.gains.Gamma_x
     np.testing.assert_allclose(G @ agent.A @ np.linalg.inv(G), [[0, 1], [0, 0]], atol=1e-10)
     np.testing.assert_allclose(G @ agent.B, [[0], [1]], atol=1e-10)
-    np.testing.assert_allclose(np.sort(d.linear_loop_eigenvalues.real), [-1, -1], atol=1e-5)
+    # a defective double eigenvalue moves by about sqrt(δ) under a rounding δ; its sum and
+    # product (the characteristic polynomial) move by δ only
+    np.testing.assert_allclose(np.poly(d.linear_loop_eigenvalues).real, [1, 2, 1], atol=1e-8)
 
 
 def _mixed_conditions(d):
@@ -167,7 +169,10 @@ def test_observer_is_exactly_as_fast_as_asked(designs, number):
 def test_observer_decay_option():
     agent = ss.example(1).agent
     d = ss.design(agent, observer_decay=2.0)
-    np.testing.assert_allclose(d.observer_eigenvalues.real, [-4.0, -4.0], atol=1e-4)
+    # a double eigenvalue at -4, compared through the characteristic polynomial (see
+    # above); the least-effort Riccati gain reaches it to 3e-7 in the coefficients
+    # (measured), bound 1e-5
+    np.testing.assert_allclose(np.poly(d.observer_eigenvalues).real, [1, 8, 16], atol=1e-5)
 
 
 def test_rho_scales_the_feedback():

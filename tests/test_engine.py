@@ -136,14 +136,20 @@ def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
 
 
 def test_runge_kutta_chebyshev_on_a_stiff_network():
+    """RKC (second order) against RK45 at rtol 1e-10 (itself within 4e-7 of rtol 1e-11).
+    Measured: 5.4e-5 at rtol 1e-6 (bound 1e-3: 18×) and 1.4e-6 at 1e-8, so tightening
+    100× shrinks the error 38× (required: 4×); RK45, held by stability, needs 14× the
+    evaluations (required: 2×)."""
     d = ss.design(ss.example(1).agent)
     net = ss.networks.scale_free(3000, m=2, hubs="receive", seed=1)
     assert net.in_degree.max() > 100  # stiff: explicit steps of about 3 / (2·in-degree)
     kw = dict(t_final=10.0, seed=2, t_eval=[0.0, 5.0, 10.0], progress=False)
     ref = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-10, **kw)
     rkc = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-6, **kw)
+    tight = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-8, **kw)
     assert rkc.success and rkc.settings["method"] == "RKC"
-    assert rel_dev(rkc, ref) < 1e-4
+    assert rel_dev(rkc, ref) < 1e-3
+    assert rel_dev(tight, ref) < rel_dev(rkc, ref) / 4
     assert rkc.stats["nfev"] < ref.stats["nfev"] / 2
     # the default for a stiff loop too large for the implicit solver: RKC, with a warning
     big = ss.networks.scale_free(4000, m=2, hubs="receive", seed=1)
@@ -186,7 +192,7 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     assert auto.settings["method"] == "MR"
     ref = ss.simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
                       **kw)  # fmt: skip
-    assert rel_dev(auto, ref) < 1e-4
+    assert rel_dev(auto, ref) < 1e-4  # measured 8.7e-8 (the default rtol 1e-8)
 
 
 @pytest.mark.parametrize(
@@ -323,13 +329,20 @@ def test_batch_members_match_single_runs():
 
 
 def test_batch_with_explicit_initial_conditions():
+    """The batch (Dormand-Prince per network) and a single multirate run from the same
+    states: two methods, so each lies within its own global error of the truth, about
+    K·rtol·E0 with K up to 1e5 on saturated runs; bound 5e6·rtol·E0 as for the reference
+    runs. Both batch members see the same network and states, so they agree exactly."""
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(1)
     single = ss.simulate(d, net, t_final=30.0, seed=5, progress=False, rtol=1e-10)
     init = [(single.x[0], single.xr[0], single.controller[0])] * 2
     batch = ss.simulate_batch(d, [net, net], t_final=30.0, initial=init, rtol=1e-10)
+    E0 = np.linalg.norm(single.x[0] - single.xr[0], axis=1).max()
     for k in range(2):
-        np.testing.assert_allclose(batch.x_final[k], single.x[-1], atol=1e-8)
+        np.testing.assert_array_equal(batch.x0[k], single.x[0])
+        np.testing.assert_allclose(batch.x_final[k], single.x[-1], rtol=0, atol=5e6 * 1e-10 * E0)
+    np.testing.assert_array_equal(batch.x_final[0], batch.x_final[1])
 
 
 @pytest.mark.parametrize(

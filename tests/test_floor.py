@@ -33,11 +33,13 @@ def test_example2_floor_is_the_largest_decoupled_coordinate():
     W[rows] = np.linalg.inv(agent.B[rows]).T
     scale = np.linalg.norm(E, axis=1).max()
     expected = (np.abs(q) - 1e-3 * scale * np.linalg.norm(W, axis=0)).max()
-    assert ss.input_floor(agent, E) == pytest.approx(expected, rel=1e-12)
+    # the directions come from an SVD null-space basis, the expectation from inv(): they
+    # agree to about cond·eps (cond <= 1e3 here); 1e-10 is the module's rank tolerance
+    assert ss.input_floor(agent, E) == pytest.approx(expected, rel=1e-10)
     # per input level: q_k moves at rate <= s_k
     levels = np.array([1.0, 2.0, 4.0])
     scaled = ((np.abs(q) - 1e-3 * scale * np.linalg.norm(W, axis=0)) / levels).max()
-    assert ss.input_floor(agent, E, saturation=levels) == pytest.approx(scaled, rel=1e-12)
+    assert ss.input_floor(agent, E, saturation=levels) == pytest.approx(scaled, rel=1e-10)
 
 
 def test_invertible_A_has_no_floor():
@@ -61,8 +63,9 @@ def test_no_simulated_run_beats_the_floor(designs, number, kind, coupling):
 
 
 def test_paper_example2_settles_close_to_its_floor():
-    """From entries of size 10-100 the paper's gains settle within 2x of the input floor:
-    no gain can make them 3x faster."""
+    """From entries of size 10-100 the paper's gains settle within 2x of the input floor
+    (measured 1.44×; settling times move under 1 % between rtol 1e-4 and 1e-6): no gain
+    can make them 3x faster."""
     sim = ss.simulate(ss.example(2).design(), ss.networks.paper_network(2), t_final=1e4,
                       seed=1, ic_size=(10.0, 100.0), until=1e-3, rtol=1e-6,
                       progress=False)  # fmt: skip

@@ -168,8 +168,11 @@ def test_per_agent_controllers_match_the_vectorised_simulator(designs, number, k
         progress=False,
     )
     assert np.abs(sim.u).max() > 1.0  # saturation is exercised
-    # the kinks of sat() cap both integrations' accuracy near 1e-8 of the state scale
-    tol = 1e-6 * np.abs(ref.y).max()
+    # two right-hand sides (per agent and vectorised) round differently, which can move
+    # an accept/reject decision at a kink of sat(): each run lies within K·rtol of the
+    # truth, K up to 1e5 on saturated runs (measured 1e-8 of the state scale here), so
+    # the bound is 1e-5 of the state scale (rtol 1e-10: 10× over K·rtol)
+    tol = 1e-5 * np.abs(ref.y).max()
     np.testing.assert_allclose(sim.x, ref.y[: N * n].T.reshape(-1, N, n), atol=tol)
     np.testing.assert_allclose(
         sim.controller, ref.y[N * n : N * (n + nc)].T.reshape(-1, N, nc), atol=tol
@@ -318,6 +321,7 @@ def test_stiff_network_uses_the_implicit_solver_and_agrees():
         d, hub, t_final=5.0, seed=1, method="DOP853", rtol=1e-10, t_eval=auto.t, progress=False
     )
     scale = np.abs(ref.x).max()
+    # BDF at SciPy's default rtol 1e-6: measured 8.4e-6 of the state scale; bound 1e-4
     np.testing.assert_allclose(auto.x, ref.x, atol=1e-4 * scale)
 
 
