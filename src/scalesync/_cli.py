@@ -46,7 +46,8 @@ def _write_outputs(
     sim: Simulation, out: Path, args: argparse.Namespace, prefix: str = ""
 ) -> list[Path]:
     """Write the run's files; if that fails, keep the run in a safe place and say where."""
-    from ._io import csv_plan
+    from ._errors import ScalesyncError
+    from ._io import atomic_path, csv_plan
     from ._memory import format_bytes
     from .plotting import save_figures
 
@@ -67,30 +68,25 @@ def _write_outputs(
             )
         paths += save_figures(sim, out, prefix=prefix)
         summary = out / f"{prefix}summary.txt"
-        from ._io import atomic_path
-
         with atomic_path(summary, suffix=".txt") as tmp:
             tmp.write_text(sim.summary() + "\n\n" + sim.design.summary() + "\n")
         paths.append(summary)
-    except OSError as exc:
-        raise _RunKept(sim, exc) from exc
+    except (OSError, ScalesyncError) as exc:
+        raise ScalesyncError(f"could not write the results ({exc}); {_keep(sim)}") from exc
     return paths
 
 
-class _RunKept(Exception):
-    """Writing the results failed after the run; the run is saved elsewhere."""
+def _keep(sim: Simulation) -> str:
+    """Save ``sim`` in the temporary folder; say where (or why not)."""
+    import tempfile
 
-    def __init__(self, sim: Simulation, exc: OSError) -> None:
-        import tempfile
-
-        fd, name = tempfile.mkstemp(prefix="scalesync-", suffix=".h5")
-        os.close(fd)
-        try:
-            sim.save(name)
-            where = f"the run is kept in {name}"
-        except OSError as again:  # pragma: no cover - the temporary folder is broken too
-            where = f"and it could not be kept in {name} either ({again})"
-        super().__init__(f"could not write the results ({exc}); {where}")
+    fd, name = tempfile.mkstemp(prefix="scalesync-", suffix=".h5")
+    os.close(fd)
+    try:
+        sim.save(name)
+    except OSError as again:  # pragma: no cover - the temporary folder is broken too
+        return f"and it could not be kept in {name} either ({again})"
+    return f"the run is kept in {name}"
 
 
 def _cmd_example(args: argparse.Namespace) -> int:
@@ -351,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (OSError, ValueError):  # standard output is not a file (captured)
             pass
         return EXIT_BROKEN_PIPE
-    except (ScalesyncError, ValueError, TypeError, OSError, ImportError, _RunKept) as exc:
+    except (ScalesyncError, ValueError, TypeError, OSError, ImportError) as exc:
         print(f"scalesync: error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:

@@ -210,8 +210,9 @@ def csv_plan(
     sim: Any, *, every: int = 1, agents: Any = None
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The records and agents :func:`simulation_to_csv` writes, and its size in bytes."""
-    if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
-        raise ValueError(f"`every` must be a positive integer; got {every!r}")
+    from ._validation import as_count
+
+    every = as_count(every, "every")
     T, N, n = sim.x.shape
     m = sim.u.shape[2]
     rows = np.arange(0, T, int(every))

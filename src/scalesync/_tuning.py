@@ -49,7 +49,7 @@ from ._network import Network
 from ._progress import progress_bar
 from ._simulate import simulate
 from ._simulate._options import check_level
-from ._validation import as_positive_float
+from ._validation import as_count, as_positive_float
 
 __all__ = ["Tuning", "training_networks", "tune"]
 
@@ -275,8 +275,7 @@ def tune(
     start_time = time.perf_counter()
     tol = check_level(tol, "tol")
     t_cap = as_positive_float(t_cap, "t_cap")
-    if isinstance(evaluations, bool) or not isinstance(evaluations, int) or evaluations < 1:
-        raise ValueError(f"`evaluations` must be a positive integer; got {evaluations!r}")
+    evaluations = as_count(evaluations, "evaluations")
     try:
         mags_ = [as_positive_float(m, "magnitudes") for m in magnitudes]
     except TypeError as exc:

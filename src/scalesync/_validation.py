@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from ._errors import DimensionError
 
-__all__ = ["as_matrix", "as_positive_float"]
+__all__ = ["as_count", "as_matrix", "as_positive_float"]
 
 
 def as_matrix(value: Any, name: str) -> NDArray[np.float64]:
@@ -56,3 +56,12 @@ def as_positive_float(value: Any, name: str) -> float:
     if not np.isfinite(out) or out <= 0:
         raise ValueError(f"`{name}` must be a finite number > 0; got {value!r}")
     return out
+
+
+def as_count(value: Any, name: str, minimum: int = 1) -> int:
+    """Return ``value`` as an int ``>= minimum`` (not a bool or a float), or raise a
+    ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        raise ValueError(f"`{name}` must be {what}; got {value!r}")
+    return int(value)

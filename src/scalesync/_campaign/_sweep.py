@@ -30,6 +30,7 @@ from typing import Any
 from .._errors import ScalesyncError
 from .._io import check_writable_folder, versions
 from .._progress import progress_bar
+from .._validation import as_count
 from ._run import RECORD_FIELDS, run_task
 from ._spec import CampaignSpec, RunTask, load_campaign
 from ._store import Store
@@ -171,23 +172,14 @@ def sweep(
     Campaign
     """
     spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign(campaign)
-    if isinstance(n_workers, bool) or (
-        n_workers is not None and (not isinstance(n_workers, int) or n_workers < 1)
-    ):
-        raise ValueError(f"`n_workers` must be a positive integer; got {n_workers!r}")
+    if n_workers is not None:
+        n_workers = as_count(n_workers, "n_workers")
     if n_workers is not None and scheduler is not None:
         raise ValueError(
             "`n_workers` sizes the local cluster; with `scheduler` the cluster has its own "
             "workers: pass one or the other"
         )
-    if (
-        isinstance(max_worker_deaths, bool)
-        or not isinstance(max_worker_deaths, int)
-        or max_worker_deaths < 1
-    ):
-        raise ValueError(
-            f"`max_worker_deaths` must be a positive integer; got {max_worker_deaths!r}"
-        )
+    max_worker_deaths = as_count(max_worker_deaths, "max_worker_deaths")
     folder = check_writable_folder(out)
     traj_dir = folder / "trajectories"
     tasks = spec.tasks(trajectory_dir=str(traj_dir))

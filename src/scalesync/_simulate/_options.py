@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._memory import require_memory
-from .._validation import as_positive_float
+from .._validation import as_count, as_positive_float
 
 __all__ = [
     "LARGEST_STATE",
@@ -93,9 +93,7 @@ def check_t_eval(t_eval: ArrayLike | None, t_final: float) -> NDArray[np.float64
 
 def check_max_points(value: Any) -> int:
     """``max_points``: an int >= 2."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
-        raise ValueError(f"`max_points` must be an integer >= 2; got {value!r}")
-    return int(value)
+    return as_count(value, "max_points", 2)
 
 
 def check_ic_size(value: Any) -> tuple[float, float]:

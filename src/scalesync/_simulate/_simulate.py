@@ -14,7 +14,7 @@ from scipy import linalg
 from .._design import Design
 from .._errors import DimensionError
 from .._network import Network
-from .._validation import as_positive_float
+from .._validation import as_count, as_positive_float
 from ._driver import IMPLICIT, METHODS, Outcome, integrate_loop
 from ._fast import from_error, integrate_fast, to_error
 from ._initial import draw_entries
@@ -145,8 +145,7 @@ def choose_engine(loop: ClosedLoop, method: str, rtol: float | None = None) -> t
 
 def _threads(value: Any) -> int:
     """``threads``, checked: an int from 1 to the number of threads Numba can run."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"`threads` must be a positive integer; got {value!r}")
+    value = as_count(value, "threads")
     if value > 1:
         import numba
 
@@ -217,10 +216,9 @@ def simulate(
         ``x0``, ``xr0`` and ``controller0``.
     ic_size : (float, float), default (1, 10)
         Size range of drawn initial entries.
-    until : float, optional
+    until : float in (0, 1), optional
         Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
-        first falls to ``until`` (the horizon ``t_final`` still caps the run; a run that
-        starts below ``until`` goes on to ``t_final``).
+        first falls to ``until`` (the horizon ``t_final`` still caps the run).
     engine : {"auto", "numba", "scipy", "jax"}
         ``"numba"``: compiled for this system, in error coordinates (see
         docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference; ``"jax"``:
@@ -245,7 +243,8 @@ def simulate(
         Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
         for accurate trajectories.
     t_eval : array_like, optional
-        Record at these times; default: every accepted step, thinned by halves beyond
+        Record at these times (strictly increasing, within ``[0, t_final]``); default:
+        every accepted step, thinned by halves beyond
         ``max_points`` points (the compiled engine lowers ``max_points`` so that the
         record stays under about 256 MB).
     max_steps, max_wall_time : optional
@@ -266,8 +265,16 @@ def simulate(
     Returns
     -------
     Simulation
-        Trajectories, inputs, settings and status. Solver failure, NaN and divergence are
-        reported in ``status``/``message`` (``success`` is False), never returned silently.
+        Trajectories, inputs, settings and status. Solver failure, NaN, overflow and
+        divergence are reported in ``status``/``message`` (``success`` is False), never
+        returned silently.
+
+    Raises
+    ------
+    ValueError, TypeError
+        For any invalid option, before anything is integrated; the message names it.
+    MemoryLimitError
+        When the run's arrays would not fit in the memory available (with the estimate).
 
     Examples
     --------
@@ -306,13 +313,7 @@ def simulate(
     rtol = check_rtol(rtol)
     until = check_until(until)
     if max_steps is not None:
-        if (
-            isinstance(max_steps, bool)
-            or not isinstance(max_steps, int | np.integer)
-            or max_steps < 1
-        ):
-            raise ValueError(f"`max_steps` must be a positive integer; got {max_steps!r}")
-        max_steps = int(max_steps)
+        max_steps = as_count(max_steps, "max_steps")
     if max_wall_time is not None:
         max_wall_time = as_positive_float(max_wall_time, "max_wall_time")
     threads = _threads(threads)
