@@ -85,6 +85,27 @@ def random_model(kind: str, seed: int, *, cond: float = 30.0):
     return hide(A, B, C, cond=cond, seed=seed + 10_000)
 
 
+#: The smallest real campaign: the paper's Example 1 gains on one 4-agent random tree.
+TINY_CAMPAIGN = """\
+[campaign]
+name = "tiny"
+seed = 3
+[agent]
+example = 1
+[design]
+gains = "paper"
+[sweep]
+families = ["random_tree"]
+sizes = [4]
+seeds = 1
+ic_magnitudes = [1]
+rho = [1.0]
+[simulation]
+t_final = 2000.0
+tol = 1e-2
+"""
+
+
 #: One agent model of each class, partial-state outputs.
 MODELS = {
     "neutrally_stable": neutral_model(),

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import TINY_CAMPAIGN
 from scalesync._campaign import load_campaign
 from scalesync._cli import build_parser
 from scalesync._scenario import load_scenario
@@ -22,26 +23,6 @@ from scalesync._scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
-
-#: A campaign small enough to sweep in a test, for blocks that sweep "campaign.toml".
-SMALL_CAMPAIGN = """
-[campaign]
-name = "docs"
-seed = 1
-[agent]
-example = 1
-[design]
-gains = "paper"
-[sweep]
-families = ["paper"]
-sizes = [3]
-seeds = 1
-ic_magnitudes = [1]
-rho = [1.0]
-[simulation]
-t_final = 2000.0
-tol = 1e-2
-"""
 
 
 def _blocks(language: str) -> list[tuple[str, int, str]]:
@@ -64,7 +45,7 @@ def test_every_block_has_a_language():
 @pytest.mark.parametrize(("name", "line", "code"), _blocks("python"), ids=lambda v: str(v)[:20])
 def test_python_blocks_run(name, line, code, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "campaign.toml").write_text(SMALL_CAMPAIGN)
+    (tmp_path / "campaign.toml").write_text(TINY_CAMPAIGN)  # what the block sweeps
     exec(compile(code, f"{name}:{line}", "exec"), {"__name__": "__main__"})
 
 

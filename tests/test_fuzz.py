@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import scalesync as ss
+from conftest import TINY_CAMPAIGN as CAMPAIGN
 from scalesync import _simulate
 from scalesync._campaign import _sweep
 from scalesync._campaign._spec import parse_campaign
@@ -88,25 +89,6 @@ until = 1e-3
 seed = 7
 ic_size = [1.0, 2.0]
 rtol = 1e-6
-"""
-
-CAMPAIGN = """\
-[campaign]
-name = "fuzz"
-seed = 3
-[agent]
-example = 1
-[design]
-gains = "paper"
-[sweep]
-families = ["random_tree"]
-sizes = [4]
-seeds = 1
-ic_magnitudes = [1]
-rho = [1.0]
-[simulation]
-t_final = 2000.0
-tol = 1e-2
 """
 
 #: TOML values of every type and range.

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import scalesync as ss
+from conftest import TINY_CAMPAIGN as CAMPAIGN
 from scalesync import _simulate
 from scalesync._campaign import _sweep, open_campaign, sweep
 from scalesync._campaign._run import run_task
@@ -29,25 +30,6 @@ SCENARIO = """
     [simulation]
     t_final = 20.0
     seed = 7
-"""
-
-CAMPAIGN = """
-    [campaign]
-    name = "hard"
-    seed = 3
-    [agent]
-    example = 1
-    [design]
-    gains = "paper"
-    [sweep]
-    families = ["random_tree"]
-    sizes = [4]
-    seeds = 1
-    ic_magnitudes = [1]
-    rho = [1.0]
-    [simulation]
-    t_final = 2000.0
-    tol = 1e-2
 """
 
 
@@ -171,9 +153,7 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_with_the_estimate(d, no_work
 
 
 def test_a_campaign_run_too_large_is_stored_as_error_without_costing_a_worker(tmp_path, capsys):
-    spec = parse_campaign(
-        textwrap.dedent(CAMPAIGN).replace("sizes = [4]", "sizes = [4, 1000000000]"), "c.toml"
-    )
+    spec = parse_campaign(CAMPAIGN.replace("sizes = [4]", "sizes = [4, 1000000000]"), "c.toml")
     big = next(t for t in spec.tasks() if t.n_agents == 10**9)
     record = run_task(big)
     assert record["status"] == "error" and "MemoryLimitError" in record["message"]
@@ -254,14 +234,14 @@ def test_reading_a_folder_never_creates_a_store(tmp_path, capsys):
 
 def test_a_store_belongs_to_one_campaign(tmp_path, capsys):
     first = _write(tmp_path, CAMPAIGN, "a.toml")
-    second = _write(tmp_path, CAMPAIGN.replace('name = "hard"', 'name = "other"'), "b.toml")
+    second = _write(tmp_path, CAMPAIGN.replace('name = "tiny"', 'name = "other"'), "b.toml")
     out = tmp_path / "out"
     assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0
     capsys.readouterr()
     assert main(["sweep", str(second), "--out", str(out), "--quiet"]) == 2
     err = _one_line_error(capsys)
-    assert "holds the store of campaign 'hard' (1 runs)" in err and "another --out" in err
-    assert open_campaign(out).spec.name == "hard"  # untouched
+    assert "holds the store of campaign 'tiny' (1 runs)" in err and "another --out" in err
+    assert open_campaign(out).spec.name == "tiny"  # untouched
     assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0  # resuming is fine
 
 
