@@ -77,6 +77,34 @@ class Agent:
         object.__setattr__(self, "C", _frozen(C))
         object.__setattr__(self, "report", report)
 
+    @classmethod
+    def from_control(
+        cls, sys: Any, *, full_state: bool = False, tolerances: Tolerances | None = None
+    ) -> Agent:
+        """An agent from a continuous-time python-control ``StateSpace`` with ``D = 0``.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            The model ``x' = A x + B u``, ``y = C x`` (before saturation).
+        full_state : bool, default False
+            Ignore ``sys.C``: full-state coupling (``C = I``).
+        tolerances : Tolerances, optional
+            As for :class:`Agent`.
+
+        Raises
+        ------
+        TypeError
+            For a transfer function (pass ``control.ss(sys)``) or a nonlinear system.
+        ValueError
+            For a discrete-time system or a direct feedthrough ``D != 0``.
+        ImportError
+            Without python-control (extra ``control``).
+        """
+        from ._control import agent_from_control
+
+        return agent_from_control(sys, full_state=full_state, tolerances=tolerances)
+
     @property
     def kind(self) -> str:
         """The agent's class: the first of ``KINDS`` whose checks all pass."""

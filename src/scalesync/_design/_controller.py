@@ -94,6 +94,33 @@ class Controller:
             + self.D_c @ np.asarray(zeta_hat, dtype=np.float64)
         )
 
+    def to_control(self, *, name: str | None = None, saturation: bool = True) -> Any:
+        """This controller as a python-control system, with the paper's signal names.
+
+        Parameters
+        ----------
+        name : str, optional
+            The system's name (default ``"controller"`` or ``"root_controller"``).
+        saturation : bool, default True
+            Include the controller's own saturation (the protocols use ``σ(u)``): a
+            ``control.InterconnectedSystem`` with inputs ``zeta_bar[k]``, ``zeta_hat[k]``
+            and outputs ``u[k]``, ``sat_u[k]``, ``xi[k]``. ``False``: the linear part, a
+            ``control.StateSpace`` with ``sat_u[k]`` as an input too.
+
+        Returns
+        -------
+        control.InterconnectedSystem or control.StateSpace
+            Its states are named after :attr:`state` (``x_hat[k]``, ``chi[k]``).
+
+        Raises
+        ------
+        ImportError
+            Without python-control (extra ``control``).
+        """
+        from .._control import controller_to_control
+
+        return controller_to_control(self, name=name, saturation=saturation)
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description (matrices as nested lists)."""
         out: dict[str, Any] = {

@@ -1,0 +1,132 @@
+"""python-control in and out: agents from ``control.StateSpace``, controllers to it.
+
+python-control is imported only here, and only when these are used (extra ``control``).
+Signal names follow the paper: a controller has inputs ``zeta_bar[k]`` (what the network
+measures, ``Σ_j ℓ̄_ij (y_j - y_r)``) and ``zeta_hat[k]`` (the localized exchange
+``Σ_j a_ij (ξ_i - ξ_j)``), and outputs ``u[k]`` (before saturation), ``sat_u[k]`` and
+``xi[k]`` (what it sends to its neighbours).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._saturation import saturate
+
+if TYPE_CHECKING:
+    from ._agent import Agent
+    from ._design import Controller
+
+__all__ = ["agent_from_control", "controller_to_control", "import_control"]
+
+
+def import_control() -> Any:
+    """The ``control`` module, or an ImportError naming the extra to install."""
+    try:
+        import control
+    except ImportError as exc:
+        raise ImportError("this needs python-control: pip install 'scalesync[control]'") from exc
+    return control
+
+
+def agent_from_control(sys: Any, *, full_state: bool = False, **kwargs: Any) -> Agent:
+    """An :class:`Agent` from a continuous-time ``control.StateSpace`` ``(A, B, C, 0)``.
+
+    ``full_state=True`` ignores ``C`` (full-state coupling, ``C = I``). Other keywords go
+    to :class:`Agent`.
+    """
+    from ._agent import Agent
+
+    control = import_control()
+    if isinstance(sys, control.TransferFunction):
+        raise TypeError(
+            "`sys` is a transfer function; scalesync's agents are state-space models: pass "
+            "control.ss(sys) (and check that its states are the ones you mean)"
+        )
+    if not isinstance(sys, control.StateSpace):
+        raise TypeError(
+            f"`sys` must be a control.StateSpace; got {type(sys).__name__} (a nonlinear or "
+            "interconnected system has no (A, B, C) to design from)"
+        )
+    if sys.isdtime(strict=True):
+        raise ValueError(
+            f"`sys` is discrete-time (dt = {sys.dt}); the paper's agents are continuous-time: "
+            "pass the continuous model (for example before control.sample_system)"
+        )
+    D = np.asarray(sys.D, dtype=np.float64)
+    if D.size and np.any(D != 0):
+        raise ValueError(
+            "`sys` has a direct feedthrough D != 0; the agents of the paper have y = C x: "
+            "pass a model with D = 0"
+        )
+    C = None if full_state else np.asarray(sys.C)
+    return Agent(np.asarray(sys.A), np.asarray(sys.B), C, **kwargs)
+
+
+def _names(base: str, count: int) -> list[str]:
+    return [f"{base}[{k}]" for k in range(count)]
+
+
+def controller_to_control(
+    ctrl: Controller, *, name: str | None = None, saturation: bool = True
+) -> Any:
+    """The controller ``ctrl`` as a python-control system with the paper's signal names.
+
+    ``saturation=True`` (default): a ``control.InterconnectedSystem`` with the controller's
+    own saturation inside (the protocols feed their own ``σ(u)`` back), inputs ``zeta_bar``
+    and ``zeta_hat``, outputs ``u``, ``sat_u`` and ``xi``. ``saturation=False``: the linear
+    part alone, a ``control.StateSpace`` whose input ``sat_u`` the caller connects.
+    """
+    control = import_control()
+    m = ctrl.F_c.shape[0]
+    p = ctrl.C_c.shape[1]
+    q = ctrl.D_c.shape[1]
+    k = ctrl.H_c.shape[0]
+    label = name or ("root_controller" if ctrl.root else "controller")
+    linear = control.ss(
+        ctrl.A_c,
+        np.hstack([ctrl.B_c, ctrl.C_c, ctrl.D_c]),
+        np.vstack([ctrl.F_c, ctrl.H_c]),
+        np.block(
+            [
+                [np.zeros((m, m)), np.zeros((m, p)), np.zeros((m, q))],
+                [ctrl.E_c, np.zeros((k, p)), np.zeros((k, q))],
+            ]
+        ),
+        inputs=_names("sat_u", m) + _names("zeta_bar", p) + _names("zeta_hat", q),
+        outputs=_names("u", m) + _names("xi", k),
+        states=_state_names(ctrl),
+        name=f"{label}_linear" if saturation else label,
+    )
+    if not saturation:
+        return linear
+    level = ctrl.saturation
+    sat = control.nlsys(
+        None,
+        lambda t, x, u, params: saturate(np.asarray(u), level),
+        inputs=_names("u", m),
+        outputs=_names("sat_u", m),
+        name=f"{label}_saturation",
+    )
+    return control.interconnect(
+        [linear, sat],
+        connections=[
+            [f"{sat.name}.u", f"{linear.name}.u"],
+            [f"{linear.name}.sat_u", f"{sat.name}.sat_u"],
+        ],
+        inplist=[f"{linear.name}.zeta_bar", f"{linear.name}.zeta_hat"],
+        inputs=_names("zeta_bar", p) + _names("zeta_hat", q),
+        outlist=[f"{linear.name}.u", f"{sat.name}.sat_u", f"{linear.name}.xi"],
+        outputs=_names("u", m) + _names("sat_u", m) + _names("xi", k),
+        name=label,
+    )
+
+
+def _state_names(ctrl: Controller) -> list[str]:
+    out: list[str] = []
+    for block in ctrl.state:  # "chi[2]", "x_hat[2]"
+        base, size = block.rstrip("]").split("[")
+        out += _names(base, int(size))
+    return out
