@@ -20,7 +20,16 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "load_simulation", "save_simulation", "simulation_to_csv"]
+__all__ = [
+    "atomic_path",
+    "design_from_record",
+    "design_record",
+    "load_simulation",
+    "network_from_record",
+    "network_record",
+    "save_simulation",
+    "simulation_to_csv",
+]
 
 FORMAT = "scalesync.simulation"
 FORMAT_VERSION = 1
@@ -154,34 +163,34 @@ def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
 def load_simulation(path: str | os.PathLike[str]) -> Any:
     """Read a file written by :meth:`Simulation.save`; the design is re-checked on load."""
     import h5py
-    from scipy import sparse
 
-    from ._agent import Agent
-    from ._design import design as make_design
     from ._errors import ScalesyncError
-    from ._network import Network
     from ._simulate import Simulation
 
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
             raise ScalesyncError(f"{path} is not a scalesync simulation file")
         g = f["design"]
-        agent = Agent(g["A"][()], g["B"][()], g["C"][()])
-        gains = {k: v[()] for k, v in g["gains"].items()}
-        if g.attrs["kind"] == "neutrally_stable":
-            gains = {k: v for k, v in gains.items() if k in ("P", "F")}
-        d = make_design(
-            agent,
-            coupling=str(g.attrs["coupling"]),
-            rho=float(g.attrs["rho"]),
-            kind=str(g.attrs["kind"]),
-            coupling_gain=float(g.attrs.get("coupling_gain", 1.0)),
-            **gains,
+        d = design_from_record(
+            {
+                "A": g["A"][()],
+                "B": g["B"][()],
+                "C": g["C"][()],
+                "kind": str(g.attrs["kind"]),
+                "coupling": str(g.attrs["coupling"]),
+                "rho": float(g.attrs["rho"]),
+                "coupling_gain": float(g.attrs.get("coupling_gain", 1.0)),
+                "gains": {k: v[()] for k, v in g["gains"].items()},
+            }
         )
         n = f["network"]
-        N = int(n.attrs["n_agents"])
-        adj = sparse.csr_array((n["data"][()], n["indices"][()], n["indptr"][()]), shape=(N, N))
-        net = Network(adj, tuple(int(r) for r in n["roots"][()]), str(n.attrs["name"]))
+        net = network_from_record(
+            {
+                "name": str(n.attrs["name"]),
+                "n_agents": int(n.attrs["n_agents"]),
+                **{k: n[k][()] for k in ("indptr", "indices", "data", "roots")},
+            }
+        )
         traj = f["trajectories"]
         settings = json.loads(f.attrs["settings"])
         u = traj["u"][()]
@@ -226,6 +235,67 @@ def csv_plan(
             raise ValueError(f"`agents` must be indices in 0..{N - 1}; got {agents!r}")
     width = 2 + n + cols.size * (n + 2 * m)
     return rows, cols, int(rows.size * width * _CSV_CHARS)
+
+
+def design_record(d: Any) -> dict[str, Any]:
+    """What rebuilds ``d`` (model, protocol and every gain), as plain lists and numbers."""
+    return {
+        "A": d.agent.A.tolist(),
+        "B": d.agent.B.tolist(),
+        "C": d.agent.C.tolist(),
+        "protocol": d.protocol.number,
+        "kind": d.protocol.kind,
+        "coupling": d.protocol.coupling,
+        "rho": d.rho,
+        "coupling_gain": d.coupling_gain,
+        "gains": {k: np.asarray(v).tolist() for k, v in d.gains.as_dict().items()},
+    }
+
+
+def design_from_record(record: dict[str, Any]) -> Any:
+    """The design of :func:`design_record` (or of a file), re-checked by ``design()``."""
+    from ._agent import Agent
+    from ._design import design as make_design
+
+    agent = Agent(np.asarray(record["A"]), np.asarray(record["B"]), np.asarray(record["C"]))
+    gains: dict[str, Any] = {k: np.asarray(v) for k, v in record["gains"].items()}
+    if record["kind"] == "neutrally_stable":
+        gains = {k: v for k, v in gains.items() if k in ("P", "F")}
+    return make_design(
+        agent,
+        coupling=str(record["coupling"]),
+        rho=float(record["rho"]),
+        kind=str(record["kind"]),
+        coupling_gain=float(record.get("coupling_gain", 1.0)),
+        **gains,
+    )
+
+
+def network_record(net: Any) -> dict[str, Any]:
+    """The network as CSR lists, its root set and name."""
+    adj = net.adjacency
+    return {
+        "name": net.name,
+        "n_agents": net.n_agents,
+        "indptr": adj.indptr.tolist(),
+        "indices": adj.indices.tolist(),
+        "data": adj.data.tolist(),
+        "roots": list(net.roots),
+    }
+
+
+def network_from_record(record: dict[str, Any]) -> Any:
+    """The network of :func:`network_record` (or of a file), re-checked."""
+    from scipy import sparse
+
+    from ._network import Network
+
+    N = int(record["n_agents"])
+    adj = sparse.csr_array(
+        (np.asarray(record["data"]), np.asarray(record["indices"]), np.asarray(record["indptr"])),
+        shape=(N, N),
+    )
+    return Network(adj, tuple(int(r) for r in record["roots"]), str(record["name"]))
 
 
 def simulation_to_csv(

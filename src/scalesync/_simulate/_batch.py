@@ -84,6 +84,14 @@ class Batch:
     def success(self) -> bool:
         return self.status in ("finished", "synchronized")
 
+    def to_xarray(self) -> Any:
+        """The batch as an ``xarray.Dataset`` with a ``run`` dimension (extra ``xarray``):
+        ``sync_error`` (run × time), event and end times, statuses, each network's size,
+        and its initial and final states (padded with NaN to the largest network)."""
+        from .._xarray import batch_to_xarray
+
+        return batch_to_xarray(self)
+
     def settling_times(self, tol: float = 1e-3) -> Array:
         """Each network's settling time to relative error ``tol`` (``inf``: not reached).
 

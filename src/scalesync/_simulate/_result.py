@@ -144,6 +144,41 @@ class Simulation:
         sim: Simulation = load_simulation(path)
         return sim
 
+    def to_xarray(self) -> Any:
+        """The run as an ``xarray.Dataset`` (extra ``xarray``).
+
+        Dimensions ``time``, ``agent``, ``state``, ``input``, ``controller_state``;
+        variables ``x``, ``xr``, ``controller``, ``u``, ``sat_u``, ``sync_error``; a ``root``
+        coordinate on ``agent``; attributes with the design, the network, the settings,
+        the status and the versions (JSON). :meth:`from_xarray` reads it back.
+        """
+        from .._xarray import simulation_to_xarray
+
+        return simulation_to_xarray(self)
+
+    @staticmethod
+    def from_xarray(ds: Any) -> Simulation:
+        """The run held by a Dataset of :meth:`to_xarray` (the design is re-checked)."""
+        from .._xarray import simulation_from_xarray
+
+        sim: Simulation = simulation_from_xarray(ds)
+        return sim
+
+    def to_netcdf(self, path: str | os.PathLike[str]) -> Path:
+        """Write :meth:`to_xarray` as NetCDF4 through h5netcdf (atomically); read it back
+        with :meth:`load_netcdf` or ``xarray.open_dataset(path, engine="h5netcdf")``."""
+        from .._xarray import simulation_to_netcdf
+
+        return simulation_to_netcdf(self, path)
+
+    @staticmethod
+    def load_netcdf(path: str | os.PathLike[str]) -> Simulation:
+        """Read a file written by :meth:`to_netcdf`."""
+        from .._xarray import open_netcdf
+
+        sim: Simulation = open_netcdf(path)
+        return sim
+
     def to_csv(
         self,
         path: str | os.PathLike[str],
