@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # The versions the suite was last run against; `make lock` refreshes them.
 CONSTRAINTS := requirements/constraints.txt
 
-.PHONY: demo test test-quick bench lint typecheck venv browser lock clean
+.PHONY: demo test test-quick docs bench lint typecheck venv browser lock clean
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -52,7 +52,12 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "install Chromium (Debian: apt-get install chromium) for the report test"; exit 1; fi; }
 
-test: $(STAMP) browser lint typecheck
+# The documentation site (Sphinx, numpydoc, sphinx-gallery): warnings are errors.
+# docs/ is a folder, so the target is phony; open docs/_build/html/index.html.
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
+test: $(STAMP) browser lint typecheck docs
 	$(BIN)/python -m pytest -q
 
 # The suite without the tests marked slow (each over about 20 s): a few minutes.
@@ -60,4 +65,5 @@ test-quick: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache \
+	  docs/_build docs/auto_examples docs/generated docs/sg_execution_times.rst

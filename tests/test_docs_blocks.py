@@ -4,7 +4,8 @@
 * ``toml`` blocks are campaign or scenario files: each is read and checked as the command
   line would read it;
 * ``sh`` blocks: every ``scalesync ...`` line parses with the real argument parser;
-* ``text`` blocks are formulas and layouts, not code.
+* ``text`` blocks are formulas and layouts, not code; ``{directive}`` blocks are the
+  site's (toctrees), checked by building it.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from scalesync._scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
+#: A fenced block: its language (or a MyST directive such as ``{toctree}``) and its text.
+FENCE = re.compile(r"^```(\{[\w-]+\}|\w*)\n(.*?)^```", re.S | re.M)
 
 
 def _blocks(language: str) -> list[tuple[str, int, str]]:

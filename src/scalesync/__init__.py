@@ -26,7 +26,7 @@ Errors
     :class:`NetworkError`, :class:`GainError`, :class:`MemoryLimitError`
 """
 
-from . import _network as networks
+from . import networks
 from ._agent import Agent
 from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
 from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design

@@ -120,6 +120,7 @@ def controller_to_control(
         inputs=_names("zeta_bar", p) + _names("zeta_hat", q),
         outlist=[f"{linear.name}.u", f"{sat.name}.sat_u", f"{linear.name}.xi"],
         outputs=_names("u", m) + _names("sat_u", m) + _names("xi", k),
+        states=_state_names(ctrl),
         name=label,
     )
 

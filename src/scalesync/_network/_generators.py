@@ -92,7 +92,7 @@ def _extra_edges(
 
 
 def path(n_agents: int) -> Network:
-    """The directed path ``0 -> 1 -> ... -> N-1``, root 0."""
+    """The directed path ``0 -> 1 -> … -> N-1``, root 0."""
     N = _size(n_agents)
     _require(N, N)
     k = np.arange(N - 1)
@@ -100,7 +100,7 @@ def path(n_agents: int) -> Network:
 
 
 def ring(n_agents: int) -> Network:
-    """The directed ring ``0 -> 1 -> ... -> N-1 -> 0``, root 0 (N >= 2)."""
+    """The directed ring ``0 -> 1 -> … -> N-1 -> 0``, root 0 (N >= 2)."""
     N = _size(n_agents, 2)
     _require(N, N)
     k = np.arange(N)
@@ -146,7 +146,7 @@ def random_tree(n_agents: int, *, extra_edges: int = 0, seed: Seed = None) -> Ne
 
 
 def forest(n_agents: int, *, n_roots: int, extra_edges: int = 0, seed: Seed = None) -> Network:
-    """A random forest with roots ``0 .. n_roots-1`` (no spanning tree when ``n_roots > 1``).
+    """A random forest with roots ``0`` to ``n_roots - 1`` (no spanning tree when ``n_roots > 1``).
 
     Node ``i >= n_roots`` receives from a node drawn uniformly from ``0 .. i-1``; plus
     ``extra_edges`` random edges that never point into a root (so the trees stay
