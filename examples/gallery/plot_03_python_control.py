@@ -50,7 +50,7 @@ connections = []
 for i in range(N):
     connections.append([f"agent{i}.u[0]", f"ctrl{i}.u[0]"])
     zeta_bar = [(f"agent{j}", "y[0]", Lbar[i, j]) for j in range(N) if Lbar[i, j]]
-    connections.append(["ctrl%d.zeta_bar[0]" % i, *zeta_bar, ("exo", "y[0]", -Lbar[i].sum())])
+    connections.append([f"ctrl{i}.zeta_bar[0]", *zeta_bar, ("exo", "y[0]", -Lbar[i].sum())])
     for k in range(q):
         zeta_hat = [(f"ctrl{j}", f"xi[{k}]", -adj[i, j]) for j in range(N) if adj[i, j]]
         connections.append(
