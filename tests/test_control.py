@@ -12,54 +12,35 @@ import scalesync as ss
 ct = pytest.importorskip("control")
 
 
-def _closed_loop(design: ss.Design, net: ss.Network):
-    """The paper's networked system built in python-control from exported controllers:
-    N saturated agents, N controllers (root ones differ), the exosystem, and the network
-    sums ζ̄_i = Σ_j ℓ̄_ij (y_j - y_r) and ζ̂_i = Σ_j a_ij (ξ_i - ξ_j) as connections."""
+def _closed_loop_by_hand(design: ss.Design, net: ss.Network):
+    """The same network wired here from the exported controllers alone, as a user would
+    (dense sums, no help from scalesync beyond ``Controller.to_control``)."""
     A, B, C = design.agent.A, design.agent.B, design.agent.C
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    n, p = A.shape[0], C.shape[0]
     N = net.n_agents
     Lbar = net.expanded_laplacian().toarray()
     adj = net.adjacency.toarray()
-    systems = []
-    for i in range(N):
-        systems.append(
-            ct.nlsys(
-                lambda t, x, u, params: A @ x + B @ ss.saturate(u),
-                lambda t, x, u, params: C @ x,
-                states=[f"x[{k}]" for k in range(n)],
-                inputs=[f"u[{k}]" for k in range(m)],
-                outputs=[f"y[{k}]" for k in range(p)],
-                name=f"agent{i}",
-            )
-        )
-    for i in range(N):
-        systems.append(design.controller(root=i in net.roots).to_control(name=f"ctrl{i}"))
-    systems.append(
-        ct.nlsys(
-            lambda t, x, u, params: A @ x,
-            lambda t, x, u, params: C @ x,
-            states=n, inputs=0, outputs=[f"y[{k}]" for k in range(p)], name="exo",
-        )
-    )  # fmt: skip
-    q = systems[N].ninputs - p  # size of ξ (and of ζ̂)
+    agents = [
+        ct.nlsys(lambda t, x, u, params: A @ x + B @ ss.saturate(u),
+                 lambda t, x, u, params: C @ x, states=n, inputs=["u[0]"], outputs=["y[0]"],
+                 name=f"agent{i}")
+        for i in range(N)
+    ]  # fmt: skip
+    ctrls = [design.controller(root=i in net.roots).to_control(name=f"ctrl{i}") for i in range(N)]
+    exo = ct.nlsys(lambda t, x, u, params: A @ x, lambda t, x, u, params: C @ x, states=n,
+                   inputs=0, outputs=["y[0]"], name="exo")  # fmt: skip
+    q = ctrls[0].ninputs - p
     connections = []
     for i in range(N):
-        connections += [[f"agent{i}.u[{k}]", f"ctrl{i}.u[{k}]"] for k in range(m)]
-        for k in range(p):
-            terms = [(f"agent{j}", f"y[{k}]", Lbar[i, j]) for j in range(N) if Lbar[i, j]]
-            connections.append(
-                [f"ctrl{i}.zeta_bar[{k}]", *terms, ("exo", f"y[{k}]", -Lbar[i].sum())]
-            )
+        connections.append([f"agent{i}.u[0]", f"ctrl{i}.u[0]"])
+        zb = [(f"agent{j}", "y[0]", Lbar[i, j]) for j in range(N) if Lbar[i, j]]
+        connections.append([f"ctrl{i}.zeta_bar[0]", *zb, ("exo", "y[0]", -Lbar[i].sum())])
         for k in range(q):
-            terms = [(f"ctrl{j}", f"xi[{k}]", -adj[i, j]) for j in range(N) if adj[i, j]]
-            connections.append(
-                [f"ctrl{i}.zeta_hat[{k}]", (f"ctrl{i}", f"xi[{k}]", adj[i].sum()), *terms]
-            )
-    # sat_u is an output of each controller for whoever needs it; here the agents saturate
-    # their own copy of u, so it is left unconnected
-    return ct.interconnect(systems, connections=connections, inplist=[], outlist=[],
-                           check_unused=False, name="network")  # fmt: skip
+            zh = [(f"ctrl{j}", f"xi[{k}]", -adj[i, j]) for j in range(N) if adj[i, j]]
+            connections.append([f"ctrl{i}.zeta_hat[{k}]", (f"ctrl{i}", f"xi[{k}]", adj[i].sum()),
+                                *zh])  # fmt: skip
+    return ct.interconnect([*agents, *ctrls, exo], connections=connections, inplist=[],
+                           outlist=[], check_unused=False)  # fmt: skip
 
 
 @pytest.mark.parametrize("number", [1, 2])
@@ -76,22 +57,25 @@ def test_interconnected_exported_controllers_match_simulate(number):
     ref = ss.simulate(design, net, t_final=20.0, t_eval=t, seed=3, engine="scipy",
                       method="DOP853", rtol=1e-11, progress=False)  # fmt: skip
     assert np.abs(ref.u).max() > 1.0  # saturated
-    loop = _closed_loop(design, net)
-    X0 = np.concatenate(
-        [*ref.x[0], *ref.controller[0], ref.xr[0]]  # agents, controllers, exosystem
-    )
-    resp = ct.input_output_response(
-        loop, t, 0, X0, solve_ivp_method="DOP853",
-        solve_ivp_kwargs={"rtol": 1e-11, "atol": 1e-13 * np.abs(X0).max()},
-    )  # fmt: skip
+    X0 = np.concatenate([*ref.x[0], *ref.controller[0], ref.xr[0]])
     N, n = ref.x.shape[1:]
-    states = resp.states.T
-    x = states[:, : N * n].reshape(-1, N, n)
-    xc = states[:, N * n : -n].reshape(-1, N, ref.controller.shape[2])
     E0 = np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max()
-    assert np.abs(x - ref.x).max() < 1e-6 * E0
-    assert np.abs(xc - ref.controller).max() < 1e-6 * E0
-    assert np.abs(states[:, -n:] - ref.xr).max() < 1e-6 * E0
+    library = ss.ClosedLoop(design, net).to_control()
+    by_hand = _closed_loop_by_hand(design, net) if design.agent.m == 1 else None
+    for loop in (library, by_hand):
+        if loop is None:
+            continue
+        resp = ct.input_output_response(
+            loop, t, 0, X0, solve_ivp_method="DOP853",
+            solve_ivp_kwargs={"rtol": 1e-11, "atol": 1e-13 * np.abs(X0).max()},
+        )  # fmt: skip
+        states = resp.states.T
+        x = states[:, : N * n].reshape(-1, N, n)
+        xc = states[:, N * n : -n].reshape(-1, N, ref.controller.shape[2])
+        assert np.abs(x - ref.x).max() < 1e-6 * E0
+        assert np.abs(xc - ref.controller).max() < 1e-6 * E0
+        assert np.abs(states[:, -n:] - ref.xr).max() < 1e-6 * E0
+    assert library.state_labels[:n] == [f"agent0_x[{k}]" for k in range(n)]
 
 
 def test_controller_signals_are_named_after_the_paper():

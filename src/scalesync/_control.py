@@ -19,7 +19,12 @@ if TYPE_CHECKING:
     from ._agent import Agent
     from ._design import Controller
 
-__all__ = ["agent_from_control", "controller_to_control", "import_control"]
+__all__ = [
+    "agent_from_control",
+    "closed_loop_to_control",
+    "controller_to_control",
+    "import_control",
+]
 
 
 def import_control() -> Any:
@@ -131,3 +136,83 @@ def _state_names(ctrl: Controller) -> list[str]:
         base, size = block.rstrip("]").split("[")
         out += _names(base, int(size))
     return out
+
+
+def closed_loop_to_control(loop: Any, *, name: str = "network") -> Any:
+    """The networked closed loop ``loop`` (a :class:`ClosedLoop`) in python-control.
+
+    N agents ``x' = A x + B σ(u)`` (named ``agent{i}``, output ``y``), the N exported
+    controllers (``ctrl{i}``; root agents' differ), the exosystem (``exo``) and the network
+    sums ``ζ̄_i = Σ_j ℓ̄_ij (y_j - y_r)`` and ``ζ̂_i = Σ_j a_ij (ξ_i - ξ_j)`` as the
+    connections of ``control.interconnect``. Its states are, in order, every agent's
+    ``x_i``, every controller's ``x_c,i`` (``(x̂_i, χ_i)`` or ``χ_i``) and ``x_r``: the
+    initial state of ``simulate``'s ``(x0, controller0, xr0)`` is
+    ``np.concatenate([*x0, *controller0, xr0])``.
+    """
+    import dataclasses
+
+    control = import_control()
+    d, net = loop.design, loop.network
+    A, B, C = d.agent.A, d.agent.B, d.agent.C
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    level = loop.saturation
+    N = net.n_agents
+    Lbar = net.expanded_laplacian().tocsr()
+    adj = net.adjacency.tocsr()
+    roots = set(net.roots)
+    systems = [
+        control.nlsys(
+            lambda t, x, u, params: A @ x + B @ saturate(u, level),
+            lambda t, x, u, params: C @ x,
+            states=_names("x", n),
+            inputs=_names("u", m),
+            outputs=_names("y", p),
+            name=f"agent{i}",
+        )
+        for i in range(N)
+    ]
+    ctrls = {
+        root: dataclasses.replace(d.controller(root=root), saturation=level)
+        for root in (False, True)
+    }
+    systems += [controller_to_control(ctrls[i in roots], name=f"ctrl{i}") for i in range(N)]
+    systems.append(
+        control.nlsys(
+            lambda t, x, u, params: A @ x,
+            lambda t, x, u, params: C @ x,
+            states=_names("x", n),
+            inputs=0,
+            outputs=_names("y", p),
+            name="exo",
+        )
+    )
+    q = ctrls[False].D_c.shape[1]  # size of ξ and ζ̂
+    connections: list[list[Any]] = []
+    for i in range(N):
+        row = slice(Lbar.indptr[i], Lbar.indptr[i + 1])
+        lbar = list(zip(Lbar.indices[row], Lbar.data[row], strict=True))
+        arow = slice(adj.indptr[i], adj.indptr[i + 1])
+        neighbours = list(zip(adj.indices[arow], adj.data[arow], strict=True))
+        degree = float(sum(w for _, w in neighbours))
+        connections += [[f"agent{i}.u[{k}]", f"ctrl{i}.u[{k}]"] for k in range(m)]
+        for k in range(p):
+            connections.append(
+                [
+                    f"ctrl{i}.zeta_bar[{k}]",
+                    *((f"agent{j}", f"y[{k}]", float(w)) for j, w in lbar),
+                    ("exo", f"y[{k}]", -float(sum(w for _, w in lbar))),
+                ]
+            )
+        for k in range(q):
+            connections.append(
+                [
+                    f"ctrl{i}.zeta_hat[{k}]",
+                    (f"ctrl{i}", f"xi[{k}]", degree),
+                    *((f"ctrl{j}", f"xi[{k}]", -float(w)) for j, w in neighbours),
+                ]
+            )
+    # each controller's sat_u output is there for whoever needs it; the agents saturate
+    # their own copy of u, so it stays unconnected
+    return control.interconnect(
+        systems, connections=connections, inplist=[], outlist=[], check_unused=False, name=name
+    )

@@ -21,6 +21,7 @@ evaluation costs ``O(edges·(n + m + p) + N·n²)`` and has no loop over agents 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,6 +88,20 @@ class ClosedLoop:
     @property
     def size(self) -> int:
         return self.n_agents * (self.n + self.n_controller) + self.n
+
+    def to_control(self, *, name: str = "network") -> Any:
+        """This closed loop built in python-control from the exported controllers.
+
+        N agents with saturated inputs (``agent{i}``), their controllers (``ctrl{i}``,
+        from :meth:`Controller.to_control`), the exosystem (``exo``) and the network sums
+        as ``control.interconnect`` connections; simulate it with python-control's own
+        solvers. States: every ``x_i``, then every controller state, then ``x_r``, so the
+        initial state for ``x0, controller0, xr0`` is
+        ``np.concatenate([*x0, *controller0, xr0])``. Extra ``control``.
+        """
+        from .._control import closed_loop_to_control
+
+        return closed_loop_to_control(self, name=name)
 
     def pack(self, x: Vector, xc: Vector, xr: Vector) -> Vector:
         """Flatten agents ``(N, n)``, controllers ``(N, n_c)`` and exosystem ``(n,)``."""
