@@ -53,6 +53,7 @@ import numpy as np
 
 from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
+from .._simulate._options import LARGEST_STATE
 from .._toml import ScenarioError, Source, parse_toml
 from ._families import FAMILIES
 
@@ -75,6 +76,9 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "saturation",
     ),
 }
+
+#: The most runs one campaign may define (each is a task, a key and a store row).
+MAX_RUNS = 1_000_000
 
 #: Built-in campaigns, by name (files shipped with scalesync).
 BUILTIN: tuple[str, ...] = ("example1", "example2")
@@ -204,6 +208,9 @@ def _positive_list(src: Source, data: dict[str, Any], key: str, kind: type) -> t
             raise src.error("sweep", key, f"entries must be {kind.__name__}s; got {v!r}")
         if not v > 0 or not np.isfinite(v):
             raise src.error("sweep", key, f"entries must be > 0; got {v!r}")
+    twice = sorted({v for v in value if value.count(v) > 1})
+    if twice:
+        raise src.error("sweep", key, f"lists {twice[0]!r} more than once; give each value once")
     return tuple(kind(v) for v in value)
 
 
@@ -235,6 +242,8 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
             "families" if families is not None else None,
             f"`families` must be a non-empty list of {sorted(FAMILIES)}",
         )
+    if len(set(map(str, families))) != len(families):
+        raise src.error("sweep", "families", "lists a family more than once; give each once")
     params = data.get("families", {})
     fam: dict[str, dict[str, Any]] = {}
     for f in families:
@@ -268,11 +277,25 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
                     "sizes",
                     f"family {f!r} exists only for sizes {allowed_sizes}; got {bad}",
                 )
+    for f, given in fam.items():
+        _check_family(src, f, given, sizes)
     seeds = data["sweep"].get("seeds", 1)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise src.error("sweep", "seeds", f"must be an integer >= 1; got {seeds!r}")
     mags = _positive_list(src, data, "ic_magnitudes", float)
+    if max(mags) > LARGEST_STATE:
+        raise src.error(
+            "sweep", "ic_magnitudes", f"entries beyond {LARGEST_STATE:g} overflow float64"
+        )
     rhos = _positive_list(src, data, "rho", float)
+    runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos)
+    if runs > MAX_RUNS:
+        raise src.error(
+            "sweep",
+            "seeds",
+            f"the campaign defines {runs} runs (families × sizes × seeds × magnitudes × ρ); "
+            f"at most {MAX_RUNS} per campaign: split it into several",
+        )
     sim = dict(_SIM_DEFAULTS)
     for k, v in data.get("simulation", {}).items():
         sim[k] = _simulation_value(src, k, v)
@@ -294,6 +317,37 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         source_text=text,
         source_path=str(p),
     )
+
+
+def _check_family(
+    src: Source, family: str, params: dict[str, Any], sizes: tuple[int, ...]
+) -> None:
+    """The parameters of one family, checked now (not once per run on the workers), and
+    one small network built with them."""
+    table = f"families.{family}"
+    for key, value in params.items():
+        number = not isinstance(value, bool) and isinstance(value, int | float)
+        if key in ("m", "n_roots") and not (number and isinstance(value, int) and value >= 1):
+            raise src.error(table, key, f"must be an integer >= 1; got {value!r}")
+        if key == "extra_edges_per_agent" and not (number and 0 <= value <= 1e3):
+            raise src.error(table, key, f"must be a number in [0, 1000]; got {value!r}")
+        if key == "mean_degree" and not (number and 0 < value < math.inf):
+            raise src.error(table, key, f"must be a finite number > 0; got {value!r}")
+        if key == "direction" and value not in ("out", "both"):
+            raise src.error(table, key, f"must be 'out' or 'both'; got {value!r}")
+    if "n_roots" in params and params["n_roots"] > min(sizes):
+        raise src.error(
+            table,
+            "n_roots",
+            f"{params['n_roots']} roots exceed the smallest size {min(sizes)} in [sweep] sizes",
+        )
+    small = min(min(sizes), 64)
+    if FAMILIES[family].sizes is not None:
+        small = min(sizes)
+    try:
+        FAMILIES[family].build(small, np.random.SeedSequence(0), params)
+    except (ValueError, TypeError) as exc:
+        raise src.error("sweep", "sizes", f"family {family!r}: {exc}") from exc
 
 
 #: [simulation] keys that are integers, and the smallest value of each.

@@ -57,8 +57,34 @@ class Store:
             )
         if self.folder.exists() and not self.folder.is_dir():
             raise ScalesyncError(f"{self.folder} is a file, not a results folder")
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(self.path, timeout=30.0)
+        if create:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(self.path, timeout=30.0)
+        else:  # read only: a file that is not a store is left exactly as it was
+            self._db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            tables = {
+                r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")
+            }
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise ScalesyncError(
+                f"{self.path} is not a campaign store ({exc}): move it away, or pass another "
+                "folder"
+            ) from exc
+        if tables - {"runs", "meta"} or (tables and "runs" not in tables):
+            self._db.close()
+            raise ScalesyncError(
+                f"{self.path} is an SQLite file of something else (tables "
+                f"{sorted(tables)}), not a campaign store: move it away, or pass another folder"
+            )
+        if not create:
+            if "runs" not in tables:
+                self._db.close()
+                raise FileNotFoundError(
+                    f"{self.folder} holds no campaign store ({self.path.name} is empty)"
+                )
+            return
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         cols = ", ".join(f"{f} {_TYPES.get(f, 'TEXT')}" for f in RECORD_FIELDS)
@@ -69,10 +95,13 @@ class Store:
             )
             self._db.execute("CREATE TABLE IF NOT EXISTS meta (k TEXT PRIMARY KEY, v TEXT)")
             # a store written by an older version lacks the newer fields: add them (NULL)
-            have = {row[1] for row in self._db.execute("PRAGMA table_info(runs)")}
+            have = self._columns()
             for f in RECORD_FIELDS:
                 if f not in have:
                     self._db.execute(f"ALTER TABLE runs ADD COLUMN {f} {_TYPES.get(f, 'TEXT')}")
+
+    def _columns(self) -> set[str]:
+        return {row[1] for row in self._db.execute("PRAGMA table_info(runs)")}
 
     def close(self) -> None:
         self._db.close()
@@ -91,7 +120,10 @@ class Store:
             )
 
     def meta(self) -> dict[str, str]:
-        return dict(self._db.execute("SELECT k, v FROM meta").fetchall())
+        try:
+            return dict(self._db.execute("SELECT k, v FROM meta").fetchall())
+        except sqlite3.OperationalError:  # a read-only store of an older version: no meta
+            return {}
 
     def claim(self, name: str) -> None:
         """Make sure this store belongs to campaign ``name`` (or to none yet).
@@ -127,11 +159,13 @@ class Store:
 
     def records(self, *, keys: Iterable[tuple[str, str]] | None = None) -> list[dict[str, Any]]:
         """Every stored record (as dicts), ordered by key."""
-        cur = self._db.execute(f"SELECT {', '.join(RECORD_FIELDS)} FROM runs ORDER BY key")
+        have = self._columns()  # a read-only store of an older version lacks newer fields
+        fields = [f for f in RECORD_FIELDS if f in have]
+        cur = self._db.execute(f"SELECT {', '.join(fields)} FROM runs ORDER BY key")
         wanted = set(keys) if keys is not None else None
         out = []
         for row in cur.fetchall():
-            rec = dict(zip(RECORD_FIELDS, row, strict=True))
+            rec = dict.fromkeys(RECORD_FIELDS) | dict(zip(fields, row, strict=True))
             if wanted is not None and (rec["key"], rec["config_hash"]) not in wanted:
                 continue
             rec["converged"] = bool(rec["converged"])

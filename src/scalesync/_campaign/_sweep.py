@@ -174,6 +174,12 @@ def sweep(
     spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign(campaign)
     if n_workers is not None:
         n_workers = as_count(n_workers, "n_workers")
+        most = 4 * (os.cpu_count() or 1)
+        if n_workers > most:
+            raise ValueError(
+                f"`n_workers={n_workers}` processes on a machine with {os.cpu_count()} cores: "
+                f"pass at most {most} (one per core is the default), or use --scheduler"
+            )
     if n_workers is not None and scheduler is not None:
         raise ValueError(
             "`n_workers` sizes the local cluster; with `scheduler` the cluster has its own "
