@@ -1,5 +1,6 @@
 """Campaigns: specs, reproducible seeds, the store, faults, resuming, reports."""
 
+import dataclasses
 import math
 import os
 import signal
@@ -88,11 +89,12 @@ def test_run_errors_and_budgets_are_records_not_exceptions():
     spec = parse_campaign(SMALL.replace("[simulation]", "[simulation]\nmax_steps = 3"), "s.toml")
     rec = run_task(spec.tasks()[0])
     assert rec["status"] == "budget" and not rec["converged"] and "step budget" in rec["message"]
-    broken = parse_campaign(
-        SMALL.replace('"random_tree"]', '"scale_free"]') + "\n[families.scale_free]\nm = 0\n",
-        "s.toml",
-    )
-    rec = run_task(broken.tasks()[-1])
+    text = SMALL.replace('"random_tree"]', '"scale_free"]') + "\n[families.scale_free]\nm = 0\n"
+    with pytest.raises(ScenarioError, match=r"\[families\.scale_free\] m: must be an integer"):
+        parse_campaign(text, "s.toml")  # a bad parameter is refused when the file is read
+    good = parse_campaign(text.replace("m = 0", "m = 2"), "s.toml").tasks()[-1]
+    # a run that fails anyway (here: a parameter changed behind the parser's back)
+    rec = run_task(dataclasses.replace(good, family_params={"m": 0}))
     assert rec["status"] == "error" and "`m` must be >= 1" in rec["message"]
     assert "Traceback" in rec["traceback"]
 
