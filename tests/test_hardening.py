@@ -352,11 +352,168 @@ def test_tune_checks_its_options_before_designing():
 
 
 def test_network_inputs_that_overflow_or_are_not_integers():
-    with pytest.raises(ss.NetworkError, match="in-degree of node 2 overflows"):
-        ss.Network.from_edges(3, [(0, 1, 1.0), (0, 2, 1e308), (1, 2, 1e308)], roots=[0])
+    with pytest.raises(ss.NetworkError, match=r"edge weight of 1e\+200 is beyond 1e\+150"):
+        ss.Network.from_edges(3, [(0, 1, 1.0), (1, 2, 1e200)], roots=[0])
+    with pytest.raises(ValueError, match="`edges` must be numbers"):
+        ss.Network.from_edges(3, [("0", "1")], roots=[0])
+    with pytest.raises(TypeError, match=r"`roots` must be a sequence of agents"):
+        ss.Network.from_edges(3, [(0, 1), (1, 2)], roots=0)
     with pytest.raises((TypeError, ValueError), match="roots"):
         ss.Network.from_edges(3, [(0, 1), (1, 2)], roots=[0.5])
     with pytest.raises(TypeError, match="`extra_edges` must be an integer"):
         ss.networks.random_tree(5, extra_edges=1.5, seed=0)
     with pytest.raises(TypeError, match=r"`tolerances` must be a scalesync\.Tolerances"):
         ss.classify([[0.0]], [[1.0]], tolerances=1e-9)
+
+
+def test_a_corrupt_or_foreign_store_is_refused_and_left_as_it_was(tmp_path, capsys):
+    import sqlite3
+
+    garbage = tmp_path / "garbage"
+    garbage.mkdir()
+    (garbage / "campaign.sqlite").write_bytes(os.urandom(4096))
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    with sqlite3.connect(foreign / "campaign.sqlite") as db:
+        db.execute("CREATE TABLE x (a)")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "campaign.sqlite").write_bytes(b"")
+    campaign = _write(tmp_path, CAMPAIGN, "c.toml")
+    for folder, match in ((garbage, "is not a campaign store"), (foreign, "something else"),
+                          (empty, "holds no campaign store")):  # fmt: skip
+        before = (folder / "campaign.sqlite").read_bytes()
+        assert main(["report", str(folder)]) == 2
+        assert match in _one_line_error(capsys)
+        assert (folder / "campaign.sqlite").read_bytes() == before  # untouched
+    for folder in (garbage, foreign):
+        assert main(["sweep", str(campaign), "--out", str(folder), "--quiet"]) == 2
+        assert "campaign store" in _one_line_error(capsys)
+
+
+def test_campaign_sizes_and_workers_within_reason(tmp_path, capsys):
+    huge = CAMPAIGN.replace("seeds = 1", "seeds = 1000000000")
+    with pytest.raises(ss.ScalesyncError, match=r"defines 1000000000 runs.*at most 1000000"):
+        parse_campaign(huge, "c.toml")
+    for old, new, match in [
+        ("sizes = [4]", "sizes = [4, 4]", r"sizes: lists 4 more than once"),
+        ("ic_magnitudes = [1]", "ic_magnitudes = [1e200]", "overflow float64"),
+        ('families = ["random_tree"]', 'families = ["random_tree"]\n[families.random_tree]\n'
+         "extra_edges_per_agent = -1", r"extra_edges_per_agent: must be a number in \[0, 1000\]"),
+        ('families = ["random_tree"]', 'families = ["random_tree", "forest"]\n'
+         "[families.forest]\nn_roots = 10", "10 roots exceed the smallest size 4"),
+        ('families = ["random_tree"]', 'families = ["star"]\n[families.star]\ndirection = "x"',
+         "direction: must be 'out' or 'both'"),
+    ]:  # fmt: skip
+        text = CAMPAIGN.replace(old, new)
+        if "[families." in new:  # the family table goes before [simulation]
+            head, table = new.split("\n", 1)
+            text = CAMPAIGN.replace(old, head).replace("[simulation]", table + "\n[simulation]")
+        with pytest.raises(ss.ScalesyncError, match=match):
+            parse_campaign(text, "c.toml")
+    campaign = _write(tmp_path, CAMPAIGN, "c.toml")
+    assert main(["sweep", str(campaign), "--out", str(tmp_path / "o"), "--workers", "1000"]) == 2
+    assert "pass at most" in _one_line_error(capsys)
+
+
+def test_the_command_line_refuses_empty_paths_and_folders_in_the_way(tmp_path, capsys, no_work):
+    scenario = _write(tmp_path, SCENARIO, "s.toml")
+    assert main(["simulate", str(scenario), "--out", ""]) == 2
+    assert "`--out` is empty" in _one_line_error(capsys)
+    out = tmp_path / "out"
+    (out / "states.png").mkdir(parents=True)
+    assert main(["simulate", str(scenario), "--out", str(out), "--quiet"]) == 2
+    assert "states.png is a folder" in _one_line_error(capsys)
+    fresh = tmp_path / "a" / "b"
+    assert main(["example", "1", "--out", str(fresh), "--until", "5", "--quiet"]) == 2
+    assert "`until` is a relative" in _one_line_error(capsys)
+    assert not (tmp_path / "a").exists()  # a refused run leaves no folder behind
+    model = _write(tmp_path, "[agent]\nexample = 1\n", "m.toml")
+    assert main(["design", str(model), "--controller", ""]) == 2
+    assert "--controller is empty" in _one_line_error(capsys)
+
+
+def test_usage_errors_and_multi_line_reasons_are_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["example", "1", "--agents", "7"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("scalesync: error: argument --agents") and "\n" not in err
+    model = _write(tmp_path, "[agent]\nA = [[1.0]]\nB = [[1.0]]\n", "m.toml")
+    assert main(["design", str(model)]) == 2
+    assert "none of the paper's assumptions" in _one_line_error(capsys)
+    binary = tmp_path / "b.toml"
+    binary.write_bytes(bytes(range(128, 256)))
+    assert main(["design", str(binary)]) == 2
+    assert "b.toml is not a text file" in _one_line_error(capsys)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[agent]\nexample = 1\nA = [[0.0]]\n", "either `example` or the matrices"),
+        ("[agent]\nexample = 1\n[design]\ngains = 'paper'\nK = [[-1.0, -2.0]]\n",
+         "takes the paper's gains"),
+        ("[agent]\nexample = 1\n[design]\nrho = '2'\n",
+         r"`rho` must be a positive number; got '2'"),
+    ],
+)  # fmt: skip
+def test_conflicting_or_mistyped_model_keys(tmp_path, text, match):
+    from scalesync._scenario import load_model
+
+    with pytest.raises(ScenarioError, match=match):
+        load_model(_write(tmp_path, text, "m.toml"))
+
+
+def test_text_and_booleans_are_not_numbers(d, no_work):
+    for kwargs, match in [
+        ({"t_final": "5"}, "`t_final` must be a positive number; got '5'"),
+        ({"t_final": True}, "`t_final` must be a positive number; got True"),
+        ({"until": "0.5"}, "`until` must be a positive number"),
+        ({"saturation": "1"}, "`saturation` must be a number"),
+        ({"ic_size": ("1", "2")}, "`ic_size` must be two numbers"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            ss.simulate(d, NET, seed=0, progress=False, **kwargs)
+    with pytest.raises(TypeError, match="`root` must be True or False"):
+        d.controller(root="yes")
+
+
+def test_a_damaged_simulation_file_is_refused_naming_it(d, tmp_path):
+    import h5py
+
+    sim = ss.simulate(d, NET, t_final=5.0, seed=0, progress=False)
+    good = sim.save(tmp_path / "good.h5")
+    (tmp_path / "text.h5").write_text("not hdf5")
+    with pytest.raises(ss.ScalesyncError, match=r"text\.h5 is not a readable scalesync"):
+        ss.Simulation.load(tmp_path / "text.h5")
+    with pytest.raises(FileNotFoundError, match=r"missing\.h5: no such file"):
+        ss.Simulation.load(tmp_path / "missing.h5")
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(good.read_bytes())
+    with h5py.File(cut, "a") as f:
+        x = f["trajectories/x"][()]
+        del f["trajectories/x"]
+        f["trajectories/x"] = x[:, :2]
+    with pytest.raises(ss.ScalesyncError, match=r"cut\.h5 is damaged: the arrays do not fit"):
+        ss.Simulation.load(cut)
+    gone = tmp_path / "gone.h5"
+    gone.write_bytes(good.read_bytes())
+    with h5py.File(gone, "a") as f:
+        del f.attrs["stats"]
+    with pytest.raises(ss.ScalesyncError, match=r"gone\.h5 is not a readable.*KeyError"):
+        ss.Simulation.load(gone)
+
+
+def test_design_exports_its_controllers_before_printing(tmp_path):
+    import subprocess
+    import sys
+
+    model = _write(tmp_path, "[agent]\nexample = 2\n", "m.toml")
+    run = subprocess.run(
+        f"{sys.executable} -m scalesync design {model} --controller {tmp_path / 'c.json'} "
+        "| head -c 1",
+        shell=True, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert "Traceback" not in run.stderr
+    assert (tmp_path / "c_agent.json").exists() and (tmp_path / "c_root.json").exists()

@@ -7,7 +7,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from . import __version__
 
@@ -28,12 +28,23 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _prepare_out(out: Path) -> Path:
-    """Before any work: ``out`` is a writable folder and the figures can be drawn."""
+#: The files `example` and `simulate` write.
+_OUTPUTS = (
+    "simulation.h5",
+    "simulation.csv",
+    "states.png",
+    "sync_error.png",
+    "inputs.png",
+    "summary.txt",
+)
+
+
+def _prepare_out(out: str) -> Path:
+    """Before any work: ``out`` can take the files and the figures can be drawn."""
     from ._io import check_writable_folder
     from .plotting import _pyplot
 
-    folder = check_writable_folder(out)
+    folder = check_writable_folder(out, files=_OUTPUTS)
     _pyplot()  # raises the extra to install when Matplotlib is missing
     return folder
 
@@ -71,7 +82,7 @@ def _write_outputs(
         with atomic_path(summary, suffix=".txt") as tmp:
             tmp.write_text(sim.summary() + "\n\n" + sim.design.summary() + "\n")
         paths.append(summary)
-    except (OSError, ScalesyncError) as exc:
+    except Exception as exc:  # whatever failed, the run itself is not lost
         raise ScalesyncError(f"could not write the results ({exc}); {_keep(sim)}") from exc
     return paths
 
@@ -95,7 +106,9 @@ def _cmd_example(args: argparse.Namespace) -> int:
     from ._examples import example
     from ._simulate import simulate
 
-    out = _prepare_out(Path(args.out or f"output/example{args.number}_{args.agents}agents"))
+    out = _prepare_out(
+        args.out if args.out is not None else f"output/example{args.number}_{args.agents}agents"
+    )
     ex = example(args.number)
     net = networks.paper_network(1 if args.agents == 3 else 2)
     d = ex.design() if args.gains == "paper" else design(ex.agent)
@@ -119,18 +132,22 @@ def _cmd_example(args: argparse.Namespace) -> int:
 def _cmd_design(args: argparse.Namespace) -> int:
     from ._scenario import load_model
 
+    if args.controller is not None and not args.controller.strip():
+        raise ValueError("--controller is empty: pass a file name, e.g. ctrl.json")
     d = load_model(args.model)
-    print(d.agent.report.summary())
-    print()
-    print(d.summary())
-    if args.controller:
+    written = []
+    if args.controller:  # written before anything is printed: a closed pipe loses nothing
         for root in (False, True):
             path = Path(args.controller)
             path = path.with_name(
                 f"{path.stem}_{'root' if root else 'agent'}{path.suffix or '.json'}"
             )
             d.controller(root=root).save(path)
-            print(f"wrote {'root' if root else 'non-root'} controller to {path}")
+            written.append(f"wrote {'root' if root else 'non-root'} controller to {path}")
+    print(d.agent.report.summary())
+    print()
+    print(d.summary())
+    print("\n".join(written))
     return 0
 
 
@@ -138,7 +155,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    out = _prepare_out(Path(args.out))
+    out = _prepare_out(args.out)
     sim = scenario.run(progress=not args.quiet)
     paths = _write_outputs(sim, out, args)
     print(sim.summary())
@@ -186,8 +203,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (and exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"scalesync: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error message on one line (some list several reasons, one a line)."""
+    return "; ".join(line.strip(" ;") for line in str(exc).splitlines() if line.strip())
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="scalesync",
         description=(
             "Scale-free synchronization protocols for networks of linear agents with input "
@@ -348,13 +377,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             pass
         return EXIT_BROKEN_PIPE
     except (ScalesyncError, ValueError, TypeError, OSError, ImportError) as exc:
-        print(f"scalesync: error: {exc}", file=sys.stderr)
+        print(f"scalesync: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except Exception as exc:
         if os.environ.get("SCALESYNC_DEBUG"):
             raise
         print(
-            f"scalesync: internal error: {type(exc).__name__}: {exc} (set SCALESYNC_DEBUG=1 "
+            f"scalesync: internal error: {type(exc).__name__}: {_one_line(exc)} (set "
+            "SCALESYNC_DEBUG=1 "
             "for the traceback, and please report it)",
             file=sys.stderr,
         )

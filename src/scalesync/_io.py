@@ -41,8 +41,11 @@ def _umask() -> int:
     return mask
 
 
-def check_writable_folder(folder: str | os.PathLike[str], *, what: str = "`--out`") -> Path:
-    """Create ``folder`` if needed and prove a file can be written there, before any work.
+def check_writable_folder(
+    folder: str | os.PathLike[str], *, what: str = "`--out`", files: tuple[str, ...] = ()
+) -> Path:
+    """Prove that files can be written in ``folder`` (and that none of ``files`` there is
+    a folder), before any work. Folders made for the test are removed again.
 
     Raises
     ------
@@ -51,9 +54,18 @@ def check_writable_folder(folder: str | os.PathLike[str], *, what: str = "`--out
     """
     from ._errors import ScalesyncError
 
+    if str(folder) == "":
+        raise ScalesyncError(f"{what} is empty: pass a folder")
     path = Path(folder)
     if path.exists() and not path.is_dir():
         raise ScalesyncError(f"{what} {path} is a file, not a folder: pass a folder")
+    for name in files:
+        if (path / name).is_dir():
+            raise ScalesyncError(
+                f"{path / name} is a folder, where {what} {path} is to get the file {name}: "
+                "move it away or pass another folder"
+            )
+    made = [p for p in (path, *path.parents) if not p.exists()]
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".scalesync-probe.", dir=path)
@@ -64,6 +76,10 @@ def check_writable_folder(folder: str | os.PathLike[str], *, what: str = "`--out
             f"{what} {path} cannot be written ({exc.strerror or exc}): pass a folder you "
             "can write to"
         ) from exc
+    finally:
+        for p in made:  # a probe leaves nothing behind: the writes create what they need
+            with contextlib.suppress(OSError):
+                p.rmdir()
     return path
 
 
@@ -79,10 +95,16 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = "") -> Iterator[P
     target = Path(path)
     if target.is_dir():
         raise ScalesyncError(f"{target} is a folder: pass a file name inside it")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
-    )
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
+        )
+    except OSError as exc:
+        raise ScalesyncError(
+            f"cannot write {target} ({exc.strerror or exc}): pass a path in a folder you can "
+            "write to"
+        ) from exc
     os.fchmod(fd, 0o666 & ~_umask())
     os.close(fd)
     tmp_path = Path(tmp)
@@ -161,13 +183,62 @@ def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
 
 
 def load_simulation(path: str | os.PathLike[str]) -> Any:
-    """Read a file written by :meth:`Simulation.save`; the design is re-checked on load."""
+    """Read a file written by :meth:`Simulation.save`; the design is re-checked on load,
+    and a file that is missing, damaged or not scalesync's is refused naming the path."""
+    from ._errors import ScalesyncError
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    try:
+        sim = _read_simulation(path)
+    except (OSError, KeyError, json.JSONDecodeError) as exc:
+        raise ScalesyncError(
+            f"{path} is not a readable scalesync simulation file ({type(exc).__name__}: {exc})"
+        ) from exc
+    check_consistent(sim, str(path))
+    return sim
+
+
+#: The statuses a simulation can end with.
+STATUSES = ("finished", "synchronized", "failed", "diverged", "budget")
+
+
+def check_consistent(sim: Any, where: str) -> None:
+    """Refuse a read-back simulation whose arrays, network and design do not fit."""
+    from ._errors import ScalesyncError
+
+    T = sim.t.shape[0] if sim.t.ndim == 1 else -1
+    N, n = sim.network.n_agents, sim.design.agent.n
+    nc = 2 * n if sim.design.coupling == "partial" else n
+    m = sim.design.agent.m
+    expected = {
+        "x": (T, N, n),
+        "xr": (T, n),
+        "controller": (T, N, nc),
+        "u": (T, N, m),
+    }
+    bad = [f"{k} {getattr(sim, k).shape} (expected {v})" for k, v in expected.items()
+           if getattr(sim, k).shape != v]  # fmt: skip
+    if T < 1 or bad:
+        raise ScalesyncError(f"{where} is damaged: the arrays do not fit: {', '.join(bad)}")
+    if T > 1 and not np.all(np.diff(sim.t) > 0):
+        raise ScalesyncError(f"{where} is damaged: its times are not increasing")
+    if sim.status not in STATUSES:
+        raise ScalesyncError(f"{where} is damaged: unknown status {sim.status!r}")
+
+
+def _read_simulation(path: str | os.PathLike[str]) -> Any:
     import h5py
 
     from ._errors import ScalesyncError
     from ._simulate import Simulation
 
     with h5py.File(path, "r") as f:
+        if int(f.attrs.get("format_version", FORMAT_VERSION)) > FORMAT_VERSION:
+            raise ScalesyncError(
+                f"{path} was written by a newer scalesync (format version "
+                f"{f.attrs['format_version']}); upgrade scalesync to read it"
+            )
         if f.attrs.get("format") != FORMAT:
             raise ScalesyncError(f"{path} is not a scalesync simulation file")
         g = f["design"]
@@ -224,13 +295,16 @@ def csv_plan(
     every = as_count(every, "every")
     T, N, n = sim.x.shape
     m = sim.u.shape[2]
-    rows = np.arange(0, T, int(every))
+    rows = np.arange(0, T, min(every, max(T, 1)))
     if T and rows[-1] != T - 1:
         rows = np.append(rows, T - 1)  # always the last record
     if agents is None:
         cols = np.arange(N)
     else:
-        cols = np.unique(np.asarray(agents, dtype=np.int64).ravel())
+        raw = np.asarray(agents)
+        if raw.dtype.kind not in "iu":
+            raise ValueError(f"`agents` must be indices in 0..{N - 1}; got {agents!r}")
+        cols = np.unique(raw.astype(np.int64).ravel())
         if cols.size == 0 or cols[0] < 0 or cols[-1] >= N:
             raise ValueError(f"`agents` must be indices in 0..{N - 1}; got {agents!r}")
     width = 2 + n + cols.size * (n + 2 * m)

@@ -22,7 +22,10 @@ def saturate(v: ArrayLike, level: ArrayLike = 1.0) -> NDArray[np.float64]:
 
 def saturation_levels(saturation: float | ArrayLike, m: int) -> NDArray[np.float64]:
     """One level per input from ``saturation`` (a scalar or ``m`` values), checked."""
-    arr = np.asarray(saturation, dtype=np.float64)
+    raw = np.asarray(saturation)
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"`saturation` must be a number or one per input; got {saturation!r}")
+    arr = raw.astype(np.float64)
     try:
         level = np.broadcast_to(arr, (m,)).copy()
     except ValueError:

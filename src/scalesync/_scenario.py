@@ -115,6 +115,11 @@ def _agent(data: dict[str, Any], src: Source) -> tuple[Agent, int | None]:
     if spec is None:
         raise ScenarioError(f"{src.path}: missing table [agent]")
     if "example" in spec:
+        both = [k for k in ("A", "B", "C") if k in spec]
+        if both:
+            raise src.error(
+                "agent", both[0], "give either `example` or the matrices A, B (and C), not both"
+            )
         number = spec["example"]
         if number not in (1, 2):
             raise src.error("agent", "example", f"must be 1 or 2; got {number!r}")
@@ -138,6 +143,14 @@ def design_options(data: dict[str, Any], src: Source, number: int | None) -> dic
     if gains_mode == "paper":
         if number is None:
             raise src.error("design", "gains", "'paper' needs [agent] example = 1 or 2")
+        given = [k for k in example(number).gains if k in kwargs]
+        if given:
+            raise src.error(
+                "design",
+                given[0],
+                "gains = 'paper' takes the paper's gains: remove this key, or set "
+                "gains = 'designed' to give your own",
+            )
         for k, v in example(number).gains.items():
             kwargs.setdefault(k, v)
         kwargs.setdefault("coupling", "partial")

@@ -55,9 +55,11 @@ def read_toml(path: str | Path, keys: dict[str, tuple[str, ...]]) -> tuple[dict[
     """Read and parse ``path`` with :func:`parse_toml`."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p} is not a text file (not UTF-8: {exc.reason})") from exc
     return parse_toml(text, p, keys)
 
 

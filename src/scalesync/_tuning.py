@@ -48,7 +48,7 @@ from ._design import Design, design
 from ._network import Network
 from ._progress import progress_bar
 from ._simulate import simulate
-from ._simulate._options import check_level
+from ._simulate._options import check_level, check_progress
 from ._validation import as_count, as_positive_float
 
 __all__ = ["Tuning", "training_networks", "tune"]
@@ -274,6 +274,9 @@ def tune(
     """
     start_time = time.perf_counter()
     tol = check_level(tol, "tol")
+    progress = check_progress(progress)
+    if isinstance(magnitudes, str):
+        raise ValueError(f"`magnitudes` must be a list of numbers; got {magnitudes!r}")
     t_cap = as_positive_float(t_cap, "t_cap")
     evaluations = as_count(evaluations, "evaluations")
     try:

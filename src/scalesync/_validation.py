@@ -48,7 +48,13 @@ def as_matrix(value: Any, name: str) -> NDArray[np.float64]:
 
 
 def as_positive_float(value: Any, name: str) -> float:
-    """Return ``value`` as a finite float > 0, or raise a ``ValueError`` naming ``name``."""
+    """Return ``value`` as a finite float > 0, or raise a ``ValueError`` naming ``name``.
+
+    Text and booleans are refused, not converted: ``"50"`` or ``True`` for a number is a
+    mistake to report, not to guess at.
+    """
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"`{name}` must be a positive number; got {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError) as exc:

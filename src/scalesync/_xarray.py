@@ -18,6 +18,7 @@ import numpy as np
 
 from ._io import (
     atomic_path,
+    check_consistent,
     design_from_record,
     design_record,
     network_from_record,
@@ -111,7 +112,7 @@ def simulation_from_xarray(ds: Any) -> Any:
     settings = json.loads(ds.attrs["settings"])
     u = np.asarray(ds["u"].values)
     level = np.asarray(settings.get("saturation", 1.0))
-    return Simulation(
+    sim = Simulation(
         t=np.asarray(ds["time"].values),
         x=np.asarray(ds["x"].values),
         xr=np.asarray(ds["xr"].values),
@@ -125,6 +126,8 @@ def simulation_from_xarray(ds: Any) -> Any:
         message=str(ds.attrs["message"]),
         stats=json.loads(ds.attrs["stats"]),
     )
+    check_consistent(sim, "the Dataset")
+    return sim
 
 
 def simulation_to_netcdf(sim: Any, path: str | os.PathLike[str]) -> Path:

@@ -175,6 +175,10 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+#: The report's figures, in the order they appear.
+_FIGURES = ("settling_time_vs_n.png", "success_rate.png", "settling_time_distribution.png")
+
+
 def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) -> Path:
     """Write the figures and ``report.html`` for a campaign; return the HTML's path.
 
@@ -187,21 +191,23 @@ def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) ->
     """
     camp = campaign if isinstance(campaign, Campaign) else open_campaign(campaign)
     folder = check_writable_folder(
-        Path(out) if out is not None else camp.folder / "report", what="the report folder"
+        out if out is not None else camp.folder / "report",
+        what="the report folder",
+        files=("report.html", *_FIGURES),
     )
     records = camp.records()
     figures = [
         (
             "Settling time against N",
-            _fig_settling_vs_n(records, folder / "settling_time_vs_n.png"),
+            _fig_settling_vs_n(records, folder / _FIGURES[0]),
         ),
         (
             "Success rate per family and initial-condition magnitude",
-            _fig_success(records, folder / "success_rate.png"),
+            _fig_success(records, folder / _FIGURES[1]),
         ),
         (
             "Distribution of settling times",
-            _fig_distribution(records, folder / "settling_time_distribution.png"),
+            _fig_distribution(records, folder / _FIGURES[2]),
         ),
     ]
     failed = [r for r in records if not r["converged"]]

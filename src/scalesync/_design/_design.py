@@ -100,6 +100,8 @@ class Design:
         root : bool, default False
             The controller of an agent in the root set (``ι_i = 1``); the others differ.
         """
+        if not isinstance(root, bool | np.bool_):
+            raise TypeError(f"`root` must be True or False; got {root!r}")
         return build_controller(
             self.protocol,
             A=self.agent.A,

@@ -22,6 +22,15 @@ from .._errors import DimensionError, NetworkError
 __all__ = ["Network"]
 
 
+#: Largest edge weight accepted (beyond it, products with states overflow float64).
+_LARGEST_WEIGHT = 1e150
+
+
+def _roots(roots: Any) -> Any:
+    """``roots`` as a tuple when it is a sequence; anything else goes to the check."""
+    return tuple(roots) if isinstance(roots, Iterable) and not isinstance(roots, str) else roots
+
+
 def _as_int(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise TypeError(f"`{name}` must be an integer; got {value!r}")
@@ -64,20 +73,17 @@ class Network:
         data = adj.data
         if data.size and not np.all(np.isfinite(data)):
             raise NetworkError("edge weights must be finite; found NaN or inf")
+        if data.size and np.abs(data).max() > _LARGEST_WEIGHT:
+            raise NetworkError(
+                f"an edge weight of {np.abs(data).max():.3g} is beyond {_LARGEST_WEIGHT:g}: "
+                "the Laplacian's products overflow float64; rescale the weights"
+            )
         if data.size and data.min() < 0:
             i, j = _first(adj, adj.data < 0)
             raise NetworkError(
                 f"edge weights must be non-negative; a_{i}{j} = {adj[i, j]:g} (edge {j} -> {i})"
             )
         adj.eliminate_zeros()
-        with np.errstate(over="ignore"):
-            degree = np.asarray(adj.sum(axis=1)).ravel()
-        if degree.size and not np.all(np.isfinite(degree)):
-            k = int(np.nonzero(~np.isfinite(degree))[0][0])
-            raise NetworkError(
-                f"the weighted in-degree of node {k} overflows float64 (sum of its weights); "
-                "rescale the weights"
-            )
         diag = adj.diagonal()
         if np.any(diag != 0):
             k = int(np.nonzero(diag)[0][0])
@@ -88,6 +94,8 @@ class Network:
         adj.data.flags.writeable = False
         object.__setattr__(self, "adjacency", adj)
         N = adj.shape[0]
+        if isinstance(self.roots, str) or not isinstance(self.roots, Iterable):
+            raise TypeError(f"`roots` must be a sequence of agents, e.g. [0]; got {self.roots!r}")
         roots = tuple(sorted({_as_int(r, "roots") for r in self.roots}))
         if not roots:
             raise NetworkError(
@@ -141,7 +149,18 @@ class Network:
         N = _as_int(n_agents, "n_agents")
         if N < 1:
             raise ValueError(f"`n_agents` must be >= 1; got {N}")
-        arr = np.asarray(edges if isinstance(edges, np.ndarray) else list(edges), dtype=np.float64)
+        try:
+            raw = np.asarray(edges if isinstance(edges, np.ndarray) else list(edges))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"`edges` must be rows (j, i) or (j, i, w): {exc}") from exc
+        if raw.size and raw.dtype.kind not in "iuf":
+            raise ValueError(
+                f"`edges` must be numbers (node indices and weights); got entries of type "
+                f"{raw.dtype}"
+            )
+        if raw.size and raw.dtype.kind in "iu" and np.abs(raw).max() > 2**53:
+            raise NetworkError("`edges` names a node beyond 2**53: node indices are 0..N-1")
+        arr = raw.astype(np.float64)
         if arr.size == 0:
             arr = arr.reshape(0, 3)
         if arr.ndim != 2 or arr.shape[1] not in (2, 3):
@@ -179,7 +198,7 @@ class Network:
                 "with the combined weight"
             )
         adj = sparse.csr_array((w, (dst_i, src_i)), shape=(N, N))
-        return cls(adj, tuple(roots), name)
+        return cls(adj, _roots(roots), name)
 
     @classmethod
     def from_adjacency(
@@ -198,7 +217,7 @@ class Network:
             if not np.all(np.isfinite(arr)):
                 raise NetworkError("`adjacency` has NaN or inf entries; weights must be finite")
             adj = sparse.csr_array(arr)
-        return cls(adj, tuple(roots), name)
+        return cls(adj, _roots(roots), name)
 
     @classmethod
     def from_networkx(

@@ -99,6 +99,8 @@ def check_max_points(value: Any) -> int:
 def check_ic_size(value: Any) -> tuple[float, float]:
     """``ic_size``: ``(lo, hi)`` with ``0 <= lo <= hi``, ``hi > 0`` and ``hi`` finite."""
     try:
+        if isinstance(value, str) or any(isinstance(v, str | bool) for v in value):
+            raise TypeError("text")
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError) as exc:
         raise ValueError(

@@ -90,6 +90,8 @@ class Simulation:
 
     def sync_error(self, *, relative: bool = False) -> Array:
         """``max_i ||x_i(t) - x_r(t)||`` over time; ``relative`` divides by its value at t=0."""
+        if not isinstance(relative, bool | np.bool_):
+            raise TypeError(f"`relative` must be True or False; got {relative!r}")
         err = np.linalg.norm(self.x - self.xr[:, None, :], axis=2).max(axis=1)
         if relative:
             return err / err[0] if err[0] > 0 else err

@@ -14,6 +14,7 @@ from scipy import linalg
 from .._design import Design
 from .._errors import DimensionError
 from .._network import Network
+from .._saturation import saturation_levels
 from .._validation import as_count, as_positive_float
 from ._driver import IMPLICIT, METHODS, Outcome, integrate_loop
 from ._fast import from_error, integrate_fast, to_error
@@ -163,7 +164,10 @@ def _block(
 ) -> NDArray[np.float64] | None:
     if value is None:
         return None
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"`{name}` must be an array of numbers of shape {shape}: {exc}") from exc
     if arr.shape != shape:
         raise DimensionError(f"`{name}` must have shape {shape}; got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -322,7 +326,7 @@ def simulate(
     ic_size = check_ic_size(ic_size)
     seed = check_seed(seed)
     progress = check_progress(progress)
-    loop = ClosedLoop(design, network, saturation=np.asarray(saturation, dtype=np.float64))
+    loop = ClosedLoop(design, network, saturation=saturation_levels(saturation, design.agent.m))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     require_run_memory(
         n_agents=N,
