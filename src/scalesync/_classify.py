@@ -379,8 +379,8 @@ def _mixed_checks(
 ) -> list[Check]:
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A, 2)))
-    # ranks of A, A², ..., A^max(3, n): rank A^n is n minus the zero eigenvalue's
-    # algebraic multiplicity, counted without eigenvalues
+    # ranks of A, A², A³, and of higher powers until they stop changing: the last is n
+    # minus the zero eigenvalue's algebraic multiplicity, counted without eigenvalues
     ranks = power_ranks(A, 3, rtol=tol.rank, scale=scale)
     if ranks[2].rank != ranks[1].rank:  # a longer chain at zero: go on until stable
         ranks += power_ranks(A, n, rtol=tol.rank, scale=scale, stop_when_stable=True)[3:]
