@@ -6,11 +6,11 @@ import os
 import sys
 from pathlib import Path
 
-import scalesync
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+import scalesync  # noqa: E402  (after the path: the source tree's, installed or not)
 
 project = "scalesync"
 author = "The scalesync developers"

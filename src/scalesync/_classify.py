@@ -315,9 +315,9 @@ def _neutral_checks(
         geometric = n - r1.rank
         if r1.rank != r2.rank or r1.ambiguous or r2.ambiguous or geometric != k:
             defective.append(mu_axis)
-            unclear_rank = " numerically ambiguous;" if r1.ambiguous or r2.ambiguous else ""
+            unclear_rank = "numerically ambiguous; " if r1.ambiguous or r2.ambiguous else ""
             notes.append(
-                f"{_fmt(mu_axis)} ({unclear_rank} algebraic multiplicity {k}, geometric "
+                f"{_fmt(mu_axis)} ({unclear_rank}algebraic multiplicity {k}, geometric "
                 f"{geometric}; A-λI {r1.describe()}; (A-λI)² {r2.describe()})"
             )
     if defective:
@@ -381,9 +381,8 @@ def _mixed_checks(
     scale = max(1.0, float(np.linalg.norm(A, 2)))
     # ranks of A, A², A³, and of higher powers until they stop changing: the last is n
     # minus the zero eigenvalue's algebraic multiplicity, counted without eigenvalues
-    ranks = power_ranks(A, 3, rtol=tol.rank, scale=scale)
-    if ranks[2].rank != ranks[1].rank:  # a longer chain at zero: go on until stable
-        ranks += power_ranks(A, n, rtol=tol.rank, scale=scale, stop_when_stable=True)[3:]
+    ranks = power_ranks(A, max(3, n), rtol=tol.rank, scale=scale, stop_when_stable=True)
+    ranks += [ranks[-1]] * (3 - len(ranks))  # stable before A³: the higher powers agree
     r1, r2, r3 = ranks[:3]
     out: list[Check] = []
     geometric = n - r1.rank
@@ -416,6 +415,12 @@ def _mixed_checks(
         # eigenvalue too small to tell from zero at these tolerances
         by_size = near_zero[np.argsort(-np.abs(near_zero))]
         extra = by_size[: max(near_zero.size - algebraic, 0)]
+        which = (
+            "eigenvalue(s) " + ", ".join(_fmt(z) for z in extra) + " can be told neither from "
+            "zero nor from it: move them away from zero or set them exactly to zero"
+            if extra.size
+            else "the rank decisions of the higher powers are themselves ambiguous"
+        )
         out.append(
             Check(
                 "zero_algebraic_multiplicity",
@@ -423,11 +428,8 @@ def _mixed_checks(
                 f"numerically ambiguous: A has {near_zero.size} eigenvalue(s) within "
                 f"{tol.cluster * scale:.2e} of zero (Tolerances.cluster × max(1, ||A||)) but "
                 f"the ranks of its powers count {algebraic} zero eigenvalue(s) (A^{len(ranks)}: "
-                f"{ranks[-1].describe()}); eigenvalue(s) "
-                + ", ".join(_fmt(z) for z in extra)
-                + " can be told neither from zero nor from it: move them away from zero or "
-                "set them exactly to zero",
-                tuple(complex(z) for z in extra),
+                f"{ranks[-1].describe()}); {which}",
+                tuple(complex(z) for z in extra) or (0j,),
             )
         )
     else:

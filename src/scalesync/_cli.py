@@ -91,12 +91,14 @@ def _keep(sim: Simulation) -> str:
     """Save ``sim`` in the temporary folder; say where (or why not)."""
     import tempfile
 
-    fd, name = tempfile.mkstemp(prefix="scalesync-", suffix=".h5")
-    os.close(fd)
+    from ._errors import ScalesyncError
+
     try:
+        fd, name = tempfile.mkstemp(prefix="scalesync-", suffix=".h5")
+        os.close(fd)
         sim.save(name)
-    except OSError as again:  # pragma: no cover - the temporary folder is broken too
-        return f"and it could not be kept in {name} either ({again})"
+    except (OSError, ScalesyncError) as again:  # pragma: no cover - no temporary folder
+        return f"and it could not be kept in the temporary folder either ({again})"
     return f"the run is kept in {name}"
 
 
@@ -147,7 +149,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
     print(d.agent.report.summary())
     print()
     print(d.summary())
-    print("\n".join(written))
+    for line in written:
+        print(line)
     return 0
 
 
@@ -165,12 +168,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from ._campaign import sweep
+    from ._campaign._run import BROKEN
 
     if args.parquet:
         try:
             import pyarrow  # noqa: F401
         except ImportError as exc:
             raise ImportError("--parquet needs pyarrow: pip install 'scalesync[sweep]'") from exc
+    from ._io import check_writable_folder
+
+    check_writable_folder(args.out, files=("runs.parquet",) if args.parquet else ())
     campaign = sweep(
         args.campaign,
         out=args.out,
@@ -183,11 +190,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"results stored in {Path(args.out).resolve() / 'campaign.sqlite'}")
     if args.parquet:
         print(f"table exported to {campaign.to_parquet()}")
-    broken = [r for r in campaign.records() if r["status"] in ("error", "failed")]
+    broken = sum(campaign.counts.get(s, 0) for s in BROKEN)
     if broken:
+        first = next(r for r in campaign.records() if r["status"] in BROKEN)
         print(
-            f"scalesync: {len(broken)} of {campaign.n_runs} runs ended in error or were "
-            f"quarantined; first: {broken[0]['key']}: {broken[0]['message']}",
+            f"scalesync: {broken} of {campaign.n_runs} runs ended in error or were "
+            f"quarantined; first: {first['key']}: {first['message']}",
             file=sys.stderr,
         )
     return 0 if campaign.complete and not broken else 1

@@ -36,9 +36,19 @@ FORMAT_VERSION = 1
 
 
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    """The process's umask now. Linux reports it in /proc without changing it; elsewhere it
+    is read by setting and restoring it (a moment in which another thread's new file would
+    get the wrong mode)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)  # pragma: no cover - not Linux
+    os.umask(mask)  # pragma: no cover
+    return mask  # pragma: no cover
 
 
 def check_writable_folder(
@@ -234,13 +244,13 @@ def _read_simulation(path: str | os.PathLike[str]) -> Any:
     from ._simulate import Simulation
 
     with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != FORMAT:
+            raise ScalesyncError(f"{path} is not a scalesync simulation file")
         if int(f.attrs.get("format_version", FORMAT_VERSION)) > FORMAT_VERSION:
             raise ScalesyncError(
                 f"{path} was written by a newer scalesync (format version "
                 f"{f.attrs['format_version']}); upgrade scalesync to read it"
             )
-        if f.attrs.get("format") != FORMAT:
-            raise ScalesyncError(f"{path} is not a scalesync simulation file")
         g = f["design"]
         d = design_from_record(
             {

@@ -48,7 +48,7 @@ from ._design import Design, design
 from ._network import Network
 from ._progress import progress_bar
 from ._simulate import simulate
-from ._simulate._options import check_level, check_progress
+from ._simulate._options import check_level, check_progress, check_rtol, check_seed
 from ._validation import as_count, as_positive_float
 
 __all__ = ["Tuning", "training_networks", "tune"]
@@ -285,17 +285,20 @@ def tune(
         raise ValueError(f"`magnitudes` must be a list of numbers; got {magnitudes!r}") from exc
     if not mags_:
         raise ValueError("`magnitudes` is empty: pass at least one, e.g. (10, 100)")
-    if training is not None and not list(training):
+    check_rtol(rtol)
+    check_seed(seed)
+    given = None if training is None else list(training)
+    if given is not None and not given:
         raise ValueError("`training` is empty: pass networks, or leave it out for the default")
     base = design(agent, coupling=coupling)
-    nets = list(training) if training is not None else training_networks(seed)
+    nets = given if given is not None else training_networks(seed)
     names = _names(base.protocol.kind, base.coupling)
     start = _start(base)
     x0 = np.log([start[n] for n in names])
     history: list[tuple[dict[str, float], float]] = []
     means: list[dict[float, float]] = []
     cap = {"t": float(t_cap)}
-    mags = tuple(float(m) for m in magnitudes)
+    mags = tuple(mags_)
     bar = progress_bar(total=evaluations, desc="tune", unit="eval", enabled=progress)
 
     def objective(x: np.ndarray) -> float:

@@ -132,11 +132,11 @@ def simulation_from_xarray(ds: Any) -> Any:
 
 def simulation_to_netcdf(sim: Any, path: str | os.PathLike[str]) -> Path:
     """Write ``sim`` as NetCDF4 (through h5netcdf), atomically."""
-    ds = simulation_to_xarray(sim)
     try:
         import h5netcdf  # noqa: F401
     except ImportError as exc:
         raise ImportError("NetCDF files need h5netcdf: pip install 'scalesync[xarray]'") from exc
+    ds = simulation_to_xarray(sim)
     with atomic_path(path, suffix=".nc") as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     return Path(path)

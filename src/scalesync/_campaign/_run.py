@@ -20,7 +20,11 @@ import numpy as np
 from .._memory import memory_cap
 from ._spec import RunTask
 
-__all__ = ["RECORD_FIELDS", "run_task"]
+__all__ = ["BROKEN", "RECORD_FIELDS", "run_task"]
+
+#: Statuses of runs that did not produce an answer: an exception in the run (``error``), a
+#: run that killed its workers (quarantined) or whose solver failed (both ``failed``).
+BROKEN: tuple[str, ...] = ("error", "failed")
 
 #: Columns of a run's record, in store order.
 RECORD_FIELDS: tuple[str, ...] = (

@@ -44,6 +44,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -54,7 +55,7 @@ import numpy as np
 from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
 from .._simulate._options import LARGEST_STATE
-from .._toml import ScenarioError, Source, parse_toml
+from .._toml import ScenarioError, Source, call, parse_toml
 from ._families import FAMILIES
 
 __all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
@@ -292,7 +293,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
     if runs > MAX_RUNS:
         raise src.error(
             "sweep",
-            "seeds",
+            None,
             f"the campaign defines {runs} runs (families × sizes × seeds × magnitudes × ρ); "
             f"at most {MAX_RUNS} per campaign: split it into several",
         )
@@ -350,39 +351,27 @@ def _check_family(
         raise src.error("sweep", "sizes", f"family {family!r}: {exc}") from exc
 
 
-#: [simulation] keys that are integers, and the smallest value of each.
-_INT_KEYS = {"max_steps": 1, "max_points": 2}
-
-
 def _simulation_value(src: Source, key: str, value: Any) -> Any:
     """One [simulation] value, checked as every run would check it (so a bad value is one
     error now, not one stored ``error`` per run after the cluster started)."""
+    from .._simulate import _options as opt
     from .._simulate._driver import METHODS
-    from .._simulate._options import SMALLEST_RTOL
     from .._simulate._simulate import FAST_METHODS
+    from .._validation import as_count, as_positive_float
 
     if key == "method":
         known = ["auto", *METHODS, *(m for m in FAST_METHODS if m not in METHODS)]
         if value not in known:
             raise src.error("simulation", key, f"unknown method {value!r}; choose one of {known}")
         return value
-    if key in _INT_KEYS:
-        if isinstance(value, bool) or not isinstance(value, int) or value < _INT_KEYS[key]:
-            raise src.error(
-                "simulation", key, f"must be an integer >= {_INT_KEYS[key]}; got {value!r}"
-            )
-        return value
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < math.inf:
-        raise src.error("simulation", key, f"must be a finite number > 0; got {value!r}")
-    if key == "tol" and not value < 1:
-        raise src.error(
-            "simulation",
-            key,
-            f"is a relative synchronization error (1 at t = 0) and must lie in (0, 1); got "
-            f"{value!r}: e.g. 1e-3",
-        )
-    if key == "rtol" and not SMALLEST_RTOL <= value < 1:
-        raise src.error("simulation", key, f"must lie in [{SMALLEST_RTOL:.1e}, 1); got {value!r}")
+    checks: dict[str, Callable[[Any], Any]] = {
+        "tol": lambda v: opt.check_level(v, "tol"),
+        "rtol": opt.check_rtol,
+        "max_points": opt.check_max_points,
+        "max_steps": lambda v: as_count(v, "max_steps"),
+    }
+    check = checks.get(key, lambda v: as_positive_float(v, key))
+    call(src, "simulation", key, check, value)
     return value
 
 

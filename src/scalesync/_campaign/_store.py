@@ -49,14 +49,14 @@ class Store:
     def __init__(self, folder: str | Path, *, create: bool = True) -> None:
         self.folder = Path(folder)
         self.path = self.folder / self.FILENAME
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ScalesyncError(f"{self.folder} is a file, not a results folder")
         if not create and not self.path.is_file():
             # reading never creates a store
             raise FileNotFoundError(
                 f"{self.folder} holds no campaign store ({self.FILENAME}): pass the --out "
                 "folder of a `scalesync sweep`"
             )
-        if self.folder.exists() and not self.folder.is_dir():
-            raise ScalesyncError(f"{self.folder} is a file, not a results folder")
         if create:
             self.folder.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(self.path, timeout=30.0)

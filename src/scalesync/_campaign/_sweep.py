@@ -186,7 +186,7 @@ def sweep(
             "workers: pass one or the other"
         )
     max_worker_deaths = as_count(max_worker_deaths, "max_worker_deaths")
-    folder = check_writable_folder(out)
+    folder = check_writable_folder(out, what="`out`")
     traj_dir = folder / "trajectories"
     tasks = spec.tasks(trajectory_dir=str(traj_dir))
     dask_versions = _dask_versions()  # before the store: no store without Dask

@@ -22,6 +22,7 @@ from ._initial import draw_entries
 from ._jax import integrate_jax
 from ._model import ClosedLoop
 from ._options import (
+    LARGEST_STATE,
     check_ic_size,
     check_initial_magnitude,
     check_max_points,
@@ -77,6 +78,12 @@ _STIFF_RATE = 50.0
 _LOOSE_RTOL = 1e-3
 #: Largest state for which BDF with a sparse LU is used automatically.
 _IMPLICIT_MAX_SIZE = 20_000
+
+
+def record_points(max_points: int, state_size: int) -> int:
+    """Records kept without ``t_eval``: at most ``max_points``, and fewer for a large state so
+    that the record stays under :data:`RECORD_BYTES`."""
+    return max(2, min(max_points, RECORD_BYTES // (8 * max(state_size, 1))))
 
 
 def network_rate(loop: ClosedLoop) -> float:
@@ -331,7 +338,7 @@ def simulate(
     require_run_memory(
         n_agents=N,
         n_states=n + nc + 2 * design.agent.m,
-        n_records=max_points if t_eval_ is None else t_eval_.size,
+        n_records=record_points(max_points, N * (n + nc)) if t_eval_ is None else t_eval_.size,
         n_edges=network.n_edges,
         what=f"simulating {N} agents",
     )
@@ -446,7 +453,7 @@ def simulate(
     u = loop.inputs(xc[:, :, -n:])
     status, message = out.status, out.message
     if status in ("finished", "synchronized") and not (
-        np.all(np.isfinite(x)) and np.all(np.isfinite(np.linalg.norm(x - xr[:, None], axis=2)))
+        np.isfinite(x).all() and np.abs(x).max(initial=0.0) < LARGEST_STATE * 1e4
     ):
         status = "diverged"
         message = "overflow: a state or the synchronization error passed the float64 range"
@@ -550,7 +557,7 @@ def _integrate_error_rows(
     Lbar = loop.network.expanded_laplacian()
     W0 = to_error(x0_, c0_, xr0_, Lbar, loop.partial)
     err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
-    points = max(2, min(max_points, RECORD_BYTES // (8 * W0.size)))
+    points = record_points(max_points, W0.size)
     s0 = err0 if err0 > 0 else 1.0
     common: dict[str, Any] = {
         "t_final": t_final,
