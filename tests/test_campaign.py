@@ -119,7 +119,11 @@ def test_run_errors_and_budgets_are_records_not_exceptions():
         ("tol = 1e-2", "tol = 2.0", r":\d+: \[simulation\] tol: `tol` is a relative .* \(0, 1\)"),
         ("tol = 1e-2", "tol = 1e-2\nrtol = 1.5", r"\[simulation\] rtol: `rtol` must lie in"),
         ("tol = 1e-2", "tol = 1e-2\nmethod = 'RK99'", r"\[simulation\] method: unknown"),
-        ("tol = 1e-2", "tol = 1e-2\nmax_steps = 2.5", r"max_steps: `max_steps` must be a positive integer"),
+        (
+            "tol = 1e-2",
+            "tol = 1e-2\nmax_steps = 2.5",
+            r"max_steps: `max_steps` must be a positive integer",
+        ),
         ("t_final = 5000.0", "t_final = inf", r"t_final: `t_final` must be a finite number"),
         (
             "[simulation]",
