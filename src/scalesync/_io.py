@@ -28,6 +28,7 @@ __all__ = [
     "network_from_record",
     "network_record",
     "save_simulation",
+    "simulation_from_parts",
     "simulation_to_csv",
 ]
 
@@ -241,7 +242,6 @@ def _read_simulation(path: str | os.PathLike[str]) -> Any:
     import h5py
 
     from ._errors import ScalesyncError
-    from ._simulate import Simulation
 
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
@@ -273,23 +273,37 @@ def _read_simulation(path: str | os.PathLike[str]) -> Any:
             }
         )
         traj = f["trajectories"]
-        settings = json.loads(f.attrs["settings"])
-        u = traj["u"][()]
-        level = np.asarray(settings.get("saturation", 1.0))
-        return Simulation(
-            t=traj["t"][()],
-            x=traj["x"][()],
-            xr=traj["xr"][()],
-            controller=traj["controller"][()],
-            u=u,
-            sat_u=np.clip(u, -level, level),
+        return simulation_from_parts(
+            {k: traj[k][()] for k in ("t", "x", "xr", "controller", "u")},
             design=d,
             network=net,
-            settings=settings,
-            status=str(f.attrs["status"]),
-            message=str(f.attrs["message"]),
-            stats=json.loads(f.attrs["stats"]),
+            attrs=f.attrs,
         )
+
+
+def simulation_from_parts(arrays: dict[str, Any], *, design: Any, network: Any, attrs: Any) -> Any:
+    """A :class:`Simulation` from its arrays (``t, x, xr, controller, u``), its design and
+    network, and the attributes a file keeps (``settings`` and ``stats`` as JSON, ``status``,
+    ``message``); ``sat_u`` is recomputed from ``u`` at the recorded saturation levels."""
+    from ._saturation import saturate
+    from ._simulate import Simulation
+
+    settings = json.loads(attrs["settings"])
+    u = np.asarray(arrays["u"])
+    return Simulation(
+        t=np.asarray(arrays["t"]),
+        x=np.asarray(arrays["x"]),
+        xr=np.asarray(arrays["xr"]),
+        controller=np.asarray(arrays["controller"]),
+        u=u,
+        sat_u=saturate(u, settings.get("saturation", 1.0)),
+        design=design,
+        network=network,
+        settings=settings,
+        status=str(attrs["status"]),
+        message=str(attrs["message"]),
+        stats=json.loads(attrs["stats"]),
+    )
 
 
 #: Characters per number in the CSV (``%.17g`` and a comma), for the size estimate.

@@ -23,6 +23,7 @@ from ._io import (
     design_record,
     network_from_record,
     network_record,
+    simulation_from_parts,
     versions,
 )
 
@@ -102,29 +103,18 @@ def simulation_to_xarray(sim: Any) -> Any:
 def simulation_from_xarray(ds: Any) -> Any:
     """The :class:`Simulation` of a Dataset from :func:`simulation_to_xarray` (or a file)."""
     from ._errors import ScalesyncError
-    from ._simulate import Simulation
 
     if ds.attrs.get("format") != FORMAT:
         raise ScalesyncError(
             "the Dataset is not a scalesync simulation (no attribute format = "
             f"{FORMAT!r}): make it with Simulation.to_xarray()"
         )
-    settings = json.loads(ds.attrs["settings"])
-    u = np.asarray(ds["u"].values)
-    level = np.asarray(settings.get("saturation", 1.0))
-    sim = Simulation(
-        t=np.asarray(ds["time"].values),
-        x=np.asarray(ds["x"].values),
-        xr=np.asarray(ds["xr"].values),
-        controller=np.asarray(ds["controller"].values),
-        u=u,
-        sat_u=np.clip(u, -level, level),
+    arrays = {k: ds[k].values for k in ("x", "xr", "controller", "u")}
+    sim = simulation_from_parts(
+        arrays | {"t": ds["time"].values},
         design=design_from_record(json.loads(ds.attrs["design"])),
         network=network_from_record(json.loads(ds.attrs["network"])),
-        settings=settings,
-        status=str(ds.attrs["status"]),
-        message=str(ds.attrs["message"]),
-        stats=json.loads(ds.attrs["stats"]),
+        attrs=ds.attrs,
     )
     check_consistent(sim, "the Dataset")
     return sim
