@@ -18,7 +18,6 @@ from hypothesis import strategies as st
 
 import scalesync as ss
 from conftest import TINY_CAMPAIGN as CAMPAIGN
-from scalesync import _simulate
 from scalesync._campaign import _sweep
 from scalesync._campaign._spec import parse_campaign
 from scalesync._cli import main
@@ -51,8 +50,8 @@ def stubbed(monkeypatch):
     def stub(*args, **kwargs):
         raise ss.ScalesyncError(STUB)
 
-    monkeypatch.setattr(_simulate._simulate, "_integrate_error_rows", stub)
-    monkeypatch.setattr(_simulate._simulate, "_integrate_scipy", stub)
+    for engine in (ss.engines.NumbaEngine, ss.engines.ScipyEngine, ss.engines.JaxEngine):
+        monkeypatch.setattr(engine, "run", stub)
     monkeypatch.setattr(_sweep, "_execute", stub)
 
 

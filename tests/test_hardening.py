@@ -13,7 +13,6 @@ import pytest
 
 import scalesync as ss
 from conftest import TINY_CAMPAIGN as CAMPAIGN
-from scalesync import _simulate
 from scalesync._campaign import _sweep, open_campaign, sweep
 from scalesync._campaign._run import run_task
 from scalesync._campaign._spec import parse_campaign
@@ -46,8 +45,8 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the simulation started although the input was bad")
 
-    monkeypatch.setattr(_simulate._simulate, "_integrate_error_rows", forbidden)
-    monkeypatch.setattr(_simulate._simulate, "_integrate_scipy", forbidden)
+    for engine in (ss.engines.NumbaEngine, ss.engines.ScipyEngine, ss.engines.JaxEngine):
+        monkeypatch.setattr(engine, "run", forbidden)
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,8 @@ Tuning
     :func:`tune`, :class:`Tuning` (also ``design(..., tune="fast")``), :func:`input_floor`
 Simulation
     :func:`simulate`, :class:`Simulation`, :func:`simulate_batch`, :class:`Batch`,
-    :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`
+    :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`; the engines'
+    contract and registry in :mod:`scalesync.engines`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -26,7 +27,7 @@ Errors
     :class:`NetworkError`, :class:`GainError`, :class:`MemoryLimitError`
 """
 
-from . import networks
+from . import engines, networks
 from ._agent import Agent
 from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
 from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design
@@ -82,6 +83,7 @@ __all__ = [
     "Tuning",
     "classify",
     "design",
+    "engines",
     "example",
     "input_floor",
     "networks",

@@ -355,12 +355,11 @@ def _simulation_value(src: Source, key: str, value: Any) -> Any:
     """One [simulation] value, checked as every run would check it (so a bad value is one
     error now, not one stored ``error`` per run after the cluster started)."""
     from .._simulate import _options as opt
-    from .._simulate._driver import METHODS
-    from .._simulate._simulate import FAST_METHODS
+    from .._simulate._engines._registry import method_names
     from .._validation import as_count, as_positive_float
 
     if key == "method":
-        known = ["auto", *METHODS, *(m for m in FAST_METHODS if m not in METHODS)]
+        known = ["auto", *method_names()]
         if value not in known:
             raise src.error("simulation", key, f"unknown method {value!r}; choose one of {known}")
         return value

@@ -1,9 +1,11 @@
-"""Simulation of the networked closed loop: the compiled engine and SciPy's (reference)."""
+"""Simulation of the networked closed loop: the engines, their registry and the results."""
 
 from ._batch import Batch, simulate_batch
+from ._choose import StiffnessWarning
+from ._engines._registry import ENGINES
 from ._model import ClosedLoop
 from ._result import Simulation
-from ._simulate import ENGINES, StiffnessWarning, simulate
+from ._simulate import simulate
 
 __all__ = [
     "ENGINES",

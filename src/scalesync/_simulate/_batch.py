@@ -16,9 +16,10 @@ from .._design import Design
 from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_positive_float
-from ._fast import CODES, from_error, integrate_each, to_error
+from ._coords import from_error, to_error
 from ._initial import draw_entries
 from ._options import (
+    RunOptions,
     check_ic_size,
     check_initial_magnitude,
     check_level,
@@ -252,25 +253,20 @@ def simulate_batch(
     atol = as_positive_float(atol, "atol")
     grid = np.linspace(0.0, t_final, min(max_points, 201)) if t_eval_ is None else t_eval_
     start = time.perf_counter()
-    out = integrate_each(
-        design,
-        Lbar,
-        W0,
-        gstart=gstart,
-        scale=np.asarray(scales),
-        t_final=t_final,
-        rtol=rtol,
-        atol=atol,
-        saturation=level,
-        records=grid,
-        until=until,
+    from ._engines._numba._engine import NumbaEngine  # imports Numba: only when it runs
+
+    options = RunOptions(
+        t_final=t_final, method="RK45", rtol=rtol, atol=atol, t_eval=grid, until=until
+    )
+    final, error, codes, t_end, t_event, steps = NumbaEngine().run_batch(
+        design, level, Lbar, W0, gstart=gstart, scales=np.asarray(scales), options=options
     )
     wall = time.perf_counter() - start
-    statuses = np.array([CODES[int(c)] for c in out.codes])
+    statuses = np.array([c.label for c in codes])
     x_final, xr_final = [], []
     for b in range(B):
-        xr = linalg.expm(design.agent.A * out.t_end[b]) @ xr0s[b]
-        block = out.final[gstart[b] : gstart[b + 1]]
+        xr = linalg.expm(design.agent.A * t_end[b]) @ xr0s[b]
+        block = final[gstart[b] : gstart[b + 1]]
         x_final.append(from_error(block, xr, laps[b], partial)[0])
         xr_final.append(xr)
     bad = np.nonzero(~np.isin(statuses, ("finished", "synchronized")))[0]
@@ -280,7 +276,7 @@ def simulate_batch(
     elif until is not None and np.all(statuses == "synchronized"):
         status, message = (
             "synchronized",
-            f"every network synchronized by t = {out.t_end.max():.6g}",
+            f"every network synchronized by t = {t_end.max():.6g}",
         )
     else:
         status = "finished"
@@ -300,9 +296,9 @@ def simulate_batch(
     }
     return Batch(
         t=grid,
-        sync_error=out.error,
-        t_event=out.t_event,
-        t_end=out.t_end,
+        sync_error=error,
+        t_event=t_event,
+        t_end=t_end,
         statuses=statuses,
         x0=x0s,
         x_final=x_final,
@@ -312,7 +308,7 @@ def simulate_batch(
         message=message,
         settings=settings,
         stats={
-            "n_steps": out.steps,
+            "n_steps": steps,
             "wall_time": wall,
             "n_networks": B,
             "n_agents": int(gstart[-1]),

@@ -1,11 +1,14 @@
-"""Checks of the options shared by :func:`simulate` and :func:`simulate_batch`.
+"""The options of a run: their checks, and the frozen object that carries them to an engine.
 
-Each check runs before any work, names the argument and says how to fix it.
+Each check runs before any work, names the argument and says how to fix it;
+:class:`RunOptions` is what :func:`simulate` hands the engine once every option is checked
+and every default filled in.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,6 +19,7 @@ from .._validation import as_count, as_positive_float
 
 __all__ = [
     "LARGEST_STATE",
+    "RunOptions",
     "check_ic_size",
     "check_initial_magnitude",
     "check_level",
@@ -34,6 +38,40 @@ LARGEST_STATE = 1e150
 #: Smallest relative tolerance: below about 100 machine epsilons a step's error estimate is
 #: rounding, and no step size satisfies it (SciPy raises such values to this).
 SMALLEST_RTOL = 100 * float(np.finfo(float).eps)
+
+
+@dataclass(frozen=True, eq=False)
+class RunOptions:
+    """The checked options of one run, every default filled in (see :func:`simulate`).
+
+    Attributes
+    ----------
+    t_final : float
+    method : str
+        One of the engine's registered methods.
+    rtol, atol : float
+    t_eval : ndarray or None
+        Record times; None: the accepted steps, at most ``max_points`` of them.
+    max_points : int
+    until : float or None
+        The relative synchronization error at which the run stops.
+    max_steps : int or None
+    max_wall_time : float or None
+    threads : int
+    progress : bool
+    """
+
+    t_final: float
+    method: str
+    rtol: float
+    atol: float
+    t_eval: NDArray[np.float64] | None = None
+    max_points: int = 4000
+    until: float | None = None
+    max_steps: int | None = None
+    max_wall_time: float | None = None
+    threads: int = 1
+    progress: bool = False
 
 
 def check_level(level: Any, name: str) -> float:

@@ -1,28 +1,32 @@
-"""``simulate``: the networked closed loop from initial conditions to synchronization."""
+"""``simulate``: the networked closed loop from initial conditions to synchronization.
+
+It checks every option, draws the initial states, picks the engine and method (reading the
+registry, :mod:`._engines._registry`), fills in the defaults and hands one frozen
+:class:`RunOptions` to the engine, whose :class:`Outcome` becomes the :class:`Simulation`.
+"""
 
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import linalg
 
 from .._design import Design
 from .._errors import DimensionError
 from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_count, as_positive_float
-from ._driver import IMPLICIT, METHODS, Outcome, integrate_loop
-from ._fast import from_error, integrate_fast, to_error
+from ._choose import choose, warn_if_stiff
+from ._engines._base import Engine, Start
+from ._engines._registry import ENGINES, method_names
 from ._initial import draw_entries
-from ._jax import integrate_jax
 from ._model import ClosedLoop
 from ._options import (
     LARGEST_STATE,
+    RunOptions,
     check_ic_size,
     check_initial_magnitude,
     check_max_points,
@@ -33,51 +37,14 @@ from ._options import (
     check_until,
     require_run_memory,
 )
+from ._outcome import Outcome, Status
 from ._result import Simulation
 
-__all__ = [
-    "ENGINES",
-    "StiffnessWarning",
-    "choose_method",
-    "fast_method",
-    "network_rate",
-    "simulate",
-    "stiffness_rate",
-]
+__all__ = ["RECORD_BYTES", "check_method", "resolve_engine", "simulate"]
 
-
-class StiffnessWarning(UserWarning):
-    """The network or the gains make the problem stiff for the chosen solver."""
-
-
-#: Registered simulation engines: ``"numba"`` (compiled, in error coordinates; the
-#: default), ``"scipy"`` (SciPy's ODE solvers, the reference) and ``"jax"`` (the same
-#: error coordinates with JAX, for GPUs; the ``gpu`` extra).
-ENGINES: tuple[str, ...] = ("numba", "scipy", "jax")
-#: Methods of the compiled engine: multirate Dormand-Prince (``"MR"``: global steps on the
-#: linear network part, every agent's saturated part on its own steps; the default),
-#: Dormand-Prince 5(4) on the whole state (``"RK45"``, as SciPy's) and damped
-#: second-order Runge-Kutta-Chebyshev (``"RKC"``: explicit, with a stability interval that
-#: grows with the square of its stage count, for networks whose in-degrees make them stiff).
-FAST_METHODS: tuple[str, ...] = ("MR", "RK45", "RKC")
-#: Default relative tolerance of each engine.
-DEFAULT_RTOL = {"numba": 1e-8, "scipy": 1e-6, "jax": 1e-8}
-#: Methods of the JAX engine (Dormand-Prince 5(4) on the whole state, as SciPy's RK45).
-JAX_METHODS: tuple[str, ...] = ("RK45",)
 #: The compiled engine keeps recorded trajectories under about this many bytes by
 #: recording fewer points (``max_points``) on large networks.
 RECORD_BYTES = 256 * 2**20
-
-#: Above this linear-regime rate the default method is implicit (BDF). The saturated
-#: transients of these protocols need steps of about 0.05-0.1 time units for accuracy;
-#: an explicit method is held to ``h < 3 / rate`` by stability, which costs more than
-#: that only once the rate passes a few tens.
-_STIFF_RATE = 50.0
-#: From this relative tolerance on, the compiled engine's default is Dormand-Prince on the
-#: whole state instead of the multirate method (see :func:`fast_method`).
-_LOOSE_RTOL = 1e-3
-#: Largest state for which BDF with a sparse LU is used automatically.
-_IMPLICIT_MAX_SIZE = 20_000
 
 
 def record_points(max_points: int, state_size: int) -> int:
@@ -86,72 +53,37 @@ def record_points(max_points: int, state_size: int) -> int:
     return max(2, min(max_points, RECORD_BYTES // (8 * max(state_size, 1))))
 
 
-def network_rate(loop: ClosedLoop) -> float:
-    """Bound on the fastest linear rate of the network part of the loop.
-
-    In error coordinates (see :mod:`scalesync._simulate._kernel`) the network rows
-    ``(ε, ξ)`` are linear, with the spectrum of ``I⊗A - c L̄⊗I`` and of the observer
-    ``A - FC``: the larger of ``|λ(A - FC)|`` and ``c`` times
-    :meth:`Network.spectral_radius_bound` (the smaller of Gershgorin's row and column
-    bounds). This is what holds the multirate method's global steps.
-    """
-    d = loop.design
-    rates = [d.coupling_gain * loop.network.spectral_radius_bound()]
-    obs = d.observer_eigenvalues
-    if obs is not None:
-        rates.append(float(np.abs(obs).max()))
-    return max(rates)
-
-
-def stiffness_rate(loop: ClosedLoop) -> float:
-    """Bound on the fastest linear-regime rate of the networked loop: the larger of
-    :func:`network_rate` and the fastest eigenvalue of the agent loop ``A + B·feedback``.
-    """
-    return max(float(np.abs(loop.design.linear_loop_eigenvalues).max()), network_rate(loop))
+def resolve_engine(engine: Any) -> tuple[str, Engine | None]:
+    """``engine``, checked: its name (or ``"auto"``) and the instance when one was given."""
+    if isinstance(engine, Engine):
+        if engine.name not in ENGINES:
+            raise ValueError(
+                f"engine {type(engine).__name__} has name {engine.name!r}, which is not "
+                f"registered: register it in scalesync's engine registry first"
+            )
+        return engine.name, engine
+    if not isinstance(engine, str) or (engine != "auto" and engine not in ENGINES):
+        raise ValueError(
+            f"unknown engine {engine!r}; choose 'auto' or a registered engine: {list(ENGINES)}"
+        )
+    return engine, None
 
 
-def choose_method(loop: ClosedLoop) -> str:
-    """``"RK45"``, or ``"BDF"`` (exact sparse Jacobian) when the loop is stiff and small."""
-    stiff = stiffness_rate(loop) > _STIFF_RATE
-    return "BDF" if stiff and loop.size <= _IMPLICIT_MAX_SIZE else "RK45"
+def check_method(engine: str, method: Any) -> None:
+    """``method``, checked against the registry: ``"auto"`` or one of ``engine``'s."""
+    known = method_names()
+    if not isinstance(method, str) or (method != "auto" and method not in known):
+        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {known}")
+    if engine == "auto" or method == "auto" or method in ENGINES[engine].methods:
+        return
+    owners = [e for e, info in ENGINES.items() if method in info.methods]
+    raise ValueError(
+        f"engine {engine!r} has methods {list(ENGINES[engine].methods)}; got "
+        f"method={method!r}: pass engine={owners[0]!r} (or 'auto') for it"
+    )
 
 
-def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
-    """The compiled engine's method for ``method="auto"``.
-
-    RKC when the network part is stiff; else the multirate method, except at loose
-    tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
-    Dormand-Prince on the whole state is faster (1.1-2.2× on 10⁵-10⁶ agents) at an
-    accuracy of the same order (up to twice the error at 10⁶ agents: its RMS norm lets a
-    few agents' errors grow): there the global steps are as long as the agents' own
-    would be, so the multirate method's separate per-agent integration only adds a second
-    pass over the agents each step. See docs/simulation.md.
-    """
-    if network_rate(loop) > _STIFF_RATE:
-        return "RKC"
-    loose = rtol is not None and rtol >= _LOOSE_RTOL
-    return "RK45" if loose and stiffness_rate(loop) <= _STIFF_RATE else "MR"
-
-
-def choose_engine(loop: ClosedLoop, method: str, rtol: float | None = None) -> tuple[str, str]:
-    """The engine and method ``simulate(engine="auto", method=method, rtol=rtol)`` uses.
-
-    The compiled engine's :func:`fast_method` while the network part is not stiff (a
-    stiff agent loop costs the multirate method only each agent's own steps); for a stiff
-    network part, SciPy's BDF (exact sparse Jacobian) while the state is small enough for
-    its sparse LU, else the compiled Runge-Kutta-Chebyshev; a SciPy method asked for by
-    name goes to SciPy.
-    """
-    if method not in ("auto", *FAST_METHODS):
-        return "scipy", method
-    if method != "auto":
-        return "numba", method
-    if network_rate(loop) > _STIFF_RATE and loop.size <= _IMPLICIT_MAX_SIZE:
-        return "scipy", "BDF"
-    return "numba", fast_method(loop, rtol)
-
-
-def _threads(value: Any) -> int:
+def check_threads(value: Any) -> int:
     """``threads``, checked: an int from 1 to the number of threads Numba can run."""
     value = as_count(value, "threads")
     if value > 1:
@@ -182,6 +114,38 @@ def _block(
     return arr
 
 
+def initial_states(
+    loop: ClosedLoop,
+    x0: ArrayLike | None,
+    xr0: ArrayLike | None,
+    controller0: ArrayLike | None,
+    *,
+    seed: Any,
+    ic_size: tuple[float, float],
+) -> Start:
+    """The initial states given, with the missing ones drawn from ``seed``."""
+    N, n, nc = loop.n_agents, loop.n, loop.n_controller
+    x0_ = _block(x0, (N, n), "x0")
+    xr0_ = _block(xr0, (n,), "xr0")
+    c0_ = _block(controller0, (N, nc), "controller0")
+    check_initial_magnitude(
+        [(k, v) for k, v in (("x0", x0_), ("xr0", xr0_), ("controller0", c0_)) if v is not None]
+    )
+    if any(v is None for v in (x0_, xr0_, c0_)):
+        if seed is None:
+            raise ValueError(
+                "initial conditions are drawn at random: pass `seed=` (an int) or give all of "
+                "`x0`, `xr0` and `controller0`"
+            )
+        rng = np.random.default_rng(seed)
+        drawn = [draw_entries(rng, s, ic_size) for s in ((N, n), (n,), (N, nc))]
+        x0_ = drawn[0] if x0_ is None else x0_
+        xr0_ = drawn[1] if xr0_ is None else xr0_
+        c0_ = drawn[2] if c0_ is None else c0_
+    assert x0_ is not None and xr0_ is not None and c0_ is not None
+    return Start(x0=x0_, controller0=c0_, xr0=xr0_)
+
+
 def simulate(
     design: Design,
     network: Network,
@@ -193,7 +157,7 @@ def simulate(
     seed: int | np.random.SeedSequence | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     until: float | None = None,
-    engine: str = "auto",
+    engine: str | Engine = "auto",
     method: str = "auto",
     rtol: float | None = None,
     atol: float | None = None,
@@ -230,13 +194,16 @@ def simulate(
     until : float in (0, 1), optional
         Stop when the relative synchronization error ``max_i ||x_i - x_r|| / (value at 0)``
         first falls to ``until`` (the horizon ``t_final`` still caps the run).
-    engine : {"auto", "numba", "scipy", "jax"}
-        ``"numba"``: compiled for this system, in error coordinates (see
-        docs/simulation.md); ``"scipy"``: SciPy's ODE solvers, the reference; ``"jax"``:
-        Dormand-Prince in error coordinates with JAX, on a GPU when JAX has one (extra
-        ``gpu``; records at ``t_eval`` or at ``max_points`` evenly spaced times);
-        ``"auto"`` (default): ``"numba"``, or ``"scipy"`` for a method only it has and for
-        stiff loops small enough for its implicit BDF.
+    engine : {"auto", "numba", "scipy", "jax"} or Engine
+        A registered engine (:data:`scalesync.ENGINES`) or an instance of one (such as
+        ``scalesync.engines.NumbaEngine(values="literal")``). ``"numba"``: compiled for
+        this system, in error coordinates (see docs/simulation.md); ``"scipy"``: SciPy's
+        ODE solvers, the reference; ``"jax"``: Dormand-Prince in error coordinates with JAX,
+        on a GPU when JAX has one (extra ``gpu``; records at ``t_eval`` or at
+        ``max_points`` evenly spaced times); ``"auto"`` (default): ``"numba"``, or
+        ``"scipy"`` for a method only it has, for stiff loops small enough for its implicit
+        BDF, and for a loop of at most 200 states whose compiled kernel is not cached yet
+        (DOP853, instead of compiling for 10-15 s). ``sim.settings["choice"]`` says why.
     method : str, default "auto"
         ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
         part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
@@ -299,27 +266,8 @@ def simulate(
         raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
     if not isinstance(network, Network):
         raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
-    if engine != "auto" and engine not in ENGINES:
-        raise ValueError(
-            f"unknown engine {engine!r}; choose 'auto' or a registered engine: {list(ENGINES)}"
-        )
-    known = [*METHODS, *(m for m in FAST_METHODS if m not in METHODS)]
-    if method != "auto" and method not in known:
-        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {known}")
-    if engine == "scipy" and method not in ("auto", *METHODS):
-        raise ValueError(
-            f"method {method!r} belongs to the compiled engine: pass engine='numba' or 'auto'"
-        )
-    if engine == "numba" and method not in ("auto", *FAST_METHODS):
-        raise ValueError(
-            f"engine 'numba' has methods {list(FAST_METHODS)}; got method={method!r}: pass "
-            "engine='scipy' for SciPy's methods"
-        )
-    if engine == "jax" and method not in ("auto", *JAX_METHODS):
-        raise ValueError(
-            f"engine 'jax' has methods {list(JAX_METHODS)}; got method={method!r}: pass "
-            "engine='numba' or 'scipy' for the others"
-        )
+    engine_name, instance = resolve_engine(engine)
+    check_method(engine_name, method)
     t_final = as_positive_float(t_final, "t_final")
     rtol = check_rtol(rtol)
     until = check_until(until)
@@ -327,7 +275,7 @@ def simulate(
         max_steps = as_count(max_steps, "max_steps")
     if max_wall_time is not None:
         max_wall_time = as_positive_float(max_wall_time, "max_wall_time")
-    threads = _threads(threads)
+    threads = check_threads(threads)
     t_eval_ = check_t_eval(t_eval, t_final)
     max_points = check_max_points(max_points)
     ic_size = check_ic_size(ic_size)
@@ -342,134 +290,83 @@ def simulate(
         n_edges=network.n_edges,
         what=f"simulating {N} agents",
     )
-    x0_ = _block(x0, (N, n), "x0")
-    xr0_ = _block(xr0, (n,), "xr0")
-    c0_ = _block(controller0, (N, nc), "controller0")
-    check_initial_magnitude(
-        [(k, v) for k, v in (("x0", x0_), ("xr0", xr0_), ("controller0", c0_)) if v is not None]
-    )
-    if any(v is None for v in (x0_, xr0_, c0_)):
-        if seed is None:
-            raise ValueError(
-                "initial conditions are drawn at random: pass `seed=` (an int) or give all of "
-                "`x0`, `xr0` and `controller0`"
-            )
-        rng = np.random.default_rng(seed)
-        drawn = [draw_entries(rng, s, ic_size) for s in ((N, n), (n,), (N, nc))]
-        x0_ = drawn[0] if x0_ is None else x0_
-        xr0_ = drawn[1] if xr0_ is None else xr0_
-        c0_ = drawn[2] if c0_ is None else c0_
-    assert x0_ is not None and xr0_ is not None and c0_ is not None
-    z0 = loop.pack(x0_, c0_, xr0_)
+    start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
-    if engine == "auto":
-        engine, method = choose_engine(loop, method, rtol)
-    elif engine == "jax":
-        method = "RK45"
-    elif method == "auto":
-        method = choose_method(loop) if engine == "scipy" else fast_method(loop, rtol)
-    if threads > 1 and engine != "numba":
+    engine_name, method, choice = choose(
+        loop, engine_name if instance is None else instance.name, method, rtol
+    )
+    info = ENGINES[engine_name].methods[method]
+    if threads > 1 and not info.threads:
         raise ValueError(
-            f"`threads` applies to the compiled engine; this run uses engine {engine!r} "
+            f"`threads` applies to the compiled engine; this run uses engine {engine_name!r} "
             f"(method {method!r}): pass engine='numba' or leave threads=1"
         )
     if requested == "auto":
-        rate = stiffness_rate(loop)
-        if rate > _STIFF_RATE and method == "RKC":
-            stages = 1 + int(np.sqrt(1.0 + 1.54 * 0.1 * rate))
-            warnings.warn(
-                f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
-                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}): the "
-                f"compiled engine integrates it with Runge-Kutta-Chebyshev, whose stage count "
-                f"grows with the step (about {stages} stages at h = 0.1) instead of Dormand-"
-                f"Prince held to steps of about {3.0 / rate:.2g}",
-                StiffnessWarning,
-                stacklevel=2,
-            )
-        elif rate > _STIFF_RATE and method == "RK45":
-            why, fix = (
-                ("the JAX engine has only RK45", "pass engine='numba' or 'auto' instead")
-                if engine == "jax"
-                else (
-                    f"too large (state size {loop.size}) for the implicit solver",
-                    "pass method='BDF' to force the implicit solver",
-                )
-            )
-            warnings.warn(
-                f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
-                f"gains or a weighted in-degree of {loop.network.in_degree.max():.3g}) and "
-                f"{why}: RK45 will take steps of about {3.0 / rate:.2g}; {fix}",
-                StiffnessWarning,
-                stacklevel=2,
-            )
+        warn_if_stiff(loop, engine_name, method)
     if rtol is None:
-        rtol = DEFAULT_RTOL[engine]
+        rtol = info.default_rtol
+    z0 = loop.pack(start.x0, start.controller0, start.xr0)
     if atol is None:
         atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
     atol = as_positive_float(atol, "atol")
+    options = RunOptions(
+        t_final=t_final,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        t_eval=t_eval_,
+        max_points=max_points if engine_name == "scipy" else record_points(max_points, N * (n + nc)),
+        until=until,
+        max_steps=max_steps,
+        max_wall_time=max_wall_time,
+        threads=threads,
+        progress=progress,
+    )
+    runner = instance if instance is not None else ENGINES[engine_name].engine()
+    runner.require()
+    began = time.perf_counter()
+    out = runner.run(loop, start, options)
+    wall = time.perf_counter() - began
+    return _result(loop, out, options, engine_name, choice, seed, ic_size, wall)
 
-    start = time.perf_counter()
-    if engine in ("numba", "jax"):
-        out = _integrate_error_rows(
-            engine,
-            loop,
-            x0_,
-            c0_,
-            xr0_,
-            t_final=t_final,
-            rtol=rtol,
-            atol=atol,
-            method=method,
-            t_eval=t_eval_,
-            max_points=max_points,
-            until=until,
-            max_steps=max_steps,
-            max_wall_time=max_wall_time,
-            progress=progress,
-            threads=threads,
-        )
-    else:
-        out = _integrate_scipy(
-            loop,
-            z0,
-            x0_,
-            xr0_,
-            t_final=t_final,
-            method=method,
-            rtol=rtol,
-            atol=atol,
-            t_eval=t_eval_,
-            max_points=max_points,
-            until=until,
-            max_steps=max_steps,
-            max_wall_time=max_wall_time,
-            progress=progress,
-        )
-    wall = time.perf_counter() - start
+
+def _result(
+    loop: ClosedLoop,
+    out: Outcome,
+    o: RunOptions,
+    engine: str,
+    choice: str,
+    seed: Any,
+    ic_size: tuple[float, float],
+    wall: float,
+) -> Simulation:
+    """The :class:`Simulation` of an engine's outcome."""
+    n = loop.n
     x, xc, xr = loop.unpack(out.z.T)
     x = np.moveaxis(x, -1, 0)
     xc = np.moveaxis(xc, -1, 0)
     xr = np.moveaxis(xr, -1, 0)
     u = loop.inputs(xc[:, :, -n:])
     status, message = out.status, out.message
-    if status in ("finished", "synchronized") and not (
+    if status.success and not (
         np.isfinite(x).all() and np.abs(x).max(initial=0.0) < LARGEST_STATE * 1e4
     ):
-        status = "diverged"
+        status = Status.DIVERGED
         message = "overflow: a state or the synchronization error passed the float64 range"
     settings: dict[str, Any] = {
         "engine": engine,
-        "t_final": t_final,
-        "method": method,
-        "rtol": rtol,
-        "atol": atol,
-        "until": until,
+        "t_final": o.t_final,
+        "method": o.method,
+        "rtol": o.rtol,
+        "atol": o.atol,
+        "until": o.until,
         "seed": None if seed is None else str(seed),
         "ic_size": [float(v) for v in ic_size],
         "saturation": loop.saturation.tolist(),
-        "max_steps": max_steps,
-        "max_wall_time": max_wall_time,
-        "threads": threads,
+        "max_steps": o.max_steps,
+        "max_wall_time": o.max_wall_time,
+        "threads": o.threads,
+        "choice": choice,
     }
     return Simulation(
         t=out.t,
@@ -478,129 +375,10 @@ def simulate(
         controller=xc,
         u=u,
         sat_u=np.clip(u, -loop.saturation, loop.saturation),
-        design=design,
-        network=network,
+        design=loop.design,
+        network=loop.network,
         settings=settings,
-        status=status,
+        status=status.label,
         message=message,
         stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall},
-    )
-
-
-def _integrate_scipy(
-    loop: ClosedLoop,
-    z0: NDArray[np.float64],
-    x0_: NDArray[np.float64],
-    xr0_: NDArray[np.float64],
-    *,
-    t_final: float,
-    method: str,
-    rtol: float,
-    atol: float,
-    t_eval: ArrayLike | None,
-    max_points: int,
-    until: float | None,
-    max_steps: int | None,
-    max_wall_time: float | None,
-    progress: bool,
-) -> Outcome:
-    N, n = loop.n_agents, loop.n
-    event = None
-    if until is not None:
-        err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
-        scale = err0 if err0 > 0 else 1.0
-        k = N * n
-        level = until
-
-        def event(z: NDArray[np.float64]) -> float:
-            x, xr = z[:k].reshape(N, n), z[-n:]
-            return float(np.linalg.norm(x - xr, axis=1).max()) / scale - level
-
-    return integrate_loop(
-        loop.rhs,
-        z0,
-        t_final,
-        method=method,
-        rtol=rtol,
-        atol=atol,
-        jac=loop.jacobian if method in IMPLICIT else None,
-        t_eval=None if t_eval is None else np.asarray(t_eval, dtype=np.float64),
-        max_points=max_points,
-        event=event,
-        event_label=None if until is None else (lambda g: f"rel. error {g + until:.2e}"),
-        max_steps=max_steps,
-        max_wall_time=max_wall_time,
-        progress=progress,
-    )
-
-
-def _integrate_error_rows(
-    engine: str,
-    loop: ClosedLoop,
-    x0_: NDArray[np.float64],
-    c0_: NDArray[np.float64],
-    xr0_: NDArray[np.float64],
-    *,
-    t_final: float,
-    rtol: float,
-    atol: float,
-    method: str,
-    t_eval: NDArray[np.float64] | None,
-    max_points: int,
-    until: float | None,
-    max_steps: int | None,
-    max_wall_time: float | None,
-    progress: bool,
-    threads: int = 1,
-) -> Outcome:
-    N = loop.n_agents
-    Lbar = loop.network.expanded_laplacian()
-    W0 = to_error(x0_, c0_, xr0_, Lbar, loop.partial)
-    err0 = float(np.linalg.norm(x0_ - xr0_, axis=1).max())
-    points = record_points(max_points, W0.size)
-    s0 = err0 if err0 > 0 else 1.0
-    common: dict[str, Any] = {
-        "t_final": t_final,
-        "rtol": rtol,
-        "atol": atol,
-        "saturation": loop.saturation,
-        "records": t_eval,
-        "max_points": points,
-        "until": until,
-        "max_steps": max_steps,
-        "max_wall_time": max_wall_time,
-        "progress": progress,
-    }
-    if engine == "jax":
-        out = integrate_jax(loop.design, Lbar, W0, scale=s0, **common)
-    else:
-        out = integrate_fast(
-            loop.design,
-            Lbar,
-            W0,
-            gstart=np.array([0, N], dtype=np.int64),
-            scale=np.array([s0]),
-            reorder=True,
-            method=method,
-            rho=stiffness_rate(loop),
-            record_states=True,
-            threads=threads,
-            **common,
-        )
-    assert out.W is not None
-    A = loop.design.agent.A
-    z = np.empty((out.t.size, loop.size))
-    for r, (tr, Wr) in enumerate(zip(out.t, out.W, strict=True)):
-        xr = linalg.expm(A * tr) @ xr0_
-        x, xc = from_error(Wr, xr, Lbar, loop.partial)
-        z[r] = loop.pack(x, xc, xr)
-    return Outcome(
-        t=out.t,
-        z=z,
-        status=out.status,
-        message=out.message,
-        n_steps=out.n_steps,
-        nfev=out.nfev,
-        njev=0,
-        t_event=None if until is None or np.isnan(out.t_event[0]) else float(out.t_event[0]),
     )

@@ -1,6 +1,6 @@
 """The JAX engine: Dormand-Prince 5(4) in error coordinates, on a GPU when JAX sees one.
 
-The same equations as the compiled engine (see :mod:`scalesync._simulate._kernel`), written
+The same equations as the compiled engine (see :mod:`._numba._codegen`), written
 with whole-array operations so that XLA runs them on whatever device JAX was installed for
 (``pip install "scalesync[gpu]"`` gives the CPU build; JAX's CUDA build, installed as JAX
 documents, gives the GPU). Rows ``W = [χ, ε(, ξ)]`` of shape ``(N, S)``::
@@ -29,11 +29,15 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import integrate, sparse
 
-from .._design import Design
-from .._progress import time_bar
-from ._fast import FastOutcome
+from ..._design import Design
+from ..._progress import time_bar
+from .._coords import rows_to_states, to_error
+from .._model import ClosedLoop
+from .._options import RunOptions
+from .._outcome import Outcome, Status, divergence_bound, locate, status_message
+from ._base import Engine, Start
 
-__all__ = ["available", "integrate_jax"]
+__all__ = ["JaxEngine", "available"]
 
 Array = NDArray[np.float64]
 
@@ -257,47 +261,45 @@ def _initial_step(fun: Any, W0: Any, f0: Any, rtol: float, atol: float, jnp: Any
     return min(100 * h0, h1)
 
 
-def integrate_jax(
-    design: Design,
-    Lbar: sparse.csr_array,
-    W0: Array,
-    *,
-    t_final: float,
-    rtol: float,
-    atol: float,
-    saturation: Array,
-    scale: float,
-    records: Array | None,
-    max_points: int,
-    until: float | None,
-    max_steps: int | None,
-    max_wall_time: float | None,
-    progress: bool,
-    divergence: float = 1e8,
-) -> FastOutcome:
-    """Integrate rows ``W0`` of one network from 0 to ``t_final`` with the JAX engine.
+class JaxEngine(Engine):
+    """Dormand-Prince 5(4) in error coordinates with JAX (the ``gpu`` extra)."""
 
-    Records at ``records`` (or at ``max_points`` evenly spaced times) from the dense
-    output; ``until`` stops at the first time the relative sync error (``scale``: its value
-    at 0) reaches it, located on the dense output. Returns what :func:`integrate_fast`
-    does, for one network.
-    """
-    jax = _require_jax()
-    with jax.enable_x64(True):
-        return _integrate(
-            jax, design, Lbar, W0, t_final=t_final, rtol=rtol, atol=atol,
-            saturation=saturation, scale=scale, records=records, max_points=max_points,
-            until=until, max_steps=max_steps, max_wall_time=max_wall_time,
-            progress=progress, divergence=divergence,
-        )  # fmt: skip
+    name = "jax"
+
+    def available(self) -> bool:
+        return available()
+
+    def require(self) -> None:
+        _require_jax()
+
+    def run(self, loop: ClosedLoop, start: Start, options: RunOptions) -> Outcome:
+        jax = _require_jax()
+        Lbar = loop.network.expanded_laplacian()
+        W0 = to_error(start.x0, start.controller0, start.xr0, Lbar, loop.partial)
+        with jax.enable_x64(True):
+            t, rows, status, message, n_acc, n_rej, t_event = _integrate(
+                jax, loop.design, loop.saturation, Lbar, W0, start.sync_error, options
+            )
+        return Outcome(
+            t=t,
+            z=rows_to_states(loop, Lbar, t, rows, start.xr0),
+            status=status,
+            message=message,
+            n_steps=n_acc,
+            n_rejected=n_rej,
+            nfev=2 + 6 * (n_acc + n_rej),
+            t_event=t_event,
+        )
 
 
-def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t_final: float,
-               rtol: float, atol: float, saturation: Array, scale: float,
-               records: Array | None, max_points: int, until: float | None,
-               max_steps: int | None, max_wall_time: float | None, progress: bool,
-               divergence: float) -> FastOutcome:  # fmt: skip
+def _integrate(jax: Any, design: Design, saturation: Array, Lbar: sparse.csr_array, W0: Array,
+               scale: float, o: RunOptions) -> tuple[Any, ...]:  # fmt: skip
+    """Integrate rows ``W0`` of one network: records at ``o.t_eval`` (or at ``max_points``
+    evenly spaced times) from the dense output, the event located on it."""
     jnp = jax.numpy
+    t_final, rtol, atol, max_steps, max_wall_time = (
+        o.t_final, o.rtol, o.atol, o.max_steps, o.max_wall_time
+    )
     partial = design.coupling == "partial"
     fns = _cached_functions(jax, design, np.asarray(saturation, dtype=np.float64), partial)
     coo = sparse.coo_array(Lbar)
@@ -310,9 +312,9 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
     h = _initial_step(lambda V: fns["rhs"](V, rows, cols, vals), W, f0, rtol, atol, jnp)
     h = min(h, t_final)
     rec_t = (
-        np.linspace(0.0, t_final, max(2, max_points))
-        if records is None
-        else np.asarray(records, dtype=np.float64)
+        np.linspace(0.0, t_final, max(2, o.max_points))
+        if o.t_eval is None
+        else np.asarray(o.t_eval, dtype=np.float64)
     )
     rec_t = np.unique(np.clip(rec_t, 0.0, t_final))
     R = rec_t.size
@@ -332,14 +334,13 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
         "rejected": jnp.bool_(False), "g": jnp.float64(g0), "n_acc": jnp.int64(0),
         "n_rej": jnp.int64(0), "r": jnp.int64(r0),
     }  # fmt: skip
-    level = 0.0 if until is None else float(until)
-    bound = divergence * (1.0 + float(np.abs(W0).max()))
+    level = 0.0 if o.until is None else float(o.until)
+    bound = divergence_bound(W0)
     rec_t_j = jnp.asarray(rec_t)
     keys = tuple(carry)
-    bar = time_bar(t_final) if progress else None
+    bar = time_bar(t_final) if o.progress else None
     start = time.perf_counter()
-    chunk, code = 8, 2
-    status, message = "finished", f"reached t_final = {t_final:g}"
+    chunk, code, wall = 8, 2, False
     try:
         while True:
             limit = chunk
@@ -357,19 +358,10 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
             if code >= 0:
                 break
             if max_steps is not None and int(carry["n_acc"]) >= max_steps:
-                code = 2
-                status = "budget"
-                message = (
-                    f"step budget of {max_steps} steps exhausted at t = {float(carry['t']):.6g}"
-                )
+                code = Status.BUDGET.code
                 break
             if max_wall_time is not None and time.perf_counter() - start > max_wall_time:
-                code = 2
-                status = "budget"
-                message = (
-                    f"wall-time budget of {max_wall_time:g} s exhausted at "
-                    f"t = {float(carry['t']):.6g}"
-                )
+                code, wall = Status.BUDGET.code, True
                 break
             per_step = elapsed / max(1, int(out["iters"]))
             chunk = int(min(100_000, max(8, 0.25 / max(per_step, 1e-9))))
@@ -379,48 +371,26 @@ def _integrate(jax: Any, design: Design, Lbar: sparse.csr_array, W0: Array, *, t
     t_end = float(carry["t"])
     final = carry["W"]
     got = int(carry["r"])
-    t_event = np.array([np.nan])
-    if code == 1:
-        # the event inside the last step, by bisection on its dense output
+    status = Status.from_code(code)
+    t_event = None
+    if status is Status.SYNCHRONIZED:
+        # the event inside the last step, located on its dense output
         W_old, Ks, h_last = carry["W_old"], carry["Ks"], float(carry["h_last"])
-        lo, hi = 0.0, 1.0
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            Wm = fns["dense"](W_old, Ks, h_last, mid)
-            if float(fns["sync_error"](Wm)) / scale > level:
-                lo = mid
-            else:
-                hi = mid
-        t_end = float(carry["t_old"]) + hi * h_last
-        final = fns["dense"](W_old, Ks, h_last, hi)
-        t_event[0] = t_end
-        status, message = "synchronized", f"synchronized at t = {t_end:.6g}"
+
+        def gap(x: float) -> float:
+            return float(fns["sync_error"](fns["dense"](W_old, Ks, h_last, x))) / scale - level
+
+        x = locate(gap)
+        t_end = t_event = float(carry["t_old"]) + x * h_last
+        final = fns["dense"](W_old, Ks, h_last, x)
         got = int(np.searchsorted(rec_t, t_end, side="left"))
-    elif code == 3:
-        status, message = "failed", f"step size underflow at t = {t_end:.6g}"
-    elif code == 4:
-        status = "diverged"
-        message = f"the state became NaN, infinite or larger than {bound:.3g} near t = {t_end:.6g}"
+    message = status_message(status, t=t_end, t_final=t_final, bound=bound,
+                             max_steps=max_steps, max_wall_time=max_wall_time if wall else None)  # fmt: skip
     states = np.asarray(rec_W[:got])
     t_rec = rec_t[:got].copy()
-    err_rec = np.asarray(rec_err[:got])
     final_np = np.asarray(final)
-    if status != "diverged" and (t_rec.size == 0 or t_rec[-1] < t_end):
+    if status is not Status.DIVERGED and (t_rec.size == 0 or t_rec[-1] < t_end):
         # an event or a budget closes the record with the state it stopped at
         t_rec = np.append(t_rec, t_end)
         states = np.concatenate([states, final_np[None]], axis=0)
-        err_rec = np.append(err_rec, float(fns["sync_error"](final)) / scale)
-    n_acc, n_rej = int(carry["n_acc"]), int(carry["n_rej"])
-    return FastOutcome(
-        t=t_rec,
-        W=states,
-        error=err_rec[None, :],
-        final=final_np,
-        t_end=t_end,
-        t_event=t_event,
-        status=status,
-        message=message,
-        n_steps=n_acc,
-        n_rejected=n_rej,
-        nfev=1 + 6 * (n_acc + n_rej) + 1,
-    )
+    return t_rec, states, status, message, int(carry["n_acc"]), int(carry["n_rej"]), t_event

@@ -1,0 +1,168 @@
+"""Which engine and method a run uses when it does not say: the loop's rates decide.
+
+The choice reads the loop's linear-regime rates (:func:`network_rate`,
+:func:`stiffness_rate`) and the registry (:mod:`._engines._registry`), and it says why:
+:func:`choose` returns the engine, the method and the reason recorded in
+``sim.settings["choice"]``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ._model import ClosedLoop
+
+__all__ = [
+    "StiffnessWarning",
+    "choose",
+    "choose_method",
+    "fast_method",
+    "network_rate",
+    "stiffness_rate",
+    "warn_if_stiff",
+]
+
+
+class StiffnessWarning(UserWarning):
+    """The network or the gains make the problem stiff for the chosen solver."""
+
+
+#: Above this linear-regime rate the default method is implicit (BDF). The saturated
+#: transients of these protocols need steps of about 0.05-0.1 time units for accuracy;
+#: an explicit method is held to ``h < 3 / rate`` by stability, which costs more than
+#: that only once the rate passes a few tens.
+STIFF_RATE = 50.0
+#: From this relative tolerance on, the compiled engine's default is Dormand-Prince on the
+#: whole state instead of the multirate method (see :func:`fast_method`).
+LOOSE_RTOL = 1e-3
+#: Largest state for which BDF with a sparse LU is used automatically.
+IMPLICIT_MAX_SIZE = 20_000
+#: Largest state that runs on SciPy's DOP853 when its compiled kernel is not cached yet:
+#: compiling costs 10-15 s, DOP853 on such a loop a second or two.
+TINY_SIZE = 200
+
+
+def network_rate(loop: ClosedLoop) -> float:
+    """Bound on the fastest linear rate of the network part of the loop.
+
+    In error coordinates (see :mod:`._coords`) the network rows ``(ε, ξ)`` are linear, with
+    the spectrum of ``I⊗A - c L̄⊗I`` and of the observer ``A - FC``: the larger of
+    ``|λ(A - FC)|`` and ``c`` times :meth:`Network.spectral_radius_bound` (the smaller of
+    Gershgorin's row and column bounds). This is what holds the multirate method's global
+    steps.
+    """
+    d = loop.design
+    rates = [d.coupling_gain * loop.network.spectral_radius_bound()]
+    obs = d.observer_eigenvalues
+    if obs is not None:
+        rates.append(float(np.abs(obs).max()))
+    return max(rates)
+
+
+def stiffness_rate(loop: ClosedLoop) -> float:
+    """Bound on the fastest linear-regime rate of the networked loop: the larger of
+    :func:`network_rate` and the fastest eigenvalue of the agent loop ``A + B·feedback``.
+    """
+    return max(float(np.abs(loop.design.linear_loop_eigenvalues).max()), network_rate(loop))
+
+
+def choose_method(loop: ClosedLoop) -> str:
+    """SciPy's method: ``"RK45"``, or ``"BDF"`` (exact sparse Jacobian) when the loop is
+    stiff and small."""
+    stiff = stiffness_rate(loop) > STIFF_RATE
+    return "BDF" if stiff and loop.size <= IMPLICIT_MAX_SIZE else "RK45"
+
+
+def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
+    """The compiled engine's method for ``method="auto"``.
+
+    RKC when the network part is stiff; else the multirate method, except at loose
+    tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
+    Dormand-Prince on the whole state is faster (1.1-2.2× on 10⁵-10⁶ agents) at an
+    accuracy of the same order (up to twice the error at 10⁶ agents: its RMS norm lets a
+    few agents' errors grow): there the global steps are as long as the agents' own
+    would be, so the multirate method's separate per-agent integration only adds a second
+    pass over the agents each step. See docs/simulation.md.
+    """
+    if network_rate(loop) > STIFF_RATE:
+        return "RKC"
+    loose = rtol is not None and rtol >= LOOSE_RTOL
+    return "RK45" if loose and stiffness_rate(loop) <= STIFF_RATE else "MR"
+
+
+def choose(loop: ClosedLoop, engine: str, method: str, rtol: float | None) -> tuple[str, str, str]:
+    """The engine, method and reason of ``simulate(engine=engine, method=method)``.
+
+    With ``engine="auto"``: the compiled engine's :func:`fast_method` while the network
+    part is not stiff (a stiff agent loop costs the multirate method only each agent's own
+    steps); for a stiff network part, SciPy's BDF (exact sparse Jacobian) while the state
+    is small enough for its sparse LU, else the compiled Runge-Kutta-Chebyshev; a method
+    only SciPy has goes to SciPy. A loop of at most :data:`TINY_SIZE` states whose compiled
+    kernel is not cached runs on SciPy's DOP853 instead of compiling (a newcomer's first
+    run, or a new agent's): the same tolerance, well within it of the compiled result.
+    """
+    from ._engines._registry import ENGINES
+
+    if engine != "auto":
+        if method != "auto":
+            return engine, method, "as asked"
+        if engine == "scipy":
+            return engine, choose_method(loop), "SciPy's default for this loop's rates"
+        if engine == "jax":
+            return engine, "RK45", "the JAX engine's one method"
+        return engine, fast_method(loop, rtol), "the compiled engine's default for this loop"
+    if method != "auto":
+        if method in ENGINES["numba"].methods:
+            return "numba", method, "the compiled engine has this method"
+        return "scipy", method, "only SciPy has this method"
+    if network_rate(loop) > STIFF_RATE and loop.size <= IMPLICIT_MAX_SIZE:
+        return "scipy", "BDF", "the network part is stiff and the state small: implicit BDF"
+    chosen = fast_method(loop, rtol)
+    if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE:
+        from ._engines._numba._engine import kernel_is_cached
+
+        if not kernel_is_cached(loop.design, loop.saturation, chosen):
+            return (
+                "scipy",
+                "DOP853",
+                f"a loop of {loop.size} states whose compiled kernel ({chosen}) is not cached "
+                "yet: SciPy's DOP853 instead of compiling it",
+            )
+    return "numba", chosen, "the compiled engine's default for this loop"
+
+
+def warn_if_stiff(loop: ClosedLoop, engine: str, method: str) -> None:
+    """Warn when the loop is stiff for an explicit method chosen for it."""
+    rate = stiffness_rate(loop)
+    if rate <= STIFF_RATE:
+        return
+    degree = loop.network.in_degree.max()
+    if method == "RKC":
+        stages = 1 + int(np.sqrt(1.0 + 1.54 * 0.1 * rate))
+        warnings.warn(
+            f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
+            f"gains or a weighted in-degree of {degree:.3g}): the compiled engine integrates "
+            f"it with Runge-Kutta-Chebyshev, whose stage count grows with the step (about "
+            f"{stages} stages at h = 0.1) instead of Dormand-Prince held to steps of about "
+            f"{3.0 / rate:.2g}",
+            StiffnessWarning,
+            stacklevel=3,
+        )
+    elif method in ("RK45", "DOP853"):
+        why, fix = (
+            ("the JAX engine has only RK45", "pass engine='numba' or 'auto' instead")
+            if engine == "jax"
+            else (
+                f"too large (state size {loop.size}) for the implicit solver",
+                "pass method='BDF' to force the implicit solver",
+            )
+        )
+        warnings.warn(
+            f"the closed loop is stiff (fastest linear-regime rate ≈ {rate:.3g}, from the "
+            f"gains or a weighted in-degree of {degree:.3g}) and {why}: {method} will take "
+            f"steps of about {3.0 / rate:.2g}; {fix}",
+            StiffnessWarning,
+            stacklevel=3,
+        )

@@ -1,0 +1,78 @@
+"""The names the shared kernel code calls that a kernel module defines elsewhere.
+
+The fixed kernel code (:mod:`._loop` and one module per method) calls what depends on the
+system by these names, and the step loop calls the method's hooks (see :mod:`._method`).
+In a kernel module they are the generated functions and constants (:mod:`._codegen`) and
+the method module's functions; here they are placeholders, so that the fixed code can be imported,
+linted and type-checked as the Python it is. Calling a placeholder is an error.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..._outcome import Status
+
+__all__ = [
+    "BUDGET",
+    "DIVERGED",
+    "EXCHANGE",
+    "FAILED",
+    "FINISHED",
+    "GO_ON",
+    "LANDS_ON_RECORDS",
+    "N_STATE",
+    "PARALLEL",
+    "SYNCHRONIZED",
+    "WIDTH",
+    "accept",
+    "attempt",
+    "chi_f",
+    "commit",
+    "derivative",
+    "exchange_row",
+    "grow",
+    "new_error",
+    "rkc_stage",
+    "rows_at",
+    "shrink",
+    "stage1",
+    "stage2",
+    "stage3",
+    "stage4",
+    "stage5",
+    "stage6",
+]
+
+#: States per agent row, exchanged values per agent, states of one agent (``n``).
+WIDTH, EXCHANGE, N_STATE = 0, 0, 0
+#: Whether the passes over the agents run on Numba's threads.
+PARALLEL = False
+#: Status codes (from :class:`scalesync._simulate._outcome.Status`); ``GO_ON``: not stopped.
+FINISHED = Status.FINISHED.code
+SYNCHRONIZED = Status.SYNCHRONIZED.code
+BUDGET = Status.BUDGET.code
+FAILED = Status.FAILED.code
+DIVERGED = Status.DIVERGED.code
+GO_ON = -1
+
+
+def _generated(*args: Any) -> Any:
+    raise NotImplementedError("generated per system: only a kernel module defines it")
+
+
+#: ``exchange_row(Y, G, i, PR)``: agent i's exchanged values from its row of Y into G[i].
+exchange_row = _generated
+#: ``derivative(Y, G, indptr, indices, data, D, PR)``: D = f(Y), G holding Y's exchange.
+derivative = _generated
+#: ``stage{s}(Y, Gin, Gout, W, k0..ks, h, indptr, indices, data, atol, rtol, gstart,
+#: errsq, status, PR)``: one Dormand-Prince stage fused with the next stage point.
+stage1 = stage2 = stage3 = stage4 = stage5 = stage6 = _generated
+#: ``rkc_stage(...)``: one Runge-Kutta-Chebyshev stage fused with its derivative.
+rkc_stage = _generated
+#: ``chi_f(xs, fv, out, PR)``: one agent's ``A χ + B σ(feedback χ) + forcing``.
+chi_f = _generated
+
+#: The method's hooks (see :mod:`._method`).
+attempt = accept = rows_at = new_error = commit = grow = shrink = _generated
+LANDS_ON_RECORDS = False
