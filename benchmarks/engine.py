@@ -255,14 +255,14 @@ def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
 
 def case_scaling() -> dict:
     import scalesync as ss
-    from scalesync._simulate import _fast
+    from scalesync._simulate._engines._numba import _engine
 
     design = ss.design(ss.example(1).agent, coupling="partial")
     _warm(design)
     rows = []
     for N in (10**3, 10**4, 10**5, 10**6):
         net = ss.networks.scale_free(N, m=2, seed=1)
-        _fast.REORDER_MIN = 10**9  # the same agent order at every size
+        _engine.REORDER_MIN = 10**9  # the same agent order at every size
         steps = 40
         best = np.inf
         for _ in range(2 if N < 10**6 else 1):
@@ -284,30 +284,24 @@ def case_scaling() -> dict:
 
 
 def case_values() -> dict:
-    import functools
     import tempfile
 
     import scalesync as ss
-    from scalesync._simulate import _simulate
 
     net = ss.networks.scale_free(10**5, m=2, seed=1)
     design = ss.design(ss.example(1).agent, coupling="partial")
-    original = _simulate.integrate_fast
+    engines = {v: ss.engines.NumbaEngine(values=v) for v in ("literal", "runtime")}
     best: dict[str, float] = {}
     steps: dict[str, int] = {}
     finals: dict[str, np.ndarray] = {}
-    for values in ("literal", "runtime"):  # compile both outside the timings
-        _simulate.integrate_fast = functools.partial(original, values=values)
-        _warm(design)
-    try:
-        for _ in range(3):
-            for values in ("literal", "runtime"):
-                _simulate.integrate_fast = functools.partial(original, values=values)
-                sim, wall = _run(design, net, rtol=1e-8)
-                best[values] = min(best.get(values, np.inf), wall)
-                steps[values], finals[values] = sim.stats["n_steps"], sim.x[-1]
-    finally:
-        _simulate.integrate_fast = original
+    for engine in engines.values():  # compile both outside the timings
+        ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
+                    engine=engine, progress=False)  # fmt: skip
+    for _ in range(3):
+        for values, engine in engines.items():
+            sim, wall = _run(design, net, rtol=1e-8, engine=engine)
+            best[values] = min(best.get(values, np.inf), wall)
+            steps[values], finals[values] = sim.stats["n_steps"], sim.x[-1]
     # a new agent in a fresh cache: what its first run costs
     agent = ss.Agent(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [2.0]]),
                      np.array([[1.0, 0.5]]))  # fmt: skip
@@ -315,11 +309,13 @@ def case_values() -> dict:
         os.environ["SCALESYNC_CACHE_DIR"] = cache
         fresh = ss.design(agent, coupling="partial")
         t0 = time.perf_counter()
-        ss.simulate(fresh, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False)
+        ss.simulate(fresh, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
+                    engine="numba")  # fmt: skip
         compile_s = time.perf_counter() - t0
         other = ss.design(agent, coupling="partial", coupling_gain=2.0, observer_decay=1.5)
         t0 = time.perf_counter()
-        ss.simulate(other, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False)
+        ss.simulate(other, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
+                    engine="numba")  # fmt: skip
         reuse_s = time.perf_counter() - t0
     return {
         "N": 10**5,
@@ -335,16 +331,18 @@ def case_values() -> dict:
 
 
 def case_passes() -> dict:
-    from scipy import integrate, sparse
+    from scipy import sparse
 
     import scalesync as ss
-    from scalesync._simulate._fast import _set_threads
-    from scalesync._simulate._kernel import kernel_for
+    from scalesync._simulate._engines._numba import _cache, _loop
+    from scalesync._simulate._engines._numba._engine import numba_threads
+    from scalesync._simulate._engines._numba._method import CSR, Setup
 
     N = 10**6
     net = ss.networks.scale_free(N, m=2, seed=1)
     design = ss.design(ss.example(1).agent, coupling="partial")
     L = sparse.csr_array(net.expanded_laplacian())
+    L.sort_indices()
     csr = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data)
     rng = np.random.default_rng(0)
 
@@ -356,21 +354,29 @@ def case_passes() -> dict:
             spent = min(spent, time.perf_counter() - t0)
         return spent
 
+    def kernel(name, parallel=False):
+        method = _cache.compiled_method(name)
+        k = _cache.kernel_for(design, np.ones(1), method, parallel=parallel)
+        rows = rng.standard_normal((N, 3 * design.agent.n))
+        setup = Setup(rows=rows, csr=CSR(*csr), n=design.agent.n, A=design.agent.A,
+                      coupling_gain=1.0, partial=True, rho=0.0,
+                      exchange=int(k.module.EXCHANGE))  # fmt: skip
+        work, _ = method.work(setup, k.module, k.params, 1e-3, 1e-9)
+        st, ctl = np.zeros(_loop.FIELDS), np.zeros(_loop.CONTROLS)
+        ctl[_loop.RTOL], ctl[_loop.ATOL] = 1e-3, 1e-9
+        return k, work, st, ctl
+
     out: dict = {"N": N}
-    for part in ("full", "network"):
-        k = kernel_for(design, np.ones(1), part)
+    for part, name in (("full", "RK45"), ("network", "MR")):
+        k, work, st, ctl = kernel(name)
         m, PR = k.module, k.params
-        W = rng.standard_normal((N, m.WIDTH))
-        Y, K = np.empty_like(W), np.zeros((7, N, m.WIDTH))
-        G = np.empty((2, N, m.EXCHANGE))
-        slot, gstart = np.arange(7), np.array([0, N])
-        errsq, status = np.zeros(1), np.zeros(2)
-        m.exchange(W, G[0], PR)
+        dp = work[0]
+        W, K, G = dp[0][0], dp[1], dp[3]
         m.derivative(W, G[0], *csr, K[0], PR)  # compile outside the timings
+        m.dp_attempt(work, st, ctl, 0.01, PR)
         out[f"{part}_rows_per_agent"] = m.WIDTH
         out[f"{part}_derivative_s"] = best_of(m.derivative, W, G[0], *csr, K[1], PR)
-        out[f"{part}_dp_step_s"] = best_of(m.dp_step, W, Y, K, slot, G, 0.2, 0.01, *csr,
-                                           1e-9, 1e-3, gstart, errsq, status, PR)  # fmt: skip
+        out[f"{part}_dp_step_s"] = best_of(m.dp_attempt, work, st, ctl, 0.01, PR)
         if part == "full":
             # the same pass with each agent's neighbours just before it in memory: what
             # the scattered reads cost
@@ -385,34 +391,27 @@ def case_passes() -> dict:
             )
             two = _two_threads()
             if two > 1:
-                kp = kernel_for(design, np.ones(1), part, parallel=True)
-                before = _set_threads(two)
-                try:
-                    kp.module.dp_step(W, Y, K, slot, G, 0.2, 0.01, *csr, 1e-9, 1e-3, gstart,
-                                      errsq, status, kp.params)  # fmt: skip
+                kp, work_p, st_p, ctl_p = kernel(name, parallel=True)
+                with numba_threads(two):
+                    kp.module.dp_attempt(work_p, st_p, ctl_p, 0.01, kp.params)
                     out[f"full_dp_step_s_threads{two}"] = best_of(
-                        kp.module.dp_step, W, Y, K, slot, G, 0.2, 0.01, *csr, 1e-9, 1e-3,
-                        gstart, errsq, status, kp.params,
-                    )  # fmt: skip
-                finally:
-                    _set_threads(before)
-    # the per-agent chi over one global step of 0.5 (what MR adds to each step)
-    n, tab = design.agent.n, integrate.RK45
-    X = rng.standard_normal((N, n))
-    work = [np.zeros((n, 5)), np.zeros((n, 5)), np.zeros((7, n))]
-    work += [np.zeros(n) for _ in range(3)]  # xs, ys, fv
-    A = np.ascontiguousarray(design.agent.A)
-    for rows in (slice(0, 10), slice(None)):  # the first compiles (or loads)
-        t0 = time.perf_counter()
-        m._all_chi(np.ascontiguousarray(X[rows]), W, K, slot, tab.P, 0.5, 0.5, np.full(N, 0.5),
-                   A, 1.0, True, 1e-3, 1e-9, tab.A, tab.B, tab.C, tab.E, *work, PR)  # fmt: skip
-    out["chi_per_step_s"] = time.perf_counter() - t0
+                        kp.module.dp_attempt, work_p, st_p, ctl_p, 0.01, kp.params
+                    )
+        else:
+            # the per-agent chi over one global step of 0.5 (what MR adds to each step)
+            ch = work[1]
+            X, delta = ch[0], np.full(N, 0.5)
+            Xs = np.ascontiguousarray(X[:10])
+            m.all_chi(Xs, W[:10], K[:, :10], dp[2], dp[10], 0.5, 0.5, delta[:10], ch, PR)
+            t0 = time.perf_counter()
+            m.all_chi(X, W, K, dp[2], dp[10], 0.5, 0.5, delta, ch, PR)
+            out["chi_per_step_s"] = time.perf_counter() - t0
     return out
 
 
 def case_jax() -> dict:
     import scalesync as ss
-    from scalesync._simulate import _jax
+    from scalesync._simulate._engines import _jax
 
     design = ss.design(ss.example(1).agent, coupling="partial")
     dev = _jax.device()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,10 +11,9 @@ from scipy import linalg
 
 import scalesync as ss
 from conftest import ALL_PROTOCOLS, SATURATED_T, rel_dev, saturated_case
-from scalesync._simulate import _fast
-from scalesync._simulate._fast import from_error, to_error
-from scalesync._simulate._kernel import kernel_for
-from scalesync._simulate._simulate import choose_engine, network_rate, stiffness_rate
+from scalesync._simulate._choose import network_rate, stiffness_rate
+from scalesync._simulate._coords import from_error, to_error
+from scalesync._simulate._engines._numba import _engine
 
 
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
@@ -118,18 +116,22 @@ def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
     net = ss.networks.scale_free(400, m=2, seed=7)
     kw = dict(t_final=20.0, seed=1, t_eval=[0.0, 10.0, 20.0], rtol=1e-11, progress=False)
     plain = ss.simulate(d, net, engine="numba", **kw)
-    monkeypatch.setattr(_fast, "REORDER_MIN", 10)
+    monkeypatch.setattr(_engine, "REORDER_MIN", 10)
     seen = []
-    original = _fast.locality_order
+    original = _engine.locality_order
 
     def spy(*args):
         perm = original(*args)
         seen.append(perm)
-        return np.arange(400)[::-1].copy() if perm is None else perm
+        return perm
 
-    monkeypatch.setattr(_fast, "locality_order", spy)
+    monkeypatch.setattr(_engine, "locality_order", spy)
     renumbered = ss.simulate(d, net, engine="numba", **kw)
-    assert seen  # the renumbering ran
+    again = ss.simulate(d, net, engine="numba", **kw)
+    assert len(seen) == 2 and not np.array_equal(seen[0], np.arange(400))
+    # the order is a function of the graph: the same input gives the same bits
+    np.testing.assert_array_equal(seen[0], seen[1])
+    np.testing.assert_array_equal(renumbered.x, again.x)
     # another summation order: the runs differ by at most twice the global error at rtol
     # 1e-11 (bound 5e6·rtol, as for the saturated reference runs above)
     assert rel_dev(renumbered, plain) < 5e-5
@@ -158,24 +160,50 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
     assert auto.settings["engine"] == "numba" and auto.settings["method"] == "RKC"
 
 
+def _chosen(d, net, **kw):
+    sim = ss.simulate(d, net, t_final=1.0, seed=0, progress=False, **kw)
+    return sim.settings["engine"], sim.settings["method"]
+
+
 def test_engine_selection():
     d = ss.design(ss.example(1).agent)
-    small = ss.ClosedLoop(d, ss.networks.paper_network(2))
-    assert choose_engine(small, "auto") == ("numba", "MR")
-    assert choose_engine(small, "RK45") == ("numba", "RK45")
-    assert choose_engine(small, "BDF") == ("scipy", "BDF")
-    assert choose_engine(small, "RKC") == ("numba", "RKC")
+    small = ss.networks.paper_network(2)
+    ss.simulate(d, small, t_final=1.0, seed=0, engine="numba", method="MR", progress=False)
+    assert _chosen(d, small) == ("numba", "MR")  # its kernel is cached now
+    assert _chosen(d, small, method="RK45") == ("numba", "RK45")
+    assert _chosen(d, small, method="BDF") == ("scipy", "BDF")
+    assert _chosen(d, small, method="RKC") == ("numba", "RKC")
     # loose tolerances: Dormand-Prince on the whole state; tight: multirate
-    assert choose_engine(small, "auto", 1e-3) == ("numba", "RK45")
-    assert choose_engine(small, "auto", 1e-4) == ("numba", "MR")
-    sim = ss.simulate(d, small.network, t_final=5.0, seed=0, rtol=1e-3, progress=False)
-    assert sim.settings["method"] == "RK45"
-    sim = ss.simulate(d, small.network, t_final=5.0, seed=0, rtol=1e-3, engine="numba",
-                      progress=False)  # fmt: skip
-    assert sim.settings["method"] == "RK45"
-    stiff_small = ss.ClosedLoop(d, ss.networks.star(200, direction="both"))
-    assert choose_engine(stiff_small, "auto") == ("scipy", "BDF")
+    assert _chosen(d, small, rtol=1e-3, engine="numba") == ("numba", "RK45")
+    assert _chosen(d, small, rtol=1e-4) == ("numba", "MR")
+    assert _chosen(d, ss.networks.star(200, direction="both")) == ("scipy", "BDF")
     assert set(ss.ENGINES) == {"numba", "scipy", "jax"}
+    info = ss.ENGINES["numba"].methods["RK45"]
+    assert info.batch and info.threads and info.default_rtol == 1e-8
+    assert ss.ENGINES["jax"].methods["RK45"].gpu and ss.ENGINES["scipy"].methods["BDF"].implicit
+
+
+def test_tiny_loop_without_a_cached_kernel_runs_on_scipy(tmp_path, monkeypatch):
+    """A newcomer's first run does not wait for a compilation: a loop of at most 200 states
+    whose kernel is not cached runs on DOP853 at the compiled engine's tolerance, and says
+    so. Both lie within their global error of the truth: about K·rtol with K up to 1e5 on
+    saturated runs; bound 5e6·rtol = 5e-2 of the initial error (measured 6e-6)."""
+    monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
+    # an agent of its own (3 states, 2 inputs, 2 outputs): no other test loads its kernel
+    A = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.5], [0.0, -1.5, 0.0]])
+    B = np.array([[1.0, 0.0], [0.0, 0.0], [0.5, 1.0]])
+    d = ss.design(ss.Agent(A, B, np.array([[1.0, 1.0, 0.0], [0.0, 0.3, 1.0]])))
+    net = ss.networks.paper_network(1)
+    kw = dict(t_final=40.0, seed=3, t_eval=SATURATED_T, progress=False)
+    first = ss.simulate(d, net, **kw)
+    assert (first.settings["engine"], first.settings["method"]) == ("scipy", "DOP853")
+    assert first.settings["rtol"] == 1e-8 and "not cached" in first.settings["choice"]
+    assert not list(tmp_path.glob("kernels/*.py"))  # nothing was compiled
+    compiled = ss.simulate(d, net, engine="numba", **kw)
+    assert (compiled.settings["engine"], compiled.settings["method"]) == ("numba", "MR")
+    again = ss.simulate(d, net, **kw)
+    assert again.settings["engine"] == "numba" and again.settings["method"] == "MR"
+    assert rel_dev(first, compiled) < 5e6 * 1e-8
 
 
 def test_stiff_agent_loop_stays_multirate_and_agrees():
@@ -183,12 +211,13 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     # part: the multirate method gives it to each agent's own steps
     loop = ss.ClosedLoop(ss.example(2).design(), ss.networks.paper_network(1))
     assert stiffness_rate(loop) > 100 > 50 > network_rate(loop)
-    assert choose_engine(loop, "auto") == ("numba", "MR")
-    assert choose_engine(loop, "auto", 1e-3) == ("numba", "MR")  # even at loose tolerances
+    assert _chosen(loop.design, loop.network, engine="numba") == ("numba", "MR")
+    # even at loose tolerances
+    assert _chosen(loop.design, loop.network, engine="numba", rtol=1e-3) == ("numba", "MR")
     kw = dict(t_final=40.0, seed=4, t_eval=SATURATED_T, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ss.StiffnessWarning)
-        auto = ss.simulate(loop.design, loop.network, **kw)
+        auto = ss.simulate(loop.design, loop.network, engine="numba", **kw)
     assert auto.settings["method"] == "MR"
     ref = ss.simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
                       **kw)  # fmt: skip
@@ -200,7 +229,8 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     [
         ({"engine": "fortran"}, "unknown engine 'fortran'.*'numba', 'scipy', 'jax'"),
         ({"engine": "numba", "method": "BDF"}, "engine 'numba' has methods"),
-        ({"engine": "scipy", "method": "RKC"}, "belongs to the compiled engine"),
+        ({"engine": "scipy", "method": "RKC"}, "engine 'scipy' has methods.*engine='numba'"),
+        ({"engine": 3}, "unknown engine 3"),
         ({"method": "Euler"}, "unknown method 'Euler'"),
     ],
 )
@@ -229,8 +259,6 @@ def test_threads_agree_with_one_thread(method, hubs, rtol):
     # error 5e6·1e-11) and the step count close (measured within 1 %; band 10 %)
     assert rel_dev(two, ref) < max(10 * rel_dev(one, ref), 5e-5)
     assert abs(two.stats["n_steps"] - one.stats["n_steps"]) <= 0.10 * one.stats["n_steps"]
-    assert "PARALLEL = True" in Path(kernel_for(d, np.ones(1), parallel=True).module.__file__
-                                     ).read_text()  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -253,19 +281,29 @@ def test_bad_threads(kwargs, match):
         ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
 
 
+def _kernel_texts(folder):
+    return {p: p.read_text() for p in (folder / "kernels").glob("scalesync_kernel_*.py")}
+
+
 def test_literal_kernel_is_generated_with_constants_and_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
     d = ss.design(ss.example(1).agent, coupling_gain=1.25)
-    k1 = kernel_for(d, np.array([0.75]), values="literal")
-    k2 = kernel_for(d, np.array([0.75]), values="literal")
-    assert k1.module is k2.module and k1.width == 6 and k1.partial
-    files = list((tmp_path / "kernels").glob("scalesync_kernel_*.py"))
-    assert len(files) == 1
-    text = files[0].read_text()
+    literal = ss.engines.NumbaEngine(values="literal")
+    kw = dict(t_final=1.0, seed=0, progress=False, saturation=0.75, method="RK45")
+    ss.simulate(d, ss.networks.paper_network(1), engine=literal, **kw)
+    ss.simulate(d, ss.networks.paper_network(2), engine=literal, **kw)
+    texts = _kernel_texts(tmp_path)
+    assert len(texts) == 1  # one kernel for one system and method, whatever the network
+    (text,) = texts.values()
     assert "min(max(u0, -(0.75)), (0.75))" in text  # the saturation level is a literal
     assert "(1.25)*" in text  # so is the coupling gain
     assert "PR[" not in text
-    assert kernel_for(d, np.array([0.5]), values="literal").module is not k1.module
+    # only what the method needs: Dormand-Prince, not the multirate or Chebyshev code
+    assert "def stage6(" in text and "def rkc_stage(" not in text and "def chi_f(" not in text
+    ss.simulate(d, ss.networks.paper_network(1), engine=literal, **(kw | {"saturation": 0.5}))
+    assert len(_kernel_texts(tmp_path)) == 2
+    with pytest.raises(ValueError, match="`values` must be one of"):
+        ss.engines.NumbaEngine(values="constant")
 
 
 def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
@@ -273,13 +311,14 @@ def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
     agent = ss.example(1).agent
     d1 = ss.design(agent, coupling_gain=1.25)
     d2 = ss.design(agent, coupling_gain=3.0, observer_decay=2.0)
-    k1, k2 = kernel_for(d1, np.array([0.75])), kernel_for(d2, np.array([0.5]))
-    assert k1.module is k2.module  # one compilation for both designs
-    assert 1.25 in k1.params and 0.75 in k1.params and 0.5 in k2.params
-    text = Path(k1.module.__file__).read_text()
+    kw = dict(t_final=1.0, seed=0, progress=False, engine="numba", method="MR")
+    ss.simulate(d1, ss.networks.paper_network(1), saturation=0.75, **kw)
+    ss.simulate(d2, ss.networks.paper_network(1), saturation=0.5, **kw)
+    texts = _kernel_texts(tmp_path)
+    assert len(texts) == 1  # one compilation for both designs
+    (text,) = texts.values()
     assert "1.25" not in text and "min(max(u0, -PR[" in text
-    with pytest.raises(ValueError, match="`values` must be one of"):
-        kernel_for(d1, np.array([0.75]), values="constant")
+    assert "def chi_f(" in text and "def rkc_stage(" not in text
 
 
 @pytest.mark.parametrize("method", ["MR", "RK45"])
@@ -287,24 +326,17 @@ def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
 def test_runtime_and_literal_kernels_agree(method):
     d = ss.design(ss.example(2).agent, coupling="partial", coupling_gain=1.5)
     net = ss.networks.scale_free(30, m=2, seed=3)
-    rng = np.random.default_rng(5)
-    W0 = rng.uniform(-20, 20, (30, 3 * d.agent.n))
-    out = {}
-    for values in ("literal", "runtime"):
-        out[values] = _fast.integrate_fast(
-            d, net.expanded_laplacian(), W0, gstart=np.array([0, 30]), scale=np.ones(1),
-            method=method,
-            t_final=20.0, rtol=1e-8, atol=1e-10, saturation=np.ones(d.agent.m),
-            records=None, max_points=50, record_states=False, until=None, values=values,
-        )  # fmt: skip
-    a, b = out["literal"], out["runtime"]
+    kw = dict(t_final=20.0, seed=5, ic_size=(1.0, 20.0), rtol=1e-8, method=method,
+              progress=False)  # fmt: skip
+    a = ss.simulate(d, net, engine=ss.engines.NumbaEngine(values="literal"), **kw)
+    b = ss.simulate(d, net, engine="numba", **kw)
     # the same arithmetic, with the numbers folded in or loaded: equal to rounding (they
     # were bit for bit equal here). Two compiled code paths may still order an operation
     # differently, which can move one accept/reject decision: steps within 2 %, final
     # states within the global error of rtol 1e-8 on this saturated run (about 1e-5 of
     # the initial entries; bound 1e-4)
-    assert abs(a.n_steps - b.n_steps) <= 0.02 * a.n_steps
-    assert np.abs(a.final - b.final).max() <= 1e-4 * np.abs(W0).max()
+    assert abs(a.stats["n_steps"] - b.stats["n_steps"]) <= 0.02 * a.stats["n_steps"]
+    assert np.abs(a.x[-1] - b.x[-1]).max() <= 1e-4 * np.abs(a.x[0]).max()
 
 
 def test_batch_members_match_single_runs():
@@ -372,16 +404,35 @@ def test_batch_networks_must_not_be_coupled():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(1)
     W0 = np.zeros((3, 6))
+    options = ss.engines.RunOptions(
+        t_final=1.0, method="RK45", rtol=1e-6, atol=1e-9, t_eval=np.array([0.0])
+    )
+    engine = ss.engines.NumbaEngine()
+    kw = dict(options=options)
     with pytest.raises(ValueError, match="block diagonal"):
-        _fast.integrate_each(
-            d, net.expanded_laplacian(), W0, gstart=np.array([0, 1, 3]), scale=np.ones(2),
-            t_final=1.0, rtol=1e-6, atol=1e-9, saturation=np.ones(1), records=np.array([0.0]),
-            until=None,
-        )  # fmt: skip
+        engine.run_batch(d, np.ones(1), net.expanded_laplacian(), W0,
+                         gstart=np.array([0, 1, 3]), scales=np.ones(2), **kw)  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        _fast.integrate_each(
-            d, net.expanded_laplacian(), W0, gstart=np.array([0, 3]), scale=np.ones(1),
-            t_final=1.0, rtol=1e-6, atol=1e-9, saturation=np.ones(1), records=np.array([0.0]),
-            until=None,
-        )  # fmt: skip
+        engine.run_batch(d, np.ones(1), net.expanded_laplacian(), W0, gstart=np.array([0, 3]),
+                         scales=np.ones(1), **kw)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("engine", "method"),
+    [("numba", "MR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"), ("jax", "RK45")],
+)
+def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
+    """Every engine stops at the first accepted step whose largest entry passes
+    DIVERGENCE·(1 + max |initial entry|), with the same message."""
+    if engine == "jax":
+        pytest.importorskip("jax")
+    from scalesync._simulate import _outcome
+
+    monkeypatch.setattr(_outcome, "DIVERGENCE", 1e-3)
+    d = ss.design(ss.example(1).agent)
+    sim = ss.simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
+                      method=method, progress=False)  # fmt: skip
+    assert sim.status == "diverged" and not sim.success
+    assert "the state became NaN, infinite or larger than" in sim.message
+    assert sim.stats["n_steps"] == 1

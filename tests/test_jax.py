@@ -7,7 +7,7 @@ import pytest
 
 import scalesync as ss
 from conftest import ALL_PROTOCOLS, SATURATED_T, rel_dev, saturated_case
-from scalesync._simulate import _jax
+from scalesync._simulate._engines import _jax
 
 pytest.importorskip("jax")
 
@@ -74,21 +74,6 @@ def test_jax_budgets():
     assert sim.stats["n_steps"] == 20 and 0.0 < sim.t[-1] < 500.0
     # the record closes with the state the run stopped at
     assert np.isfinite(sim.x[-1]).all()
-
-
-@pytest.mark.parametrize(("fill", "divergence", "steps"), [(1.0, 1e-3, 1), (np.nan, 1e8, 0)])
-def test_jax_divergence_is_reported(fill, divergence, steps):
-    """A state past the divergence bound, or not finite, ends the run as diverged."""
-    d = ss.design(ss.example(1).agent)
-    net = ss.networks.paper_network(1)
-    out = _jax.integrate_jax(
-        d, net.expanded_laplacian(), np.full((net.n_agents, 6), fill), t_final=1.0,
-        rtol=1e-6, atol=1e-9, saturation=np.ones(1), scale=1.0, records=None, max_points=10,
-        until=None, max_steps=None, max_wall_time=None, progress=False,
-        divergence=divergence,
-    )  # fmt: skip
-    assert out.status == "diverged" and "NaN, infinite or larger" in out.message
-    assert out.n_steps == steps
 
 
 def test_jax_warns_on_a_stiff_network():

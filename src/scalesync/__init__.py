@@ -40,6 +40,7 @@ from ._errors import (
     ScalesyncError,
 )
 from ._examples import PaperExample, example
+from ._files import package_version
 from ._floor import input_floor
 from ._network import Network
 from ._saturation import saturate
@@ -54,7 +55,7 @@ from ._simulate import (
 )
 from ._tuning import Tuning, tune
 
-__version__ = "0.1.0"
+__version__ = package_version()
 
 __all__ = [
     "ENGINES",

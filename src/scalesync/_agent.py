@@ -101,9 +101,10 @@ class Agent:
         ImportError
             Without python-control (extra ``control``).
         """
-        from ._control import agent_from_control
+        from ._control import matrices_from_control
 
-        return agent_from_control(sys, full_state=full_state, tolerances=tolerances)
+        A, B, C = matrices_from_control(sys, full_state=full_state)
+        return Agent(A, B, C, tolerances=tolerances)
 
     @property
     def kind(self) -> str:

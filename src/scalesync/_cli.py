@@ -41,7 +41,7 @@ _OUTPUTS = (
 
 def _prepare_out(out: str) -> Path:
     """Before any work: ``out`` can take the files and the figures can be drawn."""
-    from ._io import check_writable_folder
+    from ._files import check_writable_folder
     from .plotting import _pyplot
 
     folder = check_writable_folder(out, files=_OUTPUTS)
@@ -58,8 +58,9 @@ def _write_outputs(
 ) -> list[Path]:
     """Write the run's files; if that fails, keep the run in a safe place and say where."""
     from ._errors import ScalesyncError
-    from ._io import atomic_path, csv_plan
+    from ._files import atomic_path
     from ._memory import format_bytes
+    from ._simulate._files import csv_plan
     from .plotting import save_figures
 
     try:
@@ -175,7 +176,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             import pyarrow  # noqa: F401
         except ImportError as exc:
             raise ImportError("--parquet needs pyarrow: pip install 'scalesync[sweep]'") from exc
-    from ._io import check_writable_folder
+    from ._files import check_writable_folder
 
     check_writable_folder(args.out, files=("runs.parquet",) if args.parquet else ())
     campaign = sweep(

@@ -16,14 +16,13 @@ import numpy as np
 from ._saturation import saturate
 
 if TYPE_CHECKING:
-    from ._agent import Agent
     from ._design import Controller
 
 __all__ = [
-    "agent_from_control",
     "closed_loop_to_control",
     "controller_to_control",
     "import_control",
+    "matrices_from_control",
 ]
 
 
@@ -36,14 +35,9 @@ def import_control() -> Any:
     return control
 
 
-def agent_from_control(sys: Any, *, full_state: bool = False, **kwargs: Any) -> Agent:
-    """An :class:`Agent` from a continuous-time ``control.StateSpace`` ``(A, B, C, 0)``.
-
-    ``full_state=True`` ignores ``C`` (full-state coupling, ``C = I``). Other keywords go
-    to :class:`Agent`.
-    """
-    from ._agent import Agent
-
+def matrices_from_control(sys: Any, *, full_state: bool = False) -> tuple[Any, Any, Any]:
+    """``(A, B, C)`` of an agent from a continuous-time ``control.StateSpace``
+    ``(A, B, C, 0)``, checked; ``C`` is None with ``full_state=True`` (``C = I``)."""
     control = import_control()
     if isinstance(sys, control.TransferFunction):
         raise TypeError(
@@ -67,7 +61,7 @@ def agent_from_control(sys: Any, *, full_state: bool = False, **kwargs: Any) -> 
             "pass a model with D = 0"
         )
     C = None if full_state else np.asarray(sys.C)
-    return Agent(np.asarray(sys.A), np.asarray(sys.B), C, **kwargs)
+    return np.asarray(sys.A), np.asarray(sys.B), C
 
 
 def _names(base: str, count: int) -> list[str]:

@@ -39,12 +39,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy import optimize
 
 from . import _network as networks
 from ._agent import Agent
 from ._design import Design, design
+from ._design._design import DESIGNERS, TUNERS
 from ._network import Network
 from ._progress import progress_bar
 from ._simulate import simulate
@@ -114,41 +114,12 @@ def training_networks(seed: int = 0) -> list[Network]:
     ]
 
 
-_GAINS = {
-    "double_integrator": ("a", "b"),
-    "mixed": ("r", "p", "rho"),
-    "neutrally_stable": ("rho",),
-}
-
-
-def _names(kind: str, coupling: str) -> tuple[str, ...]:
-    partial = ("observer_decay",) if coupling == "partial" else ()
-    return (*_GAINS[kind], "coupling_gain", *partial)
-
-
-def _mixed_parts(base: Design) -> tuple[Any, NDArray[np.float64], NDArray[np.float64]]:
-    """The default design's block form, ``R⁰`` and ``S⁰`` (``sym``/``skew`` of ``K B̃``)."""
-    from ._design._mixed import zero_block_count
-    from ._design._structure import block_form, mixed_form_from_gamma
-
-    agent, g = base.agent, base.gains
-    assert g.K is not None and g.Gamma_x is not None
-    q = zero_block_count(agent.A, rtol=agent.report.tolerances.rank)
-    form = mixed_form_from_gamma(agent.A, agent.B, g.Gamma_x, q=q)
-    KB = g.K @ form.B_tilde
-    w = form.slices["omega"]
-    skew_w = np.zeros_like(KB)
-    if form.n_omega:
-        A_w = block_form(form.A_tilde, q, form.m)[w, w]
-        B_w = form.B_tilde[w]
-        skew_w = -B_w.T @ np.linalg.inv(A_w) @ B_w
-    R0 = -0.5 * (KB + KB.T)
-    S0 = 0.5 * (KB - KB.T) - 0.5 * (skew_w - skew_w.T)
-    return form, R0, S0
+def _names(base: Design) -> tuple[str, ...]:
+    partial = ("observer_decay",) if base.coupling == "partial" else ()
+    return (*DESIGNERS[base.protocol.kind].tuning_names, "coupling_gain", *partial)
 
 
 def _candidate(base: Design, values: dict[str, float]) -> Design:
-    g = base.gains
     kwargs: dict[str, Any] = {
         "coupling": base.coupling,
         "kind": base.protocol.kind,
@@ -156,33 +127,13 @@ def _candidate(base: Design, values: dict[str, float]) -> Design:
     }
     if "observer_decay" in values:
         kwargs["observer_decay"] = values["observer_decay"]
-    m = base.agent.m
-    if base.protocol.kind == "double_integrator":
-        K = np.hstack([-values["a"] * np.eye(m), -values["b"] * np.eye(m)])
-        return design(base.agent, K=K, Gamma_x=g.Gamma_x, rho=1.0, **kwargs)
-    if base.protocol.kind == "mixed":
-        from ._design._mixed import gains_from_family
-
-        form, R0, S0 = _mixed_parts(base)
-        assert g.P_d is not None
-        P_d = values["p"] * g.P_d
-        K = gains_from_family(form, P_d, values["r"] * R0, S0)
-        return design(base.agent, K=K, Gamma_x=g.Gamma_x, P_d=P_d, rho=values["rho"], **kwargs)
-    return design(base.agent, P=g.P, rho=values["rho"], **kwargs)
+    gains = DESIGNERS[base.protocol.kind].tuning_gains(base, values)
+    return design(base.agent, **kwargs, **gains)
 
 
 def _start(base: Design) -> dict[str, float]:
-    values: dict[str, float] = {"coupling_gain": base.coupling_gain}
-    if base.protocol.kind == "double_integrator":
-        K = base.gains.K
-        assert K is not None
-        m = base.agent.m
-        values["a"] = float(-np.mean(np.diag(K[:, :m]))) * base.rho
-        values["b"] = float(-np.mean(np.diag(K[:, m:]))) * base.rho
-    else:
-        values["rho"] = base.rho
-    if base.protocol.kind == "mixed":
-        values["r"] = values["p"] = 1.0
+    values = {"coupling_gain": base.coupling_gain}
+    values |= DESIGNERS[base.protocol.kind].tuning_start(base)
     if base.coupling == "partial":
         values["observer_decay"] = 0.5  # the default of design()
     return values
@@ -292,7 +243,7 @@ def tune(
         raise ValueError("`training` is empty: pass networks, or leave it out for the default")
     base = design(agent, coupling=coupling)
     nets = given if given is not None else training_networks(seed)
-    names = _names(base.protocol.kind, base.coupling)
+    names = _names(base)
     start = _start(base)
     x0 = np.log([start[n] for n in names])
     history: list[tuple[dict[str, float], float]] = []
@@ -364,3 +315,6 @@ def tune(
         history=tuple(history),
     )
     return dataclasses.replace(tuned, tuning=info)
+
+
+TUNERS["fast"] = tune

@@ -16,16 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from ._io import (
-    atomic_path,
-    check_consistent,
-    design_from_record,
-    design_record,
-    network_from_record,
-    network_record,
-    simulation_from_parts,
-    versions,
-)
+from ._files import atomic_path, versions
+from ._records import design_from_record, design_record, network_from_record, network_record
+from ._simulate._files import FORMAT, check_consistent, simulation_from_parts
 
 __all__ = [
     "batch_to_xarray",
@@ -35,8 +28,6 @@ __all__ = [
     "simulation_to_netcdf",
     "simulation_to_xarray",
 ]
-
-FORMAT = "scalesync.simulation"
 
 
 def import_xarray() -> Any:
@@ -100,8 +91,9 @@ def simulation_to_xarray(sim: Any) -> Any:
     return ds
 
 
-def simulation_from_xarray(ds: Any) -> Any:
-    """The :class:`Simulation` of a Dataset from :func:`simulation_to_xarray` (or a file)."""
+def simulation_from_xarray(cls: type, ds: Any) -> Any:
+    """The :class:`Simulation` (``cls``) of a Dataset from :func:`simulation_to_xarray` (or
+    a file)."""
     from ._errors import ScalesyncError
 
     if ds.attrs.get("format") != FORMAT:
@@ -111,6 +103,7 @@ def simulation_from_xarray(ds: Any) -> Any:
         )
     arrays = {k: ds[k].values for k in ("x", "xr", "controller", "u")}
     sim = simulation_from_parts(
+        cls,
         arrays | {"t": ds["time"].values},
         design=design_from_record(json.loads(ds.attrs["design"])),
         network=network_from_record(json.loads(ds.attrs["network"])),
@@ -132,11 +125,11 @@ def simulation_to_netcdf(sim: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
-def open_netcdf(path: str | os.PathLike[str]) -> Any:
-    """Read a file of :func:`simulation_to_netcdf` back into a :class:`Simulation`."""
+def open_netcdf(cls: type, path: str | os.PathLike[str]) -> Any:
+    """Read a file of :func:`simulation_to_netcdf` back into a :class:`Simulation` (``cls``)."""
     xr = import_xarray()
     with xr.open_dataset(path, engine="h5netcdf") as ds:
-        return simulation_from_xarray(ds.load())
+        return simulation_from_xarray(cls, ds.load())
 
 
 def batch_to_xarray(batch: Any) -> Any:

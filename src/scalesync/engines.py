@@ -10,12 +10,17 @@ docs/simulation.md ("Adding a method").
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._simulate._engines._base import Engine, Start
 from ._simulate._engines._registry import ENGINES, EngineInfo, MethodInfo
 from ._simulate._options import RunOptions
 from ._simulate._outcome import DIVERGENCE, EVENT_TOL, Outcome, Status
+
+if TYPE_CHECKING:
+    from ._simulate._engines._jax import JaxEngine
+    from ._simulate._engines._numba._engine import NumbaEngine
+    from ._simulate._engines._scipy import ScipyEngine
 
 __all__ = [
     "DIVERGENCE",

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ._io import atomic_path
+from ._files import atomic_path
 from ._simulate import Simulation
 
 __all__ = ["plot_inputs", "plot_states", "plot_sync_error", "save_figures"]

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .._io import atomic_path, check_writable_folder
+from .._files import atomic_path, check_writable_folder
 from ._sweep import Campaign, open_campaign
 
 __all__ = ["report"]

@@ -43,8 +43,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -55,7 +53,8 @@ import numpy as np
 from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
 from .._simulate._options import LARGEST_STATE
-from .._toml import ScenarioError, Source, call, parse_toml
+from .._toml import ScenarioError, Source, parse_toml
+from ._checks import check_family, simulation_value, spec_to_toml
 from ._families import FAMILIES
 
 __all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
@@ -279,7 +278,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
                     f"family {f!r} exists only for sizes {allowed_sizes}; got {bad}",
                 )
     for f, given in fam.items():
-        _check_family(src, f, given, sizes)
+        check_family(src, f, given, sizes)
     seeds = data["sweep"].get("seeds", 1)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise src.error("sweep", "seeds", f"must be an integer >= 1; got {seeds!r}")
@@ -299,7 +298,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         )
     sim = dict(_SIM_DEFAULTS)
     for k, v in data.get("simulation", {}).items():
-        sim[k] = _simulation_value(src, k, v)
+        sim[k] = simulation_value(src, k, v)
     trajectories = camp.get("trajectories", False)
     if not isinstance(trajectories, bool):
         raise src.error("campaign", "trajectories", f"must be true or false; got {trajectories!r}")
@@ -320,60 +319,6 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
     )
 
 
-def _check_family(
-    src: Source, family: str, params: dict[str, Any], sizes: tuple[int, ...]
-) -> None:
-    """The parameters of one family, checked now (not once per run on the workers), and
-    one small network built with them."""
-    table = f"families.{family}"
-    for key, value in params.items():
-        number = not isinstance(value, bool) and isinstance(value, int | float)
-        if key in ("m", "n_roots") and not (number and isinstance(value, int) and value >= 1):
-            raise src.error(table, key, f"must be an integer >= 1; got {value!r}")
-        if key == "extra_edges_per_agent" and not (number and 0 <= value <= 1e3):
-            raise src.error(table, key, f"must be a number in [0, 1000]; got {value!r}")
-        if key == "mean_degree" and not (number and 0 < value < math.inf):
-            raise src.error(table, key, f"must be a finite number > 0; got {value!r}")
-        if key == "direction" and value not in ("out", "both"):
-            raise src.error(table, key, f"must be 'out' or 'both'; got {value!r}")
-    if "n_roots" in params and params["n_roots"] > min(sizes):
-        raise src.error(
-            table,
-            "n_roots",
-            f"{params['n_roots']} roots exceed the smallest size {min(sizes)} in [sweep] sizes",
-        )
-    small = min(min(sizes), 64)
-    if FAMILIES[family].sizes is not None:
-        small = min(sizes)
-    try:
-        FAMILIES[family].build(small, np.random.SeedSequence(0), params)
-    except (ValueError, TypeError) as exc:
-        raise src.error("sweep", "sizes", f"family {family!r}: {exc}") from exc
-
-
-def _simulation_value(src: Source, key: str, value: Any) -> Any:
-    """One [simulation] value, checked as every run would check it (so a bad value is one
-    error now, not one stored ``error`` per run after the cluster started)."""
-    from .._simulate import _options as opt
-    from .._simulate._engines._registry import method_names
-    from .._validation import as_count, as_positive_float
-
-    if key == "method":
-        known = ["auto", *method_names()]
-        if value not in known:
-            raise src.error("simulation", key, f"unknown method {value!r}; choose one of {known}")
-        return value
-    checks: dict[str, Callable[[Any], Any]] = {
-        "tol": lambda v: opt.check_level(v, "tol"),
-        "rtol": opt.check_rtol,
-        "max_points": opt.check_max_points,
-        "max_steps": lambda v: as_count(v, "max_steps"),
-    }
-    check = checks.get(key, lambda v: as_positive_float(v, key))
-    call(src, "simulation", key, check, value)
-    return value
-
-
 def load_campaign(path_or_name: str | Path) -> CampaignSpec:
     """Read a campaign file, or a built-in campaign by name (:data:`BUILTIN`)."""
     if (
@@ -391,43 +336,6 @@ def load_campaign(path_or_name: str | Path) -> CampaignSpec:
             f"cannot read campaign {p}: {exc.strerror} (built-in campaigns: {', '.join(BUILTIN)})"
         ) from exc
     return parse_campaign(text, p)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    return json.dumps(value)
-
-
-def spec_to_toml(spec: CampaignSpec) -> str:
-    """A campaign file that :func:`parse_campaign` reads back as ``spec``."""
-    lines = [
-        "[campaign]",
-        f"name = {_toml_value(spec.name)}",
-        f"seed = {spec.seed}",
-        f"trajectories = {_toml_value(spec.trajectories)}",
-        "",
-        "[agent]",
-    ]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.agent.items()]
-    lines += ["", "[design]", 'gains = "designed"']
-    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.design.items()]
-    lines += [
-        "",
-        "[sweep]",
-        f"families = {_toml_value(list(spec.families))}",
-        f"sizes = {_toml_value(list(spec.sizes))}",
-        f"seeds = {spec.seeds}",
-        f"ic_magnitudes = {_toml_value(list(spec.ic_magnitudes))}",
-        f"rho = {_toml_value(list(spec.rhos))}",
-    ]
-    for family, params in spec.families.items():
-        if params:
-            lines += ["", f"[families.{family}]"]
-            lines += [f"{k} = {_toml_value(v)}" for k, v in params.items()]
-    lines += ["", "[simulation]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in spec.simulation.items()]
-    return "\n".join(lines) + "\n"
 
 
 def campaign_for(

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ScalesyncError
-from .._io import check_writable_folder, versions
+from .._files import check_writable_folder, versions
 from .._progress import progress_bar
 from .._validation import as_count
 from ._run import RECORD_FIELDS, run_task
@@ -81,7 +81,7 @@ class Campaign:
 
     def to_parquet(self, path: str | Path | None = None) -> Path:
         """Export the table to Parquet (default ``<folder>/runs.parquet``), atomically."""
-        from .._io import atomic_path
+        from .._files import atomic_path
 
         target = Path(path) if path is not None else self.folder / "runs.parquet"
         with atomic_path(target, suffix=".parquet") as tmp:

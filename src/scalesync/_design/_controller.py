@@ -140,7 +140,7 @@ class Controller:
 
     def save(self, path: str | Path) -> Path:
         """Write :meth:`to_dict` as JSON to ``path`` (atomically) and return the path."""
-        from .._io import atomic_path
+        from .._files import atomic_path
 
         path = Path(path)
         with atomic_path(path, suffix=".json") as tmp:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +21,12 @@ from ._neutral import NeutralDesigner
 from ._observer import check_observer, design_observer
 from ._protocol import GAIN_NAMES, Designer, Gains, ProtocolSpec, protocol_for
 
-__all__ = ["DESIGNERS", "Design", "design"]
+__all__ = ["DESIGNERS", "TUNERS", "Design", "design"]
+
+#: ``design(..., tune=name)`` calls ``TUNERS[name](agent, coupling=..., seed=...)``; the
+#: tuner (:mod:`scalesync._tuning`, above this module) fills it in when it is imported, so
+#: that designing imports neither the tuner nor the simulator.
+TUNERS: dict[str, Callable[..., Any]] = {}
 
 #: The designer of each agent class.
 DESIGNERS: dict[str, Designer] = {
@@ -252,9 +258,8 @@ def design(
         given += [k for k, v in fixed.items() if v]
         if given:
             raise ValueError(f"`tune='fast'` chooses the gains itself; do not pass {given}")
-        from .._tuning import tune as run_tuning  # tuning simulates: imported only when asked
-
-        return run_tuning(agent, coupling=coupling, seed=seed)
+        # the tuner sits above design and simulation; it registers itself here
+        return TUNERS["fast"](agent, coupling=coupling, seed=seed)
     rho = as_positive_float(rho, "rho")
     observer_decay = as_positive_float(observer_decay, "observer_decay")
     target_decay = as_positive_float(target_decay, "target_decay")

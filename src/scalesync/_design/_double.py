@@ -71,6 +71,21 @@ class DoubleIntegratorDesigner(Designer):
         how["P_d"] = "supplied" if "P_d" in supplied else "-K1"
         return {"K": K, "Gamma_x": Gamma, "P_d": P_d}, how
 
+    tuning_names = ("a", "b")
+
+    def tuning_start(self, base: Any) -> dict[str, float]:
+        K, m = base.gains.K, base.agent.m
+        return {
+            "a": float(-np.mean(np.diag(K[:, :m]))) * base.rho,
+            "b": float(-np.mean(np.diag(K[:, m:]))) * base.rho,
+        }
+
+    def tuning_gains(self, base: Any, values: dict[str, float]) -> dict[str, Any]:
+        """``K = [-a I, -b I]`` (with ``ρ = 1``), the same ``Γ_x``."""
+        m = base.agent.m
+        K = np.hstack([-values["a"] * np.eye(m), -values["b"] * np.eye(m)])
+        return {"K": K, "Gamma_x": base.gains.Gamma_x, "rho": 1.0}
+
     def check(self, agent: Agent, gains: dict[str, Matrix]) -> list[Check]:
         m = agent.m
         Gamma, K, P_d = gains["Gamma_x"], gains["K"], gains["P_d"]

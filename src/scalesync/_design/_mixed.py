@@ -221,6 +221,24 @@ def zero_block_count(A: Matrix, *, rtol: float) -> int:
     return r1.rank - r2.rank
 
 
+def _family_parts(base: Any) -> tuple[MixedForm, Matrix, Matrix]:
+    """The default design's block form, ``R⁰`` and ``S⁰`` (``sym``/``skew`` of ``K B̃``)."""
+    agent, g = base.agent, base.gains
+    assert g.K is not None and g.Gamma_x is not None
+    q = zero_block_count(agent.A, rtol=agent.report.tolerances.rank)
+    form = mixed_form_from_gamma(agent.A, agent.B, g.Gamma_x, q=q)
+    KB = g.K @ form.B_tilde
+    w = form.slices["omega"]
+    skew_w = np.zeros_like(KB)
+    if form.n_omega:
+        A_w = block_form(form.A_tilde, q, form.m)[w, w]
+        B_w = form.B_tilde[w]
+        skew_w = -B_w.T @ np.linalg.inv(A_w) @ B_w
+    R0 = -0.5 * (KB + KB.T)
+    S0 = 0.5 * (KB - KB.T) - 0.5 * (skew_w - skew_w.T)
+    return form, R0, S0
+
+
 class MixedDesigner(Designer):
     """Designer of Protocols 5 and 6."""
 
@@ -284,6 +302,19 @@ class MixedDesigner(Designer):
         if "Gamma_x" not in supplied:
             how["Gamma_x"] += " (rows of each oscillator pair scaled)"
         return {"K": result.K, "Gamma_x": result.Gamma_x, "P_d": result.P_d}, how
+
+    tuning_names = ("r", "p", "rho")
+
+    def tuning_start(self, base: Any) -> dict[str, float]:
+        return {"r": 1.0, "p": 1.0, "rho": float(base.rho)}
+
+    def tuning_gains(self, base: Any, values: dict[str, float]) -> dict[str, Any]:
+        """``P_d → p P_d`` and the symmetric part of ``K B̃`` scaled by ``r``, its skew part
+        kept (:func:`gains_from_family`), in the default design's block form."""
+        form, R0, S0 = _family_parts(base)
+        P_d = values["p"] * base.gains.P_d
+        K = gains_from_family(form, P_d, values["r"] * R0, S0)
+        return {"K": K, "Gamma_x": base.gains.Gamma_x, "P_d": P_d, "rho": values["rho"]}
 
     def check(self, agent: Agent, gains: dict[str, Matrix]) -> list[Check]:
         q = zero_block_count(agent.A, rtol=agent.report.tolerances.rank)

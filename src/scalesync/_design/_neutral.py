@@ -113,6 +113,15 @@ class NeutralDesigner(Designer):
             "stable part, eigenspace weight on the imaginary-axis part; scaled to ||BᵀP|| = 1"
         }
 
+    tuning_names = ("rho",)
+
+    def tuning_start(self, base: Any) -> dict[str, float]:
+        return {"rho": float(base.rho)}
+
+    def tuning_gains(self, base: Any, values: dict[str, float]) -> dict[str, Any]:
+        """The low-gain family: the same ``P``, another ``ρ``."""
+        return {"P": base.gains.P, "rho": values["rho"]}
+
     def check(self, agent: Agent, gains: dict[str, Matrix]) -> list[Check]:
         return check_P(agent.A, gains["P"])
 

@@ -117,13 +117,27 @@ class Gains:
 class Designer(ABC):
     """Designs and checks the gains of one agent class (the state-feedback part).
 
-    Subclasses set ``kind`` and ``gain_names`` and implement :meth:`_design`,
-    :meth:`check` and :meth:`feedback`. The observer gain ``F`` is common to all classes
-    and handled by :func:`scalesync.design`.
+    Subclasses set ``kind``, ``gain_names`` and ``tuning_names`` and implement
+    :meth:`_design`, :meth:`check`, :meth:`feedback` and the class's tuning space
+    (:meth:`tuning_start`, :meth:`tuning_gains`). The observer gain ``F`` is common to all
+    classes and handled by :func:`scalesync.design`; so are the coupling gain and the
+    observer's decay, which every class tunes too.
     """
 
     kind: ClassVar[str]
     gain_names: ClassVar[tuple[str, ...]]
+    #: The class's free parameters, as :func:`scalesync.tune` searches them (all > 0).
+    tuning_names: ClassVar[tuple[str, ...]]
+
+    @abstractmethod
+    def tuning_start(self, base: Any) -> dict[str, float]:
+        """The values of :attr:`tuning_names` that give the design ``base`` back."""
+
+    @abstractmethod
+    def tuning_gains(self, base: Any, values: dict[str, float]) -> dict[str, Any]:
+        """The gains and ``rho`` (keywords of :func:`scalesync.design`) of the candidate
+        ``values`` of :attr:`tuning_names`, within the family the class's theorem covers
+        around the design ``base``."""
 
     @abstractmethod
     def _design(

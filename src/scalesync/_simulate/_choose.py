@@ -12,6 +12,7 @@ import warnings
 
 import numpy as np
 
+from ._engines._registry import ENGINES
 from ._model import ClosedLoop
 
 __all__ = [
@@ -92,8 +93,11 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
     return "RK45" if loose and stiffness_rate(loop) <= STIFF_RATE else "MR"
 
 
-def choose(loop: ClosedLoop, engine: str, method: str, rtol: float | None) -> tuple[str, str, str]:
-    """The engine, method and reason of ``simulate(engine=engine, method=method)``.
+def choose(
+    loop: ClosedLoop, engine: str, method: str, rtol: float | None
+) -> tuple[str, str, str, float]:
+    """The engine, method, reason and default ``rtol`` of ``simulate(engine=engine,
+    method=method)``.
 
     With ``engine="auto"``: the compiled engine's :func:`fast_method` while the network
     part is not stiff (a stiff agent loop costs the multirate method only each agent's own
@@ -101,27 +105,36 @@ def choose(loop: ClosedLoop, engine: str, method: str, rtol: float | None) -> tu
     is small enough for its sparse LU, else the compiled Runge-Kutta-Chebyshev; a method
     only SciPy has goes to SciPy. A loop of at most :data:`TINY_SIZE` states whose compiled
     kernel is not cached runs on SciPy's DOP853 instead of compiling (a newcomer's first
-    run, or a new agent's): the same tolerance, well within it of the compiled result.
+    run, or a new agent's), at the compiled method's default tolerance.
     """
-    from ._engines._registry import ENGINES
+    engine, method, why, tol_of = _choose(loop, engine, method, rtol)
+    return engine, method, why, ENGINES[tol_of[0]].methods[tol_of[1]].default_rtol
 
+
+def _choose(
+    loop: ClosedLoop, engine: str, method: str, rtol: float | None
+) -> tuple[str, str, str, tuple[str, str]]:
+    """:func:`choose`, with the engine and method whose default tolerance applies."""
     if engine != "auto":
         if method != "auto":
-            return engine, method, "as asked"
+            return engine, method, "as asked", (engine, method)
         if engine == "scipy":
-            return engine, choose_method(loop), "SciPy's default for this loop's rates"
+            chosen = choose_method(loop)
+            return engine, chosen, "SciPy's default for this loop's rates", (engine, chosen)
         if engine == "jax":
-            return engine, "RK45", "the JAX engine's one method"
-        return engine, fast_method(loop, rtol), "the compiled engine's default for this loop"
+            return engine, "RK45", "the JAX engine's one method", (engine, "RK45")
+        chosen = fast_method(loop, rtol)
+        return engine, chosen, "the compiled engine's default for this loop", (engine, chosen)
     if method != "auto":
         if method in ENGINES["numba"].methods:
-            return "numba", method, "the compiled engine has this method"
-        return "scipy", method, "only SciPy has this method"
+            return "numba", method, "the compiled engine has this method", ("numba", method)
+        return "scipy", method, "only SciPy has this method", ("scipy", method)
     if network_rate(loop) > STIFF_RATE and loop.size <= IMPLICIT_MAX_SIZE:
-        return "scipy", "BDF", "the network part is stiff and the state small: implicit BDF"
+        why = "the network part is stiff and the state small: implicit BDF"
+        return "scipy", "BDF", why, ("scipy", "BDF")
     chosen = fast_method(loop, rtol)
     if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE:
-        from ._engines._numba._engine import kernel_is_cached
+        from ._engines._numba._cache import kernel_is_cached  # imports no Numba
 
         if not kernel_is_cached(loop.design, loop.saturation, chosen):
             return (
@@ -129,8 +142,9 @@ def choose(loop: ClosedLoop, engine: str, method: str, rtol: float | None) -> tu
                 "DOP853",
                 f"a loop of {loop.size} states whose compiled kernel ({chosen}) is not cached "
                 "yet: SciPy's DOP853 instead of compiling it",
+                ("numba", chosen),  # at the compiled method's tolerance
             )
-    return "numba", chosen, "the compiled engine's default for this loop"
+    return "numba", chosen, "the compiled engine's default for this loop", ("numba", chosen)
 
 
 def warn_if_stiff(loop: ClosedLoop, engine: str, method: str) -> None:

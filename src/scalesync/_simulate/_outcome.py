@@ -10,10 +10,10 @@ agree on which runs diverge).
 
 The ``until`` event is located on the last step's interpolant by the Illinois variant of
 regula falsi (:func:`locate`): the fraction ``x`` of the step it returns is within
-:data:`EVENT_TOL` of the crossing of the interpolant, and the error there is at or below the
-level (the returned point is the end of the bracket where the error is at or below it). The interpolant itself is as
-accurate as the integration (its dense output), so the event time is as accurate as the
-trajectory. The compiled engine runs the same functions (:data:`KERNEL_FUNCTIONS`),
+:data:`EVENT_TOL` of the crossing of the interpolant, and the error there is at or below
+the level (the returned point is the end of the bracket where it is). The interpolant
+itself is as accurate as the integration (its dense output), so the event time is as
+accurate as the trajectory. The compiled engine runs the same functions (:data:`KERNEL_FUNCTIONS`),
 compiled into its kernel module.
 """
 

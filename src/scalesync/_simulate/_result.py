@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from .._design import Design
 from .._network import Network
 from .._validation import as_positive_float
+from ._files import load_simulation, save_simulation, simulation_to_csv
 from ._options import check_level
 
 __all__ = ["Simulation"]
@@ -134,16 +135,12 @@ class Simulation:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write to a self-describing HDF5 file (atomically); read back with :meth:`load`."""
-        from .._io import save_simulation
-
         return save_simulation(self, path)
 
     @staticmethod
     def load(path: str | os.PathLike[str]) -> Simulation:
         """Read a file written by :meth:`save` (the design is re-checked)."""
-        from .._io import load_simulation
-
-        sim: Simulation = load_simulation(path)
+        sim: Simulation = load_simulation(Simulation, path)
         return sim
 
     def to_xarray(self) -> Any:
@@ -163,7 +160,7 @@ class Simulation:
         """The run held by a Dataset of :meth:`to_xarray` (the design is re-checked)."""
         from .._xarray import simulation_from_xarray
 
-        sim: Simulation = simulation_from_xarray(ds)
+        sim: Simulation = simulation_from_xarray(Simulation, ds)
         return sim
 
     def to_netcdf(self, path: str | os.PathLike[str]) -> Path:
@@ -178,7 +175,7 @@ class Simulation:
         """Read a file written by :meth:`to_netcdf`."""
         from .._xarray import open_netcdf
 
-        sim: Simulation = open_netcdf(path)
+        sim: Simulation = open_netcdf(Simulation, path)
         return sim
 
     def to_csv(
@@ -207,7 +204,6 @@ class Simulation:
         -------
         Path
         """
-        from .._io import simulation_to_csv
 
         return simulation_to_csv(self, path, every=every, agents=agents, progress=progress)
 

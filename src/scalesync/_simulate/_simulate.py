@@ -292,7 +292,7 @@ def simulate(
     )
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
-    engine_name, method, choice = choose(
+    engine_name, method, choice, default_rtol = choose(
         loop, engine_name if instance is None else instance.name, method, rtol
     )
     info = ENGINES[engine_name].methods[method]
@@ -304,7 +304,7 @@ def simulate(
     if requested == "auto":
         warn_if_stiff(loop, engine_name, method)
     if rtol is None:
-        rtol = info.default_rtol
+        rtol = default_rtol
     z0 = loop.pack(start.x0, start.controller0, start.xr0)
     if atol is None:
         atol = 1e-3 * rtol * max(1.0, float(np.abs(z0).max()))
@@ -315,7 +315,9 @@ def simulate(
         rtol=rtol,
         atol=atol,
         t_eval=t_eval_,
-        max_points=max_points if engine_name == "scipy" else record_points(max_points, N * (n + nc)),
+        max_points=max_points
+        if engine_name == "scipy"
+        else record_points(max_points, N * (n + nc)),
         until=until,
         max_steps=max_steps,
         max_wall_time=max_wall_time,

@@ -76,6 +76,8 @@ class Engine(ABC):
 
     def require(self) -> None:
         """Raise :class:`ImportError`, saying what to install, when not :meth:`available`."""
+        if not self.available():
+            raise ImportError(f"engine {self.name!r} is not available here")
 
     @abstractmethod
     def run(self, loop: ClosedLoop, start: Start, options: RunOptions) -> Outcome:

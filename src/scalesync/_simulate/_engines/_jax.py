@@ -298,7 +298,11 @@ def _integrate(jax: Any, design: Design, saturation: Array, Lbar: sparse.csr_arr
     evenly spaced times) from the dense output, the event located on it."""
     jnp = jax.numpy
     t_final, rtol, atol, max_steps, max_wall_time = (
-        o.t_final, o.rtol, o.atol, o.max_steps, o.max_wall_time
+        o.t_final,
+        o.rtol,
+        o.atol,
+        o.max_steps,
+        o.max_wall_time,
     )
     partial = design.coupling == "partial"
     fns = _cached_functions(jax, design, np.asarray(saturation, dtype=np.float64), partial)
@@ -384,8 +388,10 @@ def _integrate(jax: Any, design: Design, saturation: Array, Lbar: sparse.csr_arr
         t_end = t_event = float(carry["t_old"]) + x * h_last
         final = fns["dense"](W_old, Ks, h_last, x)
         got = int(np.searchsorted(rec_t, t_end, side="left"))
-    message = status_message(status, t=t_end, t_final=t_final, bound=bound,
-                             max_steps=max_steps, max_wall_time=max_wall_time if wall else None)  # fmt: skip
+    message = status_message(
+        status, t=t_end, t_final=t_final, bound=bound, max_steps=max_steps,
+        max_wall_time=max_wall_time if wall else None,
+    )  # fmt: skip
     states = np.asarray(rec_W[:got])
     t_rec = rec_t[:got].copy()
     final_np = np.asarray(final)

@@ -75,10 +75,13 @@ class EngineInfo:
     def engine(self) -> Engine:
         """An instance of the engine (its module imported now)."""
         module, _, cls = self.target.partition(":")
-        return getattr(importlib.import_module(module), cls)()  # type: ignore[no-any-return]
+        engine: Engine = getattr(importlib.import_module(module), cls)()
+        return engine
 
 
-def _engine(name: str, target: str, summary: str, methods: list[MethodInfo], extra=None):  # type: ignore[no-untyped-def]
+def _engine(
+    name: str, target: str, summary: str, methods: list[MethodInfo], extra: str | None = None
+) -> EngineInfo:
     return EngineInfo(name, target, summary, MappingProxyType({m.name: m for m in methods}), extra)
 
 

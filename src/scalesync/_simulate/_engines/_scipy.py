@@ -9,6 +9,7 @@ divergence rule and a progress bar.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,13 @@ SOLVERS: dict[str, type[integrate.OdeSolver]] = {
     "Radau": integrate.Radau,
     "LSODA": integrate.LSODA,
 }
+
+
+def _on_step(
+    gap: Callable[[Vector], float], dense: Callable[[float], Vector], t0: float, h: float
+) -> Callable[[float], float]:
+    """``gap`` at fraction ``x`` of the step from ``t0`` of length ``h``, on its dense output."""
+    return lambda x: gap(dense(t0 + x * h))
 
 
 class ScipyEngine(Engine):
@@ -94,9 +102,8 @@ class ScipyEngine(Engine):
                     g_new = gap(z)
                     if g_old > 0 >= g_new:
                         dense = solver.dense_output()
-                        h = t_new - t_old
-                        x = locate(lambda s, d=dense: gap(d(t_old + s * h)))
-                        t_new = t_event = t_old + x * h
+                        x = locate(_on_step(gap, dense, t_old, t_new - t_old))
+                        t_new = t_event = t_old + x * (t_new - t_old)
                         z = dense(t_event)
                         status = Status.SYNCHRONIZED
                     g_old = g_new
@@ -120,7 +127,9 @@ class ScipyEngine(Engine):
                 if bar is not None:
                     bar.update(t_new - t_old)
                     if g_old is not None and n_steps % 100 == 0:
-                        bar.set_postfix_str(f"rel. error {g_old + o.until:.2e}", refresh=False)
+                        bar.set_postfix_str(
+                            f"rel. error {g_old + (o.until or 0.0):.2e}", refresh=False
+                        )
                 if status is Status.SYNCHRONIZED:
                     break
                 if o.max_steps is not None and n_steps >= o.max_steps:

@@ -33,7 +33,15 @@ from ..._outcome import EVENT_ITERATIONS, EVENT_TOL, KERNEL_FUNCTIONS
 from ._codegen import generated_source
 from ._method import CompiledMethod
 
-__all__ = ["Kernel", "cache_dir", "is_cached", "kernel_for", "kernel_source"]
+__all__ = [
+    "Kernel",
+    "cache_dir",
+    "compiled_method",
+    "is_cached",
+    "kernel_for",
+    "kernel_is_cached",
+    "kernel_source",
+]
 
 _MARKER = "# --- kernel ---\n"
 #: The kernel function a run calls first: compiled (and cached) with everything it calls.
@@ -73,7 +81,7 @@ def cache_dir() -> Path:
 def _fixed(name: str) -> str:
     """The kernel code of this package's module ``name``."""
     text = resources.files(__package__).joinpath(f"{name}.py").read_text(encoding="utf-8")
-    head, marker, body = text.partition(_MARKER)
+    _, marker, body = text.partition(_MARKER)
     if not marker:
         raise RuntimeError(f"{name}.py has no kernel section (a line {_MARKER.strip()!r})")
     return body
@@ -114,14 +122,28 @@ def _path(source: str) -> Path:
     return cache_dir() / f"scalesync_kernel_{key}.py"
 
 
+def compiled_method(name: str) -> CompiledMethod:
+    """The host side of the compiled method ``name`` (from the registry)."""
+    from .._registry import ENGINES
+
+    return ENGINES["numba"].methods[name].compiled()
+
+
 def is_cached(design: Design, saturation: NDArray[np.float64], method: CompiledMethod) -> bool:
     """Whether the default kernel of ``design`` and ``method`` has been compiled before (its
-    compiled entry point is in the cache): a run then starts without compiling."""
+    compiled entry point is in the cache, or the kernel is loaded in this process): a run
+    then starts without compiling."""
     source, _ = kernel_source(design, saturation, method)
     path = _path(source)
-    if path.stem in {Path(m.__file__ or "").stem for m in _loaded.values()}:
+    if path.stem in _loaded:
         return True
     return any((path.parent / "__pycache__").glob(f"{path.stem}.{_ENTRY}-*.nbi"))
+
+
+def kernel_is_cached(design: Design, saturation: NDArray[np.float64], method: str) -> bool:
+    """Whether a run of ``design`` with the compiled method ``method`` starts without
+    compiling (see :func:`is_cached`)."""
+    return is_cached(design, saturation, compiled_method(method))
 
 
 def kernel_for(
@@ -156,4 +178,6 @@ def kernel_for(
             spec.loader.exec_module(module)
             _loaded[path.stem] = module
     # an empty parameter vector still needs its type: one float64 entry
-    return Kernel(module=_loaded[path.stem], params=params if params.size else np.zeros(1), path=path)
+    return Kernel(
+        module=_loaded[path.stem], params=params if params.size else np.zeros(1), path=path
+    )

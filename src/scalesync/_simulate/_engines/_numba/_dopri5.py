@@ -2,8 +2,9 @@
 
 Shared by the methods that step with it (RK45 on the whole state, the multirate method on
 the network rows). Its part of the kernel's ``work`` is ``work[0]``, the tuple of
-:func:`dp_work`, so that these functions serve as either method's hooks; the current point is ``Wb[cur]`` and the candidate ``Wb[1 - cur]``
-(``cur = st[CUR]``), so accepting a step swaps no arrays. Everything after the ``kernel``
+:func:`dp_work`, so that these functions serve as either method's hooks; the current
+point is ``Wb[cur]`` and the candidate ``Wb[1 - cur]`` (``cur = st[CUR]``), so accepting a
+step swaps no arrays. Everything after the ``kernel``
 line is kernel code (see :mod:`._cache`).
 """
 
@@ -17,11 +18,10 @@ from numba import njit, prange
 from numpy.typing import NDArray
 from scipy import integrate
 
-from ._loop import ATOL, CUR, RTOL, initial_step, row_error
+from ._loop import ATOL, CUR, RTOL, put, row_error
 from ._method import Setup
 from ._system import (
     PARALLEL,
-    derivative,
     exchange_row,
     stage1,
     stage2,
@@ -107,11 +107,11 @@ def dp_shrink(err):
     return max(0.2, 0.9 * err**-0.2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dp_attempt(work, st, ctl, h, PR):
     """One Dormand-Prince step of size h from the current point W into the candidate Y,
     the stages in K[slot[0..6]]: (error norm, largest entry of Y)."""
-    Wb, K, slot, G, indptr, indices, data, gstart, errsq, status, P, a10 = work[0]
+    Wb, K, slot, G, indptr, indices, data, gstart, errsq, status, _, a10 = work[0]
     cur = int(st[CUR])
     W, Y = Wb[cur], Wb[1 - cur]
     first(W, K, slot, a10, h, Y, G[1], PR)
@@ -131,18 +131,18 @@ def dp_attempt(work, st, ctl, h, PR):
     return math.sqrt(errsq[0]), status[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dp_rows_at(work, st, x, h, out, PR):
     """The rows at fraction x of the tried step (x == 1: the candidate itself)."""
     Wb, K, slot, _, _, _, _, _, _, _, P, _ = work[0]
     cur = int(st[CUR])
     if x == 1.0:
-        out[:, :] = Wb[1 - cur]
+        put(out, Wb[1 - cur], 0)
     else:
         dense(Wb[cur], K, slot, P, x, h, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dp_commit(work, st):
     """The candidate becomes the current point; its derivative, the last stage, becomes
     the next step's first (FSAL)."""
@@ -153,7 +153,7 @@ def dp_commit(work, st):
     slot[6] = k0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dp_error(work, st):
     """The sync error of the candidate (full rows)."""
     return row_error(work[0][0][1 - int(st[CUR])])

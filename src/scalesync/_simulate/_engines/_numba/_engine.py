@@ -7,6 +7,7 @@ quarter of a second, between which it shows progress and checks the budgets.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -23,10 +24,9 @@ from ..._choose import stiffness_rate
 from ..._coords import rows_to_states, to_error
 from ..._model import ClosedLoop
 from ..._options import RunOptions
-from ..._outcome import DIVERGENCE, Outcome, Status, divergence_bound, status_message
+from ..._outcome import Outcome, Status, divergence_bound, status_message
 from .._base import Engine, Start
-from .._registry import ENGINES
-from ._cache import is_cached, kernel_for
+from ._cache import compiled_method, kernel_for
 from ._codegen import VALUES
 from ._loop import (
     ADAPTIVE,
@@ -45,9 +45,9 @@ from ._loop import (
     H,
     T,
 )
-from ._method import CSR, CompiledMethod, Setup
+from ._method import CSR, Setup
 
-__all__ = ["NumbaEngine", "RowsOutcome", "compiled_method", "kernel_is_cached"]
+__all__ = ["NumbaEngine", "RowsOutcome"]
 
 Array = NDArray[np.float64]
 
@@ -55,16 +55,6 @@ Array = NDArray[np.float64]
 _WALL_TIME = -2
 #: Networks from this size on are renumbered for memory locality (reverse Cuthill-McKee).
 REORDER_MIN = 200_000
-
-
-def compiled_method(name: str) -> CompiledMethod:
-    """The host side of the compiled method ``name`` (from the registry)."""
-    return ENGINES["numba"].methods[name].compiled()  # type: ignore[no-any-return]
-
-
-def kernel_is_cached(design: Design, saturation: Array, method: str) -> bool:
-    """Whether a run of ``design`` with ``method`` would start without compiling."""
-    return is_cached(design, saturation, compiled_method(method))
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,7 +272,10 @@ class NumbaEngine(Engine):
                         return code
                     if o.max_steps is not None and st[N_ACC] >= o.max_steps:
                         return code
-                    if o.max_wall_time is not None and time.perf_counter() - start > o.max_wall_time:
+                    if (
+                        o.max_wall_time is not None
+                        and time.perf_counter() - start > o.max_wall_time
+                    ):
                         return _WALL_TIME
                     per_step = elapsed / max(1, limit)
                     chunk = int(min(100_000, max(8, 0.25 / max(per_step, 1e-9))))
@@ -326,9 +319,7 @@ class NumbaEngine(Engine):
         ctl[T_FINAL], ctl[RTOL], ctl[ATOL] = o.t_final, o.rtol, o.atol
         ctl[MAX_STEPS] = float(o.max_steps or 10**15)
         ctl[LEVEL] = -1.0 if o.until is None else float(o.until)
-        bounds = np.array(
-            [DIVERGENCE * (1.0 + np.abs(W[a:b]).max()) for a, b in zip(gstart[:-1], gstart[1:])]
-        )
+        bounds = np.array([divergence_bound(W[a:b]) for a, b in itertools.pairwise(gstart)])
         kernel.module.advance_each(
             W, gstart.astype(np.int64), csr.indptr.astype(np.int64), local, csr.data, ctl,
             np.asarray(scales, dtype=np.float64), bounds, rec_t, rec_err, codes, t_end,

@@ -26,9 +26,9 @@ from ._system import (
     FAILED,
     FINISHED,
     GO_ON,
+    LANDS_ON_RECORDS,
     N_STATE,
     PARALLEL,
-    LANDS_ON_RECORDS,
     SYNCHRONIZED,
     accept,
     attempt,
@@ -75,6 +75,22 @@ def exchange(Y, G, PR):
     """G[i] = the exchanged values of row i of Y, for every agent."""
     for i in prange(Y.shape[0]):
         exchange_row(Y, G, i, PR)
+
+
+@njit(cache=True)
+def put(dst, src, col):
+    """dst[:, col:col + k] = src (k columns), written out: a loop compiles much faster
+    than a slice assignment, whose shape checks Numba lowers with their messages."""
+    for i in range(src.shape[0]):
+        for q in range(src.shape[1]):
+            dst[i, col + q] = src[i, q]
+
+
+@njit(cache=True)
+def put1(dst, src):
+    """dst = src for vectors, written out (see `put`)."""
+    for i in range(src.size):
+        dst[i] = src[i]
 
 
 @njit(cache=True)
@@ -130,7 +146,7 @@ def record(rows, t, r, scale, rec_t, rec_err, rec_states):
     rec_t[r] = t
     rec_err[r] = row_error(rows) / scale
     if rec_states.shape[0] > 0:
-        rec_states[r, :, :] = rows
+        put(rec_states[r], rows, 0)
 
 
 @njit(cache=True)
@@ -145,12 +161,12 @@ def thin(rec_t, rec_err, rec_states, rec_next, st):
         rec_t[k] = rec_t[r]
         rec_err[k] = rec_err[r]
         if rec_states.shape[0] > 0:
-            rec_states[k] = rec_states[r]
+            put(rec_states[k], rec_states[r], 0)
         k += 1
     rec_t[k] = rec_t[cnt - 1]
     rec_err[k] = rec_err[cnt - 1]
     if rec_states.shape[0] > 0:
-        rec_states[k] = rec_states[cnt - 1]
+        put(rec_states[k], rec_states[cnt - 1], 0)
     rec_next[0] = k + 1
     st[SPACING] = 2.0 * max(st[SPACING], smallest)
 
@@ -167,20 +183,20 @@ def stop_code(t, h, t_final, steps, max_steps):
     return GO_ON
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def no_accept(work, st, ctl, h, PR):
     """The accept hook of a method that has nothing to add to a step."""
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def gap(work, st, x, h, target, buf, PR):
     """The sync error at fraction x of the accepted step, less the target."""
     rows_at(work, st, x, h, buf, PR)
     return row_error(buf) - target
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def locate(work, st, h, target, buf, PR):
     """Fraction of the accepted step where the sync error falls to target (Illinois; see
     scalesync._simulate._outcome.locate, the same algorithm)."""

@@ -26,7 +26,7 @@ from ._dopri5 import (
     dp_shrink,
     dp_work,
 )
-from ._loop import CUR, LEVEL
+from ._loop import CUR, LEVEL, put, put1
 from ._method import CompiledMethod, Setup
 from ._system import N_STATE, PARALLEL, chi_f
 
@@ -205,14 +205,14 @@ grow = dp_grow
 shrink = dp_shrink
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def accept(work, st, ctl, h, PR):
     """Every agent's chi over the accepted step; returns its largest entry."""
     dp, ch = work
     X, Xold, delta, dold = ch[0], ch[1], ch[2], ch[3]
     if ctl[LEVEL] > 0.0:  # the event may need chi inside the step
-        Xold[:, :] = X
-        dold[:] = delta
+        put(Xold, X, 0)
+        put1(dold, delta)
     Wb, K, slot = dp[0], dp[1], dp[2]
     all_chi(X, Wb[int(st[CUR])], K, slot, dp[10], h, h, delta, ch, PR)
     big = 0.0
@@ -223,28 +223,27 @@ def accept(work, st, ctl, h, PR):
     return big
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rows_at(work, st, x, h, out, PR):
     """[chi, network rows] at fraction x of the step: at x == 1 the new point, else chi
     integrated again from the step's start to x."""
     dp, ch = work
     n = N_STATE
     if x == 1.0:
-        out[:, :n] = ch[0]
-        out[:, n:] = dp[0][1 - int(st[CUR])]
+        put(out, ch[0], 0)
+        put(out, dp[0][1 - int(st[CUR])], n)
         return
     Xt, dt, Zt = ch[4], ch[5], ch[6]
-    Xt[:, :] = ch[1]
-    dt[:] = ch[3]
+    put(Xt, ch[1], 0)
+    put1(dt, ch[3])
     Wb, K, slot, P = dp[0], dp[1], dp[2], dp[10]
     W = Wb[int(st[CUR])]
     all_chi(Xt, W, K, slot, P, h, x * h, dt, ch, PR)
     dense(W, K, slot, P, x, h, Zt)
-    out[:, :n] = Xt
-    out[:, n:] = Zt
+    put(out, Xt, 0)
+    put(out, Zt, n)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def new_error(work, st):
     return pair_error(work[1][0], work[0][0][1 - int(st[CUR])])
-

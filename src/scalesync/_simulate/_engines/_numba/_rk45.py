@@ -38,6 +38,8 @@ from ._loop import (
     exchange,
     initial_step,
     no_accept,
+    put,
+    put1,
     row_error,
     run,
 )
@@ -101,7 +103,7 @@ def advance_each(W_all, gstart, indptr, indices, data, ctl, scales, bounds, rec_
         buf = np.empty((n_b, S))
         out = np.empty((n_b, S))
         empty_states = np.empty((0, n_b, S))
-        Wb[0] = W_all[lo:hi]
+        put(Wb[0], W_all[lo:hi], 0)
         ip = indptr[lo : hi + 1] - indptr[lo]
         ix = indices[indptr[lo] : indptr[hi]].copy()
         dt = data[indptr[lo] : indptr[hi]].copy()
@@ -123,11 +125,11 @@ def advance_each(W_all, gstart, indptr, indices, data, ctl, scales, bounds, rec_
         g_now[0] = g0 - c[LEVEL]
         code = run((dp,), st, c, g_now, rec_t, rec_row, empty_states, rec_next, buf, out, PR)
         if code == SYNCHRONIZED:
-            W_all[lo:hi] = out
+            put(W_all[lo:hi], out, 0)
             t_event[b] = st[T]
         else:
-            W_all[lo:hi] = Wb[int(st[CUR])]
-        rec_err[b, :] = rec_row
+            put(W_all[lo:hi], Wb[int(st[CUR])], 0)
+        put1(rec_err[b], rec_row)
         codes[b] = code
         t_end[b] = st[T]
         steps[b] = st[N_ACC] + st[N_REJ]

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit, prange
 
-from ._loop import ATOL, NFEV, RTOL, STAGES, no_accept, row_error
+from ._loop import ATOL, NFEV, RTOL, STAGES, no_accept, put, row_error
 from ._method import CompiledMethod, Setup
 from ._system import PARALLEL, derivative, exchange_row, rkc_stage
 
@@ -65,8 +65,12 @@ def hermite(W, F0, Z, F1, h, x, out):
     for i in range(N):
         for q in range(S):
             d = Z[i, q] - W[i, q]
-            out[i, q] = W[i, q] + x * d + x * (x - 1.0) * (
-                (1.0 - 2.0 * x) * d + (x - 1.0) * h * F0[i, q] + x * h * F1[i, q]
+            out[i, q] = (
+                W[i, q]
+                + x * d
+                + x
+                * (x - 1.0)
+                * ((1.0 - 2.0 * x) * d + (x - 1.0) * h * F0[i, q] + x * h * F1[i, q])
             )
 
 
@@ -80,7 +84,7 @@ def rkc_first(W, F0, mut1, h, Y1, G, PR):
         exchange_row(Y1, G, i, PR)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def attempt(work, st, ctl, h, PR):
     """s stages from W; the candidate is Ybuf[zi[0]] with its derivative F1."""
     W, F0, Ybuf, F1, G, indptr, indices, data, rho, zi = work
@@ -144,32 +148,32 @@ def attempt(work, st, ctl, h, PR):
 accept = no_accept
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rows_at(work, st, x, h, out, PR):
     W, F0, Ybuf, F1, _, _, _, _, _, zi = work
     if x == 1.0:
-        out[:, :] = Ybuf[zi[0]]
+        put(out, Ybuf[zi[0]], 0)
     else:
         hermite(W, F0, Ybuf[zi[0]], F1, h, x, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def new_error(work, st):
     return row_error(work[2][work[9][0]])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def commit(work, st):
     W, F0, Ybuf, F1, _, _, _, _, _, zi = work
-    W[:, :] = Ybuf[zi[0]]
-    F0[:, :] = F1
+    put(W, Ybuf[zi[0]], 0)
+    put(F0, F1, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def grow(err, rejected):
     return min(10.0, max(0.1, 0.8 * max(err, 1e-10) ** (-1.0 / 3.0)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shrink(err):
     return max(0.1, 0.8 * err ** (-1.0 / 3.0))

@@ -1,32 +1,32 @@
-"""Keeping results: self-describing HDF5 files and CSV export, written atomically.
+"""A simulation's files, beside :class:`Simulation`: self-describing HDF5 and CSV.
 
 An HDF5 file holds the trajectories, the design (model and every gain), the network (as
 CSR arrays and the root set), the settings, the status and the versions of scalesync and
-its dependencies. Every dataset carries a ``description`` attribute naming its axes.
-Writes go to a temporary file in the same folder that is renamed over the target only
-once complete, so an interrupted save never leaves a corrupt file in place of a good one.
+its dependencies. Every dataset carries a ``description`` attribute naming its axes. Every
+write is atomic (:func:`scalesync._files.atomic_path`). The reading functions take the
+class to build, so that this module does not import :class:`Simulation` (which imports
+it).
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import os
-import tempfile
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
+from .._files import atomic_path, versions, write_text
+from .._records import design_from_record, network_from_record
+from ._outcome import Status
+
 __all__ = [
-    "atomic_path",
-    "design_from_record",
-    "design_record",
+    "FORMAT",
+    "check_consistent",
+    "csv_plan",
     "load_simulation",
-    "network_from_record",
-    "network_record",
     "save_simulation",
     "simulation_from_parts",
     "simulation_to_csv",
@@ -34,112 +34,6 @@ __all__ = [
 
 FORMAT = "scalesync.simulation"
 FORMAT_VERSION = 1
-
-
-def _umask() -> int:
-    """The process's umask now. Linux reports it in /proc without changing it; elsewhere it
-    is read by setting and restoring it (a moment in which another thread's new file would
-    get the wrong mode)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o077)  # pragma: no cover - not Linux
-    os.umask(mask)  # pragma: no cover
-    return mask  # pragma: no cover
-
-
-def check_writable_folder(
-    folder: str | os.PathLike[str], *, what: str = "`--out`", files: tuple[str, ...] = ()
-) -> Path:
-    """Prove that files can be written in ``folder`` (and that none of ``files`` there is
-    a folder), before any work. Folders made for the test are removed again.
-
-    Raises
-    ------
-    ScalesyncError
-        If ``folder`` is a file, cannot be created or is not writable; the message names it.
-    """
-    from ._errors import ScalesyncError
-
-    if str(folder) == "":
-        raise ScalesyncError(f"{what} is empty: pass a folder")
-    path = Path(folder)
-    if path.exists() and not path.is_dir():
-        raise ScalesyncError(f"{what} {path} is a file, not a folder: pass a folder")
-    for name in files:
-        if (path / name).is_dir():
-            raise ScalesyncError(
-                f"{path / name} is a folder, where {what} {path} is to get the file {name}: "
-                "move it away or pass another folder"
-            )
-    made = [p for p in (path, *path.parents) if not p.exists()]
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".scalesync-probe.", dir=path)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ScalesyncError(
-            f"{what} {path} cannot be written ({exc.strerror or exc}): pass a folder you "
-            "can write to"
-        ) from exc
-    finally:
-        for p in made:  # a probe leaves nothing behind: the writes create what they need
-            with contextlib.suppress(OSError):
-                p.rmdir()
-    return path
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], *, suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` on success only.
-
-    The file gets the permissions the umask gives (as ``open`` would), not the 0600 of a
-    temporary file. A target that is a folder is refused before anything is written.
-    """
-    from ._errors import ScalesyncError
-
-    target = Path(path)
-    if target.is_dir():
-        raise ScalesyncError(f"{target} is a folder: pass a file name inside it")
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent
-        )
-    except OSError as exc:
-        raise ScalesyncError(
-            f"cannot write {target} ({exc.strerror or exc}): pass a path in a folder you can "
-            "write to"
-        ) from exc
-    os.fchmod(fd, 0o666 & ~_umask())
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        os.replace(tmp_path, target)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
-
-
-def versions() -> dict[str, str]:
-    """Versions of scalesync and the libraries that shape its numbers."""
-    import h5py
-    import scipy
-
-    from . import __version__
-
-    return {
-        "scalesync": __version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "h5py": h5py.__version__,
-    }
 
 
 def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
@@ -193,15 +87,15 @@ def save_simulation(sim: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
-def load_simulation(path: str | os.PathLike[str]) -> Any:
+def load_simulation(cls: type, path: str | os.PathLike[str]) -> Any:
     """Read a file written by :meth:`Simulation.save`; the design is re-checked on load,
     and a file that is missing, damaged or not scalesync's is refused naming the path."""
-    from ._errors import ScalesyncError
+    from .._errors import ScalesyncError
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such file")
     try:
-        sim = _read_simulation(path)
+        sim = _read_simulation(cls, path)
     except (OSError, KeyError, json.JSONDecodeError) as exc:
         raise ScalesyncError(
             f"{path} is not a readable scalesync simulation file ({type(exc).__name__}: {exc})"
@@ -211,12 +105,12 @@ def load_simulation(path: str | os.PathLike[str]) -> Any:
 
 
 #: The statuses a simulation can end with.
-STATUSES = ("finished", "synchronized", "failed", "diverged", "budget")
+STATUSES = tuple(s.label for s in Status)
 
 
 def check_consistent(sim: Any, where: str) -> None:
     """Refuse a read-back simulation whose arrays, network and design do not fit."""
-    from ._errors import ScalesyncError
+    from .._errors import ScalesyncError
 
     T = sim.t.shape[0] if sim.t.ndim == 1 else -1
     N, n = sim.network.n_agents, sim.design.agent.n
@@ -238,10 +132,10 @@ def check_consistent(sim: Any, where: str) -> None:
         raise ScalesyncError(f"{where} is damaged: unknown status {sim.status!r}")
 
 
-def _read_simulation(path: str | os.PathLike[str]) -> Any:
+def _read_simulation(cls: type, path: str | os.PathLike[str]) -> Any:
     import h5py
 
-    from ._errors import ScalesyncError
+    from .._errors import ScalesyncError
 
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
@@ -274,6 +168,7 @@ def _read_simulation(path: str | os.PathLike[str]) -> Any:
         )
         traj = f["trajectories"]
         return simulation_from_parts(
+            cls,
             {k: traj[k][()] for k in ("t", "x", "xr", "controller", "u")},
             design=d,
             network=net,
@@ -281,16 +176,17 @@ def _read_simulation(path: str | os.PathLike[str]) -> Any:
         )
 
 
-def simulation_from_parts(arrays: dict[str, Any], *, design: Any, network: Any, attrs: Any) -> Any:
+def simulation_from_parts(
+    cls: type, arrays: dict[str, Any], *, design: Any, network: Any, attrs: Any
+) -> Any:
     """A :class:`Simulation` from its arrays (``t, x, xr, controller, u``), its design and
     network, and the attributes a file keeps (``settings`` and ``stats`` as JSON, ``status``,
     ``message``); ``sat_u`` is recomputed from ``u`` at the recorded saturation levels."""
-    from ._saturation import saturate
-    from ._simulate import Simulation
+    from .._saturation import saturate
 
     settings = json.loads(attrs["settings"])
     u = np.asarray(arrays["u"])
-    return Simulation(
+    return cls(
         t=np.asarray(arrays["t"]),
         x=np.asarray(arrays["x"]),
         xr=np.asarray(arrays["xr"]),
@@ -314,7 +210,7 @@ def csv_plan(
     sim: Any, *, every: int = 1, agents: Any = None
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The records and agents :func:`simulation_to_csv` writes, and its size in bytes."""
-    from ._validation import as_count
+    from .._validation import as_count
 
     every = as_count(every, "every")
     T, N, n = sim.x.shape
@@ -335,67 +231,6 @@ def csv_plan(
     return rows, cols, int(rows.size * width * _CSV_CHARS)
 
 
-def design_record(d: Any) -> dict[str, Any]:
-    """What rebuilds ``d`` (model, protocol and every gain), as plain lists and numbers."""
-    return {
-        "A": d.agent.A.tolist(),
-        "B": d.agent.B.tolist(),
-        "C": d.agent.C.tolist(),
-        "protocol": d.protocol.number,
-        "kind": d.protocol.kind,
-        "coupling": d.protocol.coupling,
-        "rho": d.rho,
-        "coupling_gain": d.coupling_gain,
-        "gains": {k: np.asarray(v).tolist() for k, v in d.gains.as_dict().items()},
-    }
-
-
-def design_from_record(record: dict[str, Any]) -> Any:
-    """The design of :func:`design_record` (or of a file), re-checked by ``design()``."""
-    from ._agent import Agent
-    from ._design import design as make_design
-
-    agent = Agent(np.asarray(record["A"]), np.asarray(record["B"]), np.asarray(record["C"]))
-    gains: dict[str, Any] = {k: np.asarray(v) for k, v in record["gains"].items()}
-    if record["kind"] == "neutrally_stable":
-        gains = {k: v for k, v in gains.items() if k in ("P", "F")}
-    return make_design(
-        agent,
-        coupling=str(record["coupling"]),
-        rho=float(record["rho"]),
-        kind=str(record["kind"]),
-        coupling_gain=float(record.get("coupling_gain", 1.0)),
-        **gains,
-    )
-
-
-def network_record(net: Any) -> dict[str, Any]:
-    """The network as CSR lists, its root set and name."""
-    adj = net.adjacency
-    return {
-        "name": net.name,
-        "n_agents": net.n_agents,
-        "indptr": adj.indptr.tolist(),
-        "indices": adj.indices.tolist(),
-        "data": adj.data.tolist(),
-        "roots": list(net.roots),
-    }
-
-
-def network_from_record(record: dict[str, Any]) -> Any:
-    """The network of :func:`network_record` (or of a file), re-checked."""
-    from scipy import sparse
-
-    from ._network import Network
-
-    N = int(record["n_agents"])
-    adj = sparse.csr_array(
-        (np.asarray(record["data"]), np.asarray(record["indices"]), np.asarray(record["indptr"])),
-        shape=(N, N),
-    )
-    return Network(adj, tuple(int(r) for r in record["roots"]), str(record["name"]))
-
-
 def simulation_to_csv(
     sim: Any,
     path: str | os.PathLike[str],
@@ -410,7 +245,7 @@ def simulation_to_csv(
     (the sync error is still over all of them). Rows are written in blocks, with a
     progress bar when ``progress`` and standard error is a terminal.
     """
-    from ._progress import progress_bar
+    from .._progress import progress_bar
 
     rows, cols, size = csv_plan(sim, every=every, agents=agents)
     n = sim.x.shape[2]
@@ -446,10 +281,4 @@ def simulation_to_csv(
                 writer.writerows(np.char.mod("%.17g", data).tolist())
                 bar.update(k * len(header) * _CSV_CHARS)
 
-    return _write_text(path, write)
-
-
-def _write_text(path: str | os.PathLike[str], write: Callable[[IO[str]], None]) -> Path:
-    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
-        write(fh)
-    return Path(path)
+    return write_text(path, write)
