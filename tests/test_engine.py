@@ -308,7 +308,10 @@ def test_literal_kernel_is_generated_with_constants_and_cached(tmp_path, monkeyp
 
 def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
     monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
-    agent = ss.example(1).agent
+    # an agent of its own (no other test loads its kernel into this process)
+    A = np.array([[0.0, 1.5, 0.0], [-1.5, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    B = np.array([[0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    agent = ss.Agent(A, B, np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]]))
     d1 = ss.design(agent, coupling_gain=1.25)
     d2 = ss.design(agent, coupling_gain=3.0, observer_decay=2.0)
     kw = dict(t_final=1.0, seed=0, progress=False, engine="numba", method="MR")
@@ -436,3 +439,30 @@ def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
     assert sim.status == "diverged" and not sim.success
     assert "the state became NaN, infinite or larger than" in sim.message
     assert sim.stats["n_steps"] == 1
+
+
+@pytest.mark.skipif(numba_config.NUMBA_NUM_THREADS < 2, reason="Numba sees one core")
+def test_thread_count_is_restored_even_when_a_run_is_interrupted(monkeypatch):
+    """threads=2 holds for one run only: after it, and after a run stopped by Ctrl-C in the
+    middle, Numba's thread count is what it was."""
+    import numba
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    kw = dict(t_final=20.0, seed=0, engine="numba", method="RK45", threads=2)
+    numba.set_num_threads(1)
+    ss.simulate(d, net, progress=False, **kw)
+    assert numba.get_num_threads() == 1
+
+    class Interrupting:
+        def update(self, _):
+            assert numba.get_num_threads() == 2  # inside the run
+            raise KeyboardInterrupt
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(_engine, "time_bar", lambda total: Interrupting())
+    with pytest.raises(KeyboardInterrupt):
+        ss.simulate(d, net, progress=True, **kw)
+    assert numba.get_num_threads() == 1
