@@ -24,6 +24,7 @@ from functools import cache
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,8 @@ from ...._design import Design
 from ..._outcome import EVENT_ITERATIONS, EVENT_TOL, KERNEL_FUNCTIONS
 from ._codegen import generated_source
 from ._method import CompiledMethod
+
+Array = NDArray[np.float64]
 
 __all__ = [
     "Kernel",
@@ -147,23 +150,19 @@ def kernel_is_cached(design: Design, saturation: NDArray[np.float64], method: st
 
 
 def kernel_for(
-    design: Design,
-    saturation: NDArray[np.float64],
-    method: CompiledMethod,
-    *,
-    values: str = "runtime",
-    parallel: bool = False,
+    design: Design, saturation: Array, method: CompiledMethod, **options: Any
 ) -> Kernel:
     """The kernel module of ``design`` with saturation levels ``saturation`` for
     ``method`` (loaded once per process; compiled by Numba on first use, then cached).
 
-    ``values="literal"`` compiles the numbers into the code (one compilation per system).
-    ``values="runtime"`` passes them in ``Kernel.params``: one compilation serves every
-    design with the same dimensions and pattern of nonzero entries, as when a tuner or a
-    campaign tries many gains of one agent. ``parallel``: the passes over the agents run on
-    Numba's threads (a separate module; on one thread it is slower than the serial one).
+    ``options`` are :func:`kernel_source`'s: ``values="literal"`` compiles the numbers into
+    the code (one compilation per system); ``values="runtime"`` passes them in
+    ``Kernel.params``: one compilation serves every design with the same dimensions and
+    pattern of nonzero entries, as when a tuner or a campaign tries many gains of one
+    agent. ``parallel=True``: the passes over the agents run on Numba's threads (a
+    separate module; on one thread it is slower than the serial one).
     """
-    source, params = kernel_source(design, saturation, method, values=values, parallel=parallel)
+    source, params = kernel_source(design, saturation, method, **options)
     path = _path(source)
     with _lock:
         if path.stem not in _loaded:

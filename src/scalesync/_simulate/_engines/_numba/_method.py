@@ -73,8 +73,9 @@ class Setup:
 class CompiledMethod(ABC):
     """The host side of a compiled method (see the module's docstring for the kernel side).
 
-    Class attributes
-    ----------------
+    Class attributes (given as keywords of the class statement, ``class M(CompiledMethod,
+    name=..., generated=..., kernels=...)``)
+    ----------------------------------------------------------------------------------
     name : str
         The method's name, as in ``simulate(method=...)``.
     part : {"full", "network"}
@@ -91,6 +92,20 @@ class CompiledMethod(ABC):
     part: ClassVar[str] = "full"
     generated: ClassVar[tuple[str, ...]]
     kernels: ClassVar[tuple[str, ...]]
+
+    def __init_subclass__(
+        cls,
+        *,
+        name: str,
+        generated: tuple[str, ...],
+        kernels: tuple[str, ...],
+        part: str = "full",
+        **kwargs: Any,
+    ) -> None:
+        super().__init_subclass__(**kwargs)
+        if part not in ("full", "network"):
+            raise ValueError(f"`part` must be 'full' or 'network'; got {part!r}")
+        cls.name, cls.part, cls.generated, cls.kernels = name, part, generated, kernels
 
     @abstractmethod
     def work(self, setup: Setup, module: Any, params: Array, rtol: float, atol: float) -> Any:

@@ -12,7 +12,7 @@ code (see :mod:`._cache`).
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -33,13 +33,14 @@ from ._system import N_STATE, PARALLEL, chi_f
 __all__ = ["Multirate"]
 
 
-class Multirate(CompiledMethod):
+class Multirate(
+    CompiledMethod,
+    name="MR",
+    part="network",
+    generated=("stages", "chi_f"),
+    kernels=("_dopri5", "_multirate"),
+):
     """Multirate Dormand-Prince: network rows and each agent's ``χ`` on their own steps."""
-
-    name: ClassVar[str] = "MR"
-    part: ClassVar[str] = "network"
-    generated: ClassVar[tuple[str, ...]] = ("stages", "chi_f")
-    kernels: ClassVar[tuple[str, ...]] = ("_dopri5", "_multirate")
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
         n = setup.n

@@ -8,7 +8,7 @@ other in one call, each with its own steps (``simulate_batch``). Everything afte
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -49,13 +49,8 @@ from ._system import EXCHANGE, SYNCHRONIZED, derivative
 __all__ = ["RK45"]
 
 
-class RK45(CompiledMethod):
+class RK45(CompiledMethod, name="RK45", generated=("stages",), kernels=("_dopri5", "_rk45")):
     """Dormand-Prince 5(4) on the whole state."""
-
-    name: ClassVar[str] = "RK45"
-    part: ClassVar[str] = "full"
-    generated: ClassVar[tuple[str, ...]] = ("stages",)
-    kernels: ClassVar[tuple[str, ...]] = ("_dopri5", "_rk45")
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
         dp, h0 = dp_work(setup, setup.rows, module, params, rtol, atol)

@@ -10,7 +10,7 @@ Hermite interpolant of each step. Everything after the ``kernel`` line is kernel
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -22,13 +22,8 @@ from ._system import PARALLEL, derivative, exchange_row, rkc_stage
 __all__ = ["RKC"]
 
 
-class RKC(CompiledMethod):
+class RKC(CompiledMethod, name="RKC", generated=("rkc_stage",), kernels=("_rkc",)):
     """Damped second-order Runge-Kutta-Chebyshev on the whole state."""
-
-    name: ClassVar[str] = "RKC"
-    part: ClassVar[str] = "full"
-    generated: ClassVar[tuple[str, ...]] = ("rkc_stage",)
-    kernels: ClassVar[tuple[str, ...]] = ("_rkc",)
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
         W = np.array(setup.rows)
