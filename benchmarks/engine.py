@@ -231,6 +231,7 @@ def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
                           rtol=rtol, progress=False)  # fmt: skip
         devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / _scale(ref)))
     loop = (time.perf_counter() - t0) / subset * n_networks
+    _warm(design)  # the single runs' kernel, compiled outside the timing
     t0 = time.perf_counter()
     for k in range(subset):
         ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", rtol=rtol,

@@ -466,3 +466,30 @@ def test_thread_count_is_restored_even_when_a_run_is_interrupted(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         ss.simulate(d, net, progress=True, **kw)
     assert numba.get_num_threads() == 1
+
+
+@pytest.mark.parametrize("method", ["MR", "RK45", "RKC"])
+def test_kernel_code_runs_as_python_with_the_same_arithmetic(method):
+    """``NumbaEngine(jit=False)`` runs the package's own kernel functions as Python (what a
+    debugger and coverage see). The compiled kernel does the same operations in the same
+    order, so the steps are the same and the states agree to rounding: within 1e-9 of the
+    initial entries (measured: equal bit for bit or within 1e-14), with records on the
+    dense output and at every step, and the event."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    python = ss.engines.NumbaEngine(jit=False)
+    runs = (  # saturated, on the dense output; unsaturated, every step, to the event
+        {"t_final": 3.0, "t_eval": [0.0, 1.5, 3.0]},
+        {"t_final": 20.0, "until": 0.5, "ic_size": (0.01, 0.1)},
+    )
+    for extra in runs:
+        kw = dict(seed=2, method=method, progress=False, **extra)
+        slow = ss.simulate(d, net, engine=python, **kw)
+        fast = ss.simulate(d, net, engine="numba", **kw)
+        assert slow.status == fast.status and slow.stats["n_steps"] == fast.stats["n_steps"]
+        np.testing.assert_array_equal(slow.t.size, fast.t.size)
+        np.testing.assert_allclose(slow.t, fast.t, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(slow.x, fast.x, rtol=0, atol=1e-9 * np.abs(fast.x[0]).max())
+    assert fast.status == "synchronized"  # the event was found (about t = 17.5)
+    with pytest.raises(TypeError, match="`jit` must be True or False"):
+        ss.engines.NumbaEngine(jit="no")

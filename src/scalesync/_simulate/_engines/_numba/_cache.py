@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from ...._design import Design
 from ..._outcome import EVENT_ITERATIONS, EVENT_TOL, KERNEL_FUNCTIONS
-from ._codegen import generated_source
+from ._codegen import IMPORTS, generated_source
 from ._method import CompiledMethod
 
 Array = NDArray[np.float64]
@@ -61,7 +61,7 @@ class Kernel:
 
     module: ModuleType
     params: NDArray[np.float64]
-    path: Path
+    path: Path | None  # None: not a file (the kernel run as Python)
 
 
 def cache_dir() -> Path:
@@ -94,8 +94,7 @@ def _fixed(name: str) -> str:
 def _locator() -> str:
     head = f"\nEVENT_TOL = {EVENT_TOL!r}\nEVENT_ITERATIONS = {EVENT_ITERATIONS!r}\n"
     return head + "".join(
-        "\n\n@njit(cache=True)\n" + inspect.getsource(f).replace("-> NDArray[np.float64]", "")
-        for f in KERNEL_FUNCTIONS
+        "\n\n@njit(cache=True)\n" + inspect.getsource(f) for f in KERNEL_FUNCTIONS
     )
 
 
@@ -116,7 +115,8 @@ def kernel_source(
         values=values,
         parallel=parallel,
     )
-    parts = [generated, _locator(), _fixed("_loop"), *(_fixed(k) for k in method.kernels)]
+    parts = [IMPORTS, generated, _locator(), _fixed("_loop")]
+    parts += [_fixed(k) for k in method.kernels]
     return "".join(parts), params
 
 

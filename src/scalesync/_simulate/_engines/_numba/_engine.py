@@ -46,6 +46,7 @@ from ._loop import (
     T,
 )
 from ._method import CSR, Setup
+from ._python import python_kernel
 
 __all__ = ["NumbaEngine", "RowsOutcome"]
 
@@ -122,14 +123,26 @@ class NumbaEngine(Engine):
     values : {"runtime", "literal"}, default "runtime"
         How the system's numbers enter the kernel: passed at run time (one compilation
         serves every gain of one agent) or compiled in as literals.
+    jit : bool, default True
+        False runs the same kernel code as plain Python, from the package's own modules
+        (for a debugger, and for coverage of the kernel code): the same arithmetic,
+        hundreds of times slower, so for a few agents and short horizons.
     """
 
     name = "numba"
 
-    def __init__(self, *, values: str = "runtime") -> None:
+    def __init__(self, *, values: str = "runtime", jit: bool = True) -> None:
         if values not in VALUES:
             raise ValueError(f"`values` must be one of {VALUES}, got {values!r}")
+        if not isinstance(jit, bool):
+            raise TypeError(f"`jit` must be True or False; got {jit!r}")
         self.values = values
+        self.jit = jit
+
+    def _kernel(self, design: Design, saturation: Array, method: Any, parallel: bool) -> Any:
+        if not self.jit:
+            return python_kernel(design, saturation, method, values=self.values)
+        return kernel_for(design, saturation, method, values=self.values, parallel=parallel)
 
     def run(self, loop: ClosedLoop, start: Start, options: RunOptions) -> Outcome:
         Lbar = loop.network.expanded_laplacian()
@@ -164,9 +177,7 @@ class NumbaEngine(Engine):
         o = options
         method = compiled_method(o.method)
         design = loop.design
-        kernel = kernel_for(
-            design, loop.saturation, method, values=self.values, parallel=o.threads > 1
-        )
+        kernel = self._kernel(design, loop.saturation, method, o.threads > 1)
         mod, PR = kernel.module, kernel.params
         N, S = W0.shape
         perm = locality_order(Lbar) if N >= REORDER_MIN else None
@@ -205,6 +216,7 @@ class NumbaEngine(Engine):
         ctl[T_FINAL], ctl[ADAPTIVE], ctl[RTOL], ctl[ATOL] = o.t_final, adaptive, o.rtol, o.atol
         bound = divergence_bound(rows0)
         ctl[BOUND], ctl[LEVEL], ctl[SCALE] = bound, level, scale
+        del setup, rows0  # the method holds its own copy: keep the peak memory down
         buf, final = np.empty((N, S)), np.empty((N, S))
         code = self._loop(mod, work, st, ctl, g_now, rec_t, rec_err, rec_states, rec_next,
                           buf, final, PR, o)  # fmt: skip
@@ -299,7 +311,7 @@ class NumbaEngine(Engine):
         (RK45). Returns the final rows, each network's relative errors at
         ``options.t_eval``, statuses, end and event times, and steps tried."""
         o = options
-        kernel = kernel_for(design, saturation, compiled_method("RK45"), values=self.values)
+        kernel = self._kernel(design, saturation, compiled_method("RK45"), False)
         csr = sparse.csr_array(Lbar)
         csr.sort_indices()
         row_group = np.repeat(np.arange(gstart.size - 1), np.diff(gstart))

@@ -73,9 +73,11 @@ class Setup:
 class CompiledMethod(ABC):
     """The host side of a compiled method (see the module's docstring for the kernel side).
 
-    Class attributes (given as keywords of the class statement, ``class M(CompiledMethod,
-    name=..., generated=..., kernels=...)``)
-    ----------------------------------------------------------------------------------
+    A subclass gives its class attributes as keywords of its class statement:
+    ``class M(CompiledMethod, name=..., generated=..., kernels=...)``.
+
+    Attributes
+    ----------
     name : str
         The method's name, as in ``simulate(method=...)``.
     part : {"full", "network"}
