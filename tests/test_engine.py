@@ -230,11 +230,11 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
         ({"engine": "fortran"}, "unknown engine 'fortran'.*'numba', 'scipy', 'jax'"),
         ({"engine": "numba", "method": "BDF"}, "engine 'numba' has methods"),
         ({"engine": "scipy", "method": "RKC"}, "engine 'scipy' has methods.*engine='numba'"),
-        ({"engine": 3}, "unknown engine 3"),
         ({"method": "Euler"}, "unknown method 'Euler'"),
     ],
 )
 def test_bad_engine_input(kwargs, match):
+    """Each error names the argument and the fix."""
     d = ss.design(ss.example(1).agent)
     with pytest.raises(ValueError, match=match):
         ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
@@ -493,3 +493,57 @@ def test_kernel_code_runs_as_python_with_the_same_arithmetic(method):
     assert fast.status == "synchronized"  # the event was found (about t = 17.5)
     with pytest.raises(TypeError, match="`jit` must be True or False"):
         ss.engines.NumbaEngine(jit="no")
+
+
+class _Unregistered(ss.engines.Engine):
+    name = "mine"
+
+    def run(self, loop, start, options):
+        raise AssertionError("not reached")
+
+
+class _Impostor(ss.engines.Engine):  # an engine of its own that calls itself 'scipy'
+    name = "scipy"
+
+    def run(self, loop, start, options):
+        raise AssertionError("not reached")
+
+
+@pytest.mark.parametrize(
+    ("engine", "error", "match"),
+    [
+        (3, TypeError, r"`engine` must be a registered engine's name.*or an instance"),
+        (None, TypeError, r"`engine` must be a registered engine's name"),
+        (ss.engines.NumbaEngine, TypeError, r"pass an instance: NumbaEngine\(\)"),
+        ("Numba", ValueError, r"did you mean 'numba'"),
+        (_Unregistered(), ValueError, r"name 'mine', which is not registered.*register"),
+        (_Impostor(), ValueError, r"calls itself 'scipy'.*a name of its own"),
+    ],
+)
+def test_bad_engine_objects(engine, error, match):
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(error, match=match):
+        ss.simulate(d, ss.networks.paper_network(1), seed=0, engine=engine, progress=False)
+
+
+def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monkeypatch):
+    """The engine's own settings are kept in the result; asking for threads on a tiny loop
+    whose kernel is not cached compiles rather than refusing the threads."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    engine = ss.engines.NumbaEngine(values="literal")
+    assert repr(engine) == "NumbaEngine(values='literal', jit=True)"
+    sim = ss.simulate(d, net, t_final=1.0, seed=0, engine=engine, progress=False)
+    assert sim.settings["engine_options"] == {"values": "literal", "jit": True}
+    plain = ss.simulate(d, net, t_final=1.0, seed=0, engine="scipy", progress=False)
+    assert plain.settings["engine_options"] == {}
+    from scalesync._simulate._choose import choose
+
+    monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))
+    # an agent of its own, whose kernel no test compiles
+    A = np.array([[0.0, 2.0, 0.0], [-2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    B = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    agent = ss.Agent(A, B, np.array([[0.0, 1.0, 1.0], [1.0, 0.0, 0.0]]))
+    loop = ss.ClosedLoop(ss.design(agent), net)
+    assert choose(loop, "auto", "auto", None)[:2] == ("scipy", "DOP853")
+    assert choose(loop, "auto", "auto", None, threads=2)[:2] == ("numba", "MR")

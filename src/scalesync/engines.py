@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from ._simulate._engines._base import Engine, Start
-from ._simulate._engines._registry import ENGINES, EngineInfo, MethodInfo
+from ._simulate._engines._registry import ENGINES, EngineInfo, MethodInfo, register
 from ._simulate._options import RunOptions
 from ._simulate._outcome import DIVERGENCE, EVENT_TOL, Outcome, Status
 
@@ -36,6 +36,7 @@ __all__ = [
     "ScipyEngine",
     "Start",
     "Status",
+    "register",
 ]
 
 _LAZY = {

@@ -94,7 +94,7 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
 
 
 def choose(
-    loop: ClosedLoop, engine: str, method: str, rtol: float | None
+    loop: ClosedLoop, engine: str, method: str, rtol: float | None, *, threads: int = 1
 ) -> tuple[str, str, str, float]:
     """The engine, method, reason and default ``rtol`` of ``simulate(engine=engine,
     method=method)``.
@@ -105,14 +105,15 @@ def choose(
     is small enough for its sparse LU, else the compiled Runge-Kutta-Chebyshev; a method
     only SciPy has goes to SciPy. A loop of at most :data:`TINY_SIZE` states whose compiled
     kernel is not cached runs on SciPy's DOP853 instead of compiling (a newcomer's first
-    run, or a new agent's), at the compiled method's default tolerance.
+    run, or a new agent's), at the compiled method's default tolerance, unless ``threads``
+    asks for the compiled engine's threads.
     """
-    engine, method, why, tol_of = _choose(loop, engine, method, rtol)
+    engine, method, why, tol_of = _choose(loop, engine, method, rtol, threads)
     return engine, method, why, ENGINES[tol_of[0]].methods[tol_of[1]].default_rtol
 
 
 def _choose(
-    loop: ClosedLoop, engine: str, method: str, rtol: float | None
+    loop: ClosedLoop, engine: str, method: str, rtol: float | None, threads: int
 ) -> tuple[str, str, str, tuple[str, str]]:
     """:func:`choose`, with the engine and method whose default tolerance applies."""
     if engine != "auto":
@@ -124,7 +125,7 @@ def _choose(
         if engine == "jax":
             return engine, "RK45", "the JAX engine's one method", (engine, "RK45")
         chosen = fast_method(loop, rtol)
-        return engine, chosen, "the compiled engine's default for this loop", (engine, chosen)
+        return engine, chosen, _why_fast(loop, chosen), (engine, chosen)
     if method != "auto":
         if method in ENGINES["numba"].methods:
             return "numba", method, "the compiled engine has this method", ("numba", method)
@@ -133,7 +134,7 @@ def _choose(
         why = "the network part is stiff and the state small: implicit BDF"
         return "scipy", "BDF", why, ("scipy", "BDF")
     chosen = fast_method(loop, rtol)
-    if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE:
+    if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE and threads == 1:
         from ._engines._numba._cache import kernel_is_cached  # imports no Numba
 
         if not kernel_is_cached(loop.design, loop.saturation, chosen):
@@ -144,7 +145,16 @@ def _choose(
                 "yet: SciPy's DOP853 instead of compiling it",
                 ("numba", chosen),  # at the compiled method's tolerance
             )
-    return "numba", chosen, "the compiled engine's default for this loop", ("numba", chosen)
+    return "numba", chosen, _why_fast(loop, chosen), ("numba", chosen)
+
+
+def _why_fast(loop: ClosedLoop, method: str) -> str:
+    """Why :func:`fast_method` picked ``method`` for ``loop``."""
+    if method == "RKC":
+        return "the compiled engine: the network part is stiff, Runge-Kutta-Chebyshev"
+    if method == "RK45":
+        return "the compiled engine: at rtol >= 1e-3, Dormand-Prince on the whole state"
+    return "the compiled engine's default: multirate Dormand-Prince"
 
 
 def warn_if_stiff(loop: ClosedLoop, engine: str, method: str) -> None:

@@ -56,15 +56,34 @@ def record_points(max_points: int, state_size: int) -> int:
 def resolve_engine(engine: Any) -> tuple[str, Engine | None]:
     """``engine``, checked: its name (or ``"auto"``) and the instance when one was given."""
     if isinstance(engine, Engine):
-        if engine.name not in ENGINES:
+        name = getattr(engine, "name", None)
+        if not isinstance(name, str) or name not in ENGINES:
             raise ValueError(
-                f"engine {type(engine).__name__} has name {engine.name!r}, which is not "
-                f"registered: register it in scalesync's engine registry first"
+                f"engine {type(engine).__name__} has name {name!r}, which is not registered: "
+                "set its class's `name` and add it with "
+                "scalesync.engines.register(EngineInfo(...))"
             )
-        return engine.name, engine
-    if not isinstance(engine, str) or (engine != "auto" and engine not in ENGINES):
+        if not isinstance(engine, type(ENGINES[name].engine())):
+            raise ValueError(
+                f"engine {type(engine).__name__} calls itself {name!r}, but that name is "
+                f"registered for {ENGINES[name].target}: give your engine a name of its own"
+            )
+        return name, engine
+    if isinstance(engine, type) and issubclass(engine, Engine):
+        raise TypeError(
+            f"`engine` is the class {engine.__name__}; pass an instance: {engine.__name__}()"
+        )
+    if not isinstance(engine, str):
+        raise TypeError(
+            f"`engine` must be a registered engine's name ({['auto', *ENGINES]}) or an "
+            f"instance of a scalesync.engines.Engine; got {type(engine).__name__}"
+        )
+    if engine != "auto" and engine not in ENGINES:
+        close = [e for e in ENGINES if e.lower() == engine.lower()]
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(
-            f"unknown engine {engine!r}; choose 'auto' or a registered engine: {list(ENGINES)}"
+            f"unknown engine {engine!r}{hint}; choose 'auto' or a registered engine: "
+            f"{list(ENGINES)}"
         )
     return engine, None
 
@@ -73,7 +92,9 @@ def check_method(engine: str, method: Any) -> None:
     """``method``, checked against the registry: ``"auto"`` or one of ``engine``'s."""
     known = method_names()
     if not isinstance(method, str) or (method != "auto" and method not in known):
-        raise ValueError(f"unknown method {method!r}; choose 'auto' or one of {known}")
+        close = [m for m in known if isinstance(method, str) and m.lower() == method.lower()]
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown method {method!r}{hint}; choose 'auto' or one of {known}")
     if engine == "auto" or method == "auto" or method in ENGINES[engine].methods:
         return
     owners = [e for e, info in ENGINES.items() if method in info.methods]
@@ -292,14 +313,18 @@ def simulate(
     )
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
-    engine_name, method, choice, default_rtol = choose(
-        loop, engine_name if instance is None else instance.name, method, rtol
+    engine_name, method, why, default_rtol = choose(
+        loop, engine_name, method, rtol, threads=threads
     )
     info = ENGINES[engine_name].methods[method]
     if threads > 1 and not info.threads:
+        threaded = [
+            f"{e}: {m}" for e in ENGINES for m, i in ENGINES[e].methods.items() if i.threads
+        ]
         raise ValueError(
             f"`threads` applies to the compiled engine; this run uses engine {engine_name!r} "
-            f"(method {method!r}): pass engine='numba' or leave threads=1"
+            f"(method {method!r}), which runs on one thread: leave threads=1, or pick a method "
+            f"that has threads ({', '.join(threaded)})"
         )
     if requested == "auto":
         warn_if_stiff(loop, engine_name, method)
@@ -329,15 +354,15 @@ def simulate(
     began = time.perf_counter()
     out = runner.run(loop, start, options)
     wall = time.perf_counter() - began
-    return _result(loop, out, options, engine_name, choice, seed, ic_size, wall)
+    chosen = {"engine": engine_name, "why": why, "options": runner.options()}
+    return _result(loop, out, options, chosen, seed, ic_size, wall)
 
 
 def _result(
     loop: ClosedLoop,
     out: Outcome,
     o: RunOptions,
-    engine: str,
-    choice: str,
+    chosen: dict[str, Any],
     seed: Any,
     ic_size: tuple[float, float],
     wall: float,
@@ -356,7 +381,7 @@ def _result(
         status = Status.DIVERGED
         message = "overflow: a state or the synchronization error passed the float64 range"
     settings: dict[str, Any] = {
-        "engine": engine,
+        "engine": chosen["engine"],
         "t_final": o.t_final,
         "method": o.method,
         "rtol": o.rtol,
@@ -368,7 +393,8 @@ def _result(
         "max_steps": o.max_steps,
         "max_wall_time": o.max_wall_time,
         "threads": o.threads,
-        "choice": choice,
+        "choice": chosen["why"],
+        "engine_options": chosen["options"],
     }
     return Simulation(
         t=out.t,

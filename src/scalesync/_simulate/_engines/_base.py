@@ -6,36 +6,14 @@ the registry, :mod:`._registry`), draws the initial states, picks the method, fi
 defaults and hands the engine a frozen :class:`~scalesync._simulate._options.RunOptions`;
 the engine returns one :class:`~scalesync._simulate._outcome.Outcome`.
 
-Subclassing contract (as SciPy's ``OdeSolver``)
------------------------------------------------
-A subclass sets ``name`` (its registry key) and implements :meth:`Engine.run`, which must
-
-- integrate with ``options.method`` (one of the engine's registered methods) to
-  ``options.rtol`` and ``options.atol``;
-- record at ``options.t_eval`` when given, else at the accepted steps (or evenly spaced
-  times), at most ``options.max_points`` of them, thinning by halves; the first record is
-  ``t = 0`` and the last the state the run ended at;
-- stop at the ``until`` event when ``options.until`` is set: the first time the relative
-  synchronization error ``max_i ||x_i - x_r|| / (its value at 0)`` falls to it, located
-  with :func:`~scalesync._simulate._outcome.locate` on the step's interpolant;
-- stop with ``Status.BUDGET`` when ``options.max_steps`` accepted steps or
-  ``options.max_wall_time`` seconds are spent, with ``Status.DIVERGED`` by the one
-  divergence rule (:func:`~scalesync._simulate._outcome.divergence_bound`, checked after
-  every accepted step), and with ``Status.FAILED`` when the solver cannot go on; messages
-  come from :func:`~scalesync._simulate._outcome.status_message`;
-- show progress when ``options.progress`` (:func:`scalesync._progress.time_bar`), run on
-  ``options.threads`` threads where it has the ``threads`` capability, and leave no
-  process-wide setting changed when it returns or raises.
-
-An engine may raise :class:`ImportError` from :meth:`Engine.require` when what it needs is
-not installed; it must not validate user input (that is done before it is called).
+The contract is :class:`Engine`'s docstring.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,7 +43,30 @@ class Start:
 
 
 class Engine(ABC):
-    """A simulation engine (see the module's docstring for the contract)."""
+    """A simulation engine.
+
+    The subclassing contract, as SciPy's ``OdeSolver`` has one: a subclass sets ``name`` (its registry key) and implements :meth:`Engine.run`, which must
+
+    - integrate with ``options.method`` (one of the engine's registered methods) to
+      ``options.rtol`` and ``options.atol``;
+    - record at ``options.t_eval`` when given, else at the accepted steps (or evenly spaced
+      times), at most ``options.max_points`` of them, thinning by halves; the first record is
+      ``t = 0`` and the last the state the run ended at;
+    - stop at the ``until`` event when ``options.until`` is set: the first time the relative
+      synchronization error ``max_i ||x_i - x_r|| / (its value at 0)`` falls to it, located
+      with :func:`~scalesync._simulate._outcome.locate` on the step's interpolant;
+    - stop with ``Status.BUDGET`` when ``options.max_steps`` accepted steps or
+      ``options.max_wall_time`` seconds are spent, with ``Status.DIVERGED`` by the one
+      divergence rule (:func:`~scalesync._simulate._outcome.divergence_bound`, checked after
+      every accepted step), and with ``Status.FAILED`` when the solver cannot go on; messages
+      come from :func:`~scalesync._simulate._outcome.status_message`;
+    - show progress when ``options.progress`` (:func:`scalesync._progress.time_bar`), run on
+      ``options.threads`` threads where it has the ``threads`` capability, and leave no
+      process-wide setting changed when it returns or raises.
+
+    An engine may raise :class:`ImportError` from :meth:`Engine.require` when what it needs is
+    not installed; it must not validate user input (that is done before it is called).
+    """
 
     #: The engine's key in the registry and in ``simulate(engine=...)``.
     name: ClassVar[str]
@@ -73,6 +74,14 @@ class Engine(ABC):
     def available(self) -> bool:
         """Whether what the engine needs is installed."""
         return True
+
+    def options(self) -> dict[str, Any]:
+        """The engine's own settings (recorded in ``sim.settings["engine_options"]``)."""
+        return {}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.options().items())
+        return f"{type(self).__name__}({args})"
 
     def require(self) -> None:
         """Raise :class:`ImportError`, saying what to install, when not :meth:`available`."""

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from ._base import Engine
 
-__all__ = ["ENGINES", "EngineInfo", "MethodInfo", "engine_of", "method_names"]
+__all__ = ["ENGINES", "EngineInfo", "MethodInfo", "engine_of", "method_names", "register"]
 
 
 @dataclass(frozen=True)
@@ -128,8 +128,24 @@ _ENGINES = [
     ),
 ]  # fmt: skip
 
-#: The registered engines by name (read-only).
-ENGINES: Mapping[str, EngineInfo] = MappingProxyType({e.name: e for e in _ENGINES})
+_BY_NAME: dict[str, EngineInfo] = {e.name: e for e in _ENGINES}
+#: The registered engines by name (read-only; :func:`register` adds one).
+ENGINES: Mapping[str, EngineInfo] = MappingProxyType(_BY_NAME)
+
+
+def register(info: EngineInfo) -> None:
+    """Add an engine of another kind to the registry (its name must be new).
+
+    ``info.target`` is the import path ``"module:Class"`` of its :class:`Engine` subclass,
+    whose ``name`` is ``info.name``; ``info.methods`` its :class:`MethodInfo` entries.
+    """
+    if not isinstance(info, EngineInfo):
+        raise TypeError(f"`info` must be an EngineInfo; got {type(info).__name__}")
+    if info.name in _BY_NAME or info.name == "auto":
+        raise ValueError(f"an engine named {info.name!r} is registered already: pick a new name")
+    if not info.methods:
+        raise ValueError(f"engine {info.name!r} has no methods: give at least one MethodInfo")
+    _BY_NAME[info.name] = info
 
 
 def method_names() -> list[str]:

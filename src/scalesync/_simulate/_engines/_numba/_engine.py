@@ -139,6 +139,9 @@ class NumbaEngine(Engine):
         self.values = values
         self.jit = jit
 
+    def options(self) -> dict[str, Any]:
+        return {"values": self.values, "jit": self.jit}
+
     def _kernel(self, design: Design, saturation: Array, method: Any, parallel: bool) -> Any:
         if not self.jit:
             return python_kernel(design, saturation, method, values=self.values)
