@@ -426,8 +426,8 @@ def test_batch_networks_must_not_be_coupled():
     [("numba", "MR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"), ("jax", "RK45")],
 )
 def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
-    """Every engine stops at the first accepted step whose largest entry passes
-    DIVERGENCE·(1 + max |initial entry|), with the same message."""
+    """Every engine stops before the first step whose largest entry passes
+    DIVERGENCE·(1 + max |initial entry|), with the same message; that step is not taken."""
     if engine == "jax":
         pytest.importorskip("jax")
     from scalesync._simulate import _outcome
@@ -438,7 +438,7 @@ def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
                       method=method, progress=False)  # fmt: skip
     assert sim.status == "diverged" and not sim.success
     assert "the state became NaN, infinite or larger than" in sim.message
-    assert sim.stats["n_steps"] == 1
+    assert sim.stats["n_steps"] == 0 and sim.t[-1] == 0.0
 
 
 @pytest.mark.skipif(numba_config.NUMBA_NUM_THREADS < 2, reason="Numba sees one core")
@@ -547,3 +547,33 @@ def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monk
     loop = ss.ClosedLoop(ss.design(agent), net)
     assert choose(loop, "auto", "auto", None)[:2] == ("scipy", "DOP853")
     assert choose(loop, "auto", "auto", None, threads=2)[:2] == ("numba", "MR")
+
+
+@pytest.mark.parametrize(
+    ("engine", "method"),
+    [("numba", "MR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"), ("jax", "RK45")],
+)
+def test_records_are_the_t_eval_times_when_the_run_finishes(engine, method):
+    """A run that reaches t_final records at t_eval and nowhere else."""
+    if engine == "jax":
+        pytest.importorskip("jax")
+    d = ss.design(ss.example(1).agent)
+    sim = ss.simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
+                      method=method, t_eval=[0.0, 1.0, 2.0], progress=False)  # fmt: skip
+    assert sim.status == "finished"
+    np.testing.assert_array_equal(sim.t, [0.0, 1.0, 2.0])
+
+
+def test_the_first_of_several_crossings_in_one_step_is_the_event():
+    """With the multirate method one global step can hold several dips of the error
+    below `until` (here one step spans about 1.7 time units around t = 117). The step is
+    sampled at eighths before the bracket is set, so the event is the first crossing: it
+    agrees with a tight reference to 1e-4 (measured 2e-6; the later crossing lies 0.75
+    later, 6e-3)."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    kw = dict(t_final=400.0, seed=2, until=0.01, progress=False)
+    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-10, **kw)
+    mr = ss.simulate(d, net, engine="numba", method="MR", **kw)
+    assert ref.status == mr.status == "synchronized"
+    assert mr.t[-1] == pytest.approx(ref.t[-1], rel=1e-4)

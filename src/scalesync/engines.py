@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 from ._simulate._engines._base import Engine, Start
 from ._simulate._engines._registry import ENGINES, EngineInfo, MethodInfo, register
 from ._simulate._options import RunOptions
-from ._simulate._outcome import DIVERGENCE, EVENT_TOL, Outcome, Status
+from ._simulate._outcome import DIVERGENCE, EVENT_SCAN, EVENT_TOL, Outcome, Status
 
 if TYPE_CHECKING:
     from ._simulate._engines._jax import JaxEngine
@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DIVERGENCE",
     "ENGINES",
+    "EVENT_SCAN",
     "EVENT_TOL",
     "Engine",
     "EngineInfo",

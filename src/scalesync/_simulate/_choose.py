@@ -105,8 +105,11 @@ def choose(
     is small enough for its sparse LU, else the compiled Runge-Kutta-Chebyshev; a method
     only SciPy has goes to SciPy. A loop of at most :data:`TINY_SIZE` states whose compiled
     kernel is not cached runs on SciPy's DOP853 instead of compiling (a newcomer's first
-    run, or a new agent's), at the compiled method's default tolerance, unless ``threads``
-    asks for the compiled engine's threads.
+    runs, or a new agent's), at the compiled method's default tolerance, unless ``threads``
+    asks for the compiled engine's threads. It does so until the kernel is compiled by a
+    run that needs it (``engine="numba"``, or a larger loop of the same agent), so the
+    engine of such a run depends on the machine's kernel cache; ``sim.settings`` says
+    which it was.
     """
     engine, method, why, tol_of = _choose(loop, engine, method, rtol, threads)
     return engine, method, why, ENGINES[tol_of[0]].methods[tol_of[1]].default_rtol
@@ -135,7 +138,7 @@ def _choose(
         return "scipy", "BDF", why, ("scipy", "BDF")
     chosen = fast_method(loop, rtol)
     if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE and threads == 1:
-        from ._engines._numba._cache import kernel_is_cached  # imports no Numba
+        from ._engines._numba._cache import kernel_is_cached  # compiles nothing
 
         if not kernel_is_cached(loop.design, loop.saturation, chosen):
             return (

@@ -8,10 +8,12 @@ coordinates: error coordinates for the compiled and JAX engines, the states them
 SciPy's; the coordinates differ by a fixed linear map, so at twelve orders of magnitude they
 agree on which runs diverge).
 
-The ``until`` event is located on the last step's interpolant by the Illinois variant of
-regula falsi (:func:`locate`): the fraction ``x`` of the step it returns is within
-:data:`EVENT_TOL` of the crossing of the interpolant, and the error there is at or below
-the level (the returned point is the end of the bracket where it is). The interpolant
+The ``until`` event is located on the last step's interpolant: sampled at every eighth of
+the step (:data:`EVENT_SCAN`) for the first sample at or below the level, then refined by
+the Illinois variant of regula falsi (:func:`locate`): the fraction ``x`` of the step it
+returns is within :data:`EVENT_TOL` of the crossing of the interpolant, and the error
+there is at or below the level (the returned point is the end of the bracket where it
+is). The interpolant
 itself is as accurate as the integration (its dense output), so the event time is as
 accurate as the trajectory. The compiled engine runs the same functions (:data:`KERNEL_FUNCTIONS`),
 compiled into its kernel module.
@@ -28,6 +30,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DIVERGENCE",
+    "EVENT_SCAN",
     "EVENT_TOL",
     "KERNEL_FUNCTIONS",
     "Outcome",
@@ -43,6 +46,9 @@ DIVERGENCE = 1e12
 EVENT_TOL = 1e-12
 #: Most regula-falsi iterations of one event location.
 EVENT_ITERATIONS = 60
+#: The step is sampled at every ``1/EVENT_SCAN`` of it before the bracket is set, so that
+#: the first of several crossings inside one long step is the one found.
+EVENT_SCAN = 8
 
 
 class Status(enum.Enum):
@@ -129,12 +135,12 @@ class Outcome:
 # step, f > 0 at a and <= 0 at b. The compiled engine compiles these same functions.
 
 
-def bracket_start(fa: float, fb: float) -> NDArray[np.float64]:
-    """The bracket ``[0, fa, 1, fb, 0]`` over the whole step."""
+def bracket_start(a: float, fa: float, b: float, fb: float) -> NDArray[np.float64]:
+    """The bracket ``[a, fa, b, fb, 0]``."""
     out = np.empty(5)
-    out[0] = 0.0
+    out[0] = a
     out[1] = fa
-    out[2] = 1.0
+    out[2] = b
     out[3] = fb
     out[4] = 0.0
     return out
@@ -171,11 +177,20 @@ KERNEL_FUNCTIONS = (bracket_start, bracket_next, bracket_update, bracket_done)
 
 
 def locate(gap: Callable[[float], float]) -> float:
-    """The fraction of the step where ``gap`` (positive at 0, at most 0 at 1) crosses zero.
+    """The fraction of the step where ``gap`` (positive at 0, at most 0 at 1) first crosses
+    zero, as far as samples at every :data:`EVENT_SCAN`-th of the step resolve.
 
     Returns the end of the final bracket where ``gap <= 0``.
     """
-    br = bracket_start(gap(0.0), gap(1.0))
+    lo, f_lo, hi, f_hi = 0.0, gap(0.0), 1.0, 0.0
+    for j in range(1, EVENT_SCAN + 1):  # the first sample at or below zero
+        x = j / EVENT_SCAN
+        f = gap(x)
+        if f <= 0.0:
+            hi, f_hi = x, f
+            break
+        lo, f_lo = x, f
+    br = bracket_start(lo, f_lo, hi, f_hi)
     for _ in range(EVENT_ITERATIONS):
         if bracket_done(br):
             break

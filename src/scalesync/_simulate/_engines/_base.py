@@ -45,13 +45,15 @@ class Start:
 class Engine(ABC):
     """A simulation engine.
 
-    The subclassing contract, as SciPy's ``OdeSolver`` has one: a subclass sets ``name`` (its registry key) and implements :meth:`Engine.run`, which must
+    The subclassing contract, as SciPy's ``OdeSolver`` has one: a subclass sets ``name``
+    (its registry key) and implements :meth:`Engine.run`, which must
 
     - integrate with ``options.method`` (one of the engine's registered methods) to
       ``options.rtol`` and ``options.atol``;
     - record at ``options.t_eval`` when given, else at the accepted steps (or evenly spaced
-      times), at most ``options.max_points`` of them, thinning by halves; the first record is
-      ``t = 0`` and the last the state the run ended at;
+      times), at most ``options.max_points`` of them, thinning by halves (without
+      ``t_eval`` the first record is ``t = 0``); a run that stops early (the event, a
+      budget, a failure) closes the record with the state it stopped at;
     - stop at the ``until`` event when ``options.until`` is set: the first time the relative
       synchronization error ``max_i ||x_i - x_r|| / (its value at 0)`` falls to it, located
       with :func:`~scalesync._simulate._outcome.locate` on the step's interpolant;

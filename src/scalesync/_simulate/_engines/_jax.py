@@ -174,7 +174,9 @@ def _functions(jax: Any, design: Design, levels: Array, partial: bool) -> dict[s
             scale_v = atol + rtol * jnp.maximum(jnp.abs(W), jnp.abs(W_new))
             err = jnp.sqrt(jnp.mean((err_vec / scale_v) ** 2))
             finite = jnp.isfinite(err) & jnp.all(jnp.isfinite(W_new))
-            accept = (err < 1.0) & finite
+            # a step past the divergence bound is not taken: the run ends before it
+            accept = (err < 1.0) & finite & ~(jnp.max(jnp.abs(W_new)) > bound)
+            diverged = ~finite | ((err < 1.0) & (jnp.max(jnp.abs(W_new)) > bound))
             factor = jnp.where(
                 err == 0.0,
                 _MAX_FACTOR,
@@ -206,7 +208,7 @@ def _functions(jax: Any, design: Design, levels: Array, partial: bool) -> dict[s
             # first match wins: diverged, synchronized, finished, underflow, go on
             code = jnp.select(
                 [
-                    ~finite | (accept & (jnp.max(jnp.abs(W_new)) > bound)),
+                    diverged,
                     fired,
                     accept & (t_new >= t_final),
                     ~accept & (h_next < 1e-14 * jnp.maximum(1.0, t)),
@@ -228,7 +230,7 @@ def _functions(jax: Any, design: Design, levels: Array, partial: bool) -> dict[s
                 "code": code,
                 "iters": cs["iters"] + 1,
                 "n_acc": cs["n_acc"] + accept.astype(jnp.int64),
-                "n_rej": cs["n_rej"] + (~accept).astype(jnp.int64),
+                "n_rej": cs["n_rej"] + (~accept & ~diverged).astype(jnp.int64),
                 "r": r,
                 "rec_W": rW,
                 "rec_err": re,
@@ -395,8 +397,8 @@ def _integrate(jax: Any, design: Design, saturation: Array, Lbar: sparse.csr_arr
     states = np.asarray(rec_W[:got])
     t_rec = rec_t[:got].copy()
     final_np = np.asarray(final)
-    if status is not Status.DIVERGED and (t_rec.size == 0 or t_rec[-1] < t_end):
-        # an event or a budget closes the record with the state it stopped at
+    if status not in (Status.FINISHED, Status.DIVERGED) and (t_rec.size == 0 or t_rec[-1] < t_end):
+        # an event, a budget or a failure closes the record with the state it stopped at
         t_rec = np.append(t_rec, t_end)
         states = np.concatenate([states, final_np[None]], axis=0)
     return t_rec, states, status, message, int(carry["n_acc"]), int(carry["n_rej"]), t_event

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from ._base import Engine
 
-__all__ = ["ENGINES", "EngineInfo", "MethodInfo", "engine_of", "method_names", "register"]
+__all__ = ["ENGINES", "EngineInfo", "MethodInfo", "method_names", "register"]
 
 
 @dataclass(frozen=True)
@@ -154,8 +154,3 @@ def method_names() -> list[str]:
     for info in ENGINES.values():
         names += [m for m in info.methods if m not in names]
     return names
-
-
-def engine_of(method: str) -> list[str]:
-    """The engines that have ``method``."""
-    return [e.name for e in ENGINES.values() if method in e.methods]

@@ -92,11 +92,11 @@ class ScipyEngine(Engine):
                 if solver.status == "failed":
                     status, detail, t_new = Status.FAILED, f"{msg} at t = {t_old:.6g}", t_old
                     break
-                n_steps += 1
                 z, t_new = solver.y, solver.t
-                if not (np.abs(z).max() <= bound):  # NaN compares false
-                    status = Status.DIVERGED
+                if not (np.abs(z).max() <= bound):  # NaN compares false; the step is not taken
+                    status, t_new = Status.DIVERGED, t_old
                     break
+                n_steps += 1
                 dense = None
                 if g_old is not None:
                     g_new = gap(z)
@@ -142,7 +142,7 @@ class ScipyEngine(Engine):
         finally:
             if bar is not None:
                 bar.close()
-        if status is not Status.DIVERGED and (not times or times[-1] < t_new):
+        if status not in (Status.FINISHED, Status.DIVERGED) and (not times or times[-1] < t_new):
             # an event or a budget: the state the run stopped at closes the record
             times.append(t_new)
             states.append(np.array(z if status is Status.SYNCHRONIZED else solver.y))

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...._design import Design
-from ..._outcome import EVENT_ITERATIONS, EVENT_TOL, KERNEL_FUNCTIONS
+from ..._outcome import EVENT_ITERATIONS, EVENT_SCAN, EVENT_TOL, KERNEL_FUNCTIONS
 from ._codegen import IMPORTS, generated_source
 from ._method import CompiledMethod
 
@@ -93,6 +93,7 @@ def _fixed(name: str) -> str:
 @cache
 def _locator() -> str:
     head = f"\nEVENT_TOL = {EVENT_TOL!r}\nEVENT_ITERATIONS = {EVENT_ITERATIONS!r}\n"
+    head += f"EVENT_SCAN = {EVENT_SCAN!r}\n"
     return head + "".join(
         "\n\n@njit(cache=True)\n" + inspect.getsource(f) for f in KERNEL_FUNCTIONS
     )
@@ -140,7 +141,8 @@ def is_cached(design: Design, saturation: NDArray[np.float64], method: CompiledM
     path = _path(source)
     if path.stem in _loaded:
         return True
-    return any((path.parent / "__pycache__").glob(f"{path.stem}.{_ENTRY}-*.nbi"))
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    return any((path.parent / "__pycache__").glob(f"{path.stem}.{_ENTRY}-*.{tag}.nbi"))
 
 
 def kernel_is_cached(design: Design, saturation: NDArray[np.float64], method: str) -> bool:

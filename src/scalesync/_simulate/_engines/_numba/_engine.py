@@ -234,9 +234,11 @@ class NumbaEngine(Engine):
         got = int(rec_next[0])
         t_rec, err_rec = rec_t[:got].copy(), rec_err[:got].copy()
         states = rec_states[:got] if record_states else None
-        if status is not Status.DIVERGED and (t_rec.size == 0 or t_rec[-1] != t_end):
-            # an event (records past it dropped) or a budget: the state the run stopped
-            # at closes the record
+        if status not in (Status.FINISHED, Status.DIVERGED) and (
+            t_rec.size == 0 or t_rec[-1] != t_end
+        ):
+            # an event (records past it dropped), a budget or a failure: the state the
+            # run stopped at closes the record
             keep = t_rec < t_end
             t_rec = np.append(t_rec[keep], t_end)
             err_rec = np.append(err_rec[keep], float(mod.row_error(final)) / scale)

@@ -15,6 +15,7 @@ from numba import njit, prange
 
 from ..._outcome import (
     EVENT_ITERATIONS,
+    EVENT_SCAN,
     bracket_done,
     bracket_next,
     bracket_start,
@@ -198,10 +199,17 @@ def gap(work, st, x, h, target, buf, PR):
 
 @njit(cache=True, inline="always")
 def locate(work, st, h, target, buf, PR):
-    """Fraction of the accepted step where the sync error falls to target (Illinois; see
-    scalesync._simulate._outcome.locate, the same algorithm)."""
-    fa = gap(work, st, 0.0, h, target, buf, PR)
-    br = bracket_start(fa, gap(work, st, 1.0, h, target, buf, PR))
+    """Fraction of the accepted step where the sync error first falls to target (samples,
+    then Illinois; see scalesync._simulate._outcome.locate, the same algorithm)."""
+    lo, f_lo, hi, f_hi = 0.0, gap(work, st, 0.0, h, target, buf, PR), 1.0, 0.0
+    for j in range(1, EVENT_SCAN + 1):  # the first sample at or below the target
+        x = j / EVENT_SCAN
+        f = gap(work, st, x, h, target, buf, PR)
+        if f <= 0.0:
+            hi, f_hi = x, f
+            break
+        lo, f_lo = x, f
+    br = bracket_start(lo, f_lo, hi, f_hi)
     for _ in range(EVENT_ITERATIONS):
         if bracket_done(br):
             break
@@ -243,18 +251,18 @@ def run(work, st, ctl, g_now, rec_t, rec_err, rec_states, rec_next, buf, out, PR
             rejected = True
             st[N_REJ] += 1
             continue
-        t_old = t
-        t = t + h_use
-        if t_final - t < 1e-13 * max(1.0, abs(t_final)):
-            t = t_final
         big = max(big, accept(work, st, ctl, h_use, PR))
-        st[N_ACC] += 1
-        steps += 1
-        if not (big <= bound):
+        if not (big <= bound):  # not committed: the run ends at the current point
             st[BIG] = big
             code = DIVERGED
             break
         st[BIG] = big
+        t_old = t
+        t = t + h_use
+        if t_final - t < 1e-13 * max(1.0, abs(t_final)):
+            t = t_final
+        st[N_ACC] += 1
+        steps += 1
         if adaptive:
             if t - rec_t[rec_next[0] - 1] >= st[SPACING] or t >= t_final:
                 rows_at(work, st, 1.0, h_use, buf, PR)

@@ -219,8 +219,11 @@ def accept(work, st, ctl, h, PR):
     big = 0.0
     for i in range(X.shape[0]):
         for k in range(X.shape[1]):
-            if not (abs(X[i, k]) <= big):
-                big = abs(X[i, k])
+            v = abs(X[i, k])
+            if not (v <= big):
+                if v != v:  # NaN: a later finite entry must not hide it
+                    return np.inf
+                big = v
     return big
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...._design import Design
-from ..._outcome import EVENT_ITERATIONS, EVENT_TOL, KERNEL_FUNCTIONS
+from ..._outcome import EVENT_ITERATIONS, EVENT_SCAN, EVENT_TOL, KERNEL_FUNCTIONS
 from ._cache import Kernel, _fixed
 from ._codegen import generated_source
 from ._method import CompiledMethod
@@ -67,7 +67,7 @@ def python_kernel(
     ns: dict[str, Any] = {"__name__": "scalesync_python_kernel", "math": math, "np": np}
     ns |= {"njit": _no_jit, "prange": range}
     exec(compile(source, "<generated kernel>", "exec"), ns)  # the generated part
-    ns |= {"EVENT_TOL": EVENT_TOL, "EVENT_ITERATIONS": EVENT_ITERATIONS}
+    ns |= {"EVENT_TOL": EVENT_TOL, "EVENT_ITERATIONS": EVENT_ITERATIONS, "EVENT_SCAN": EVENT_SCAN}
     fixed = [(f.__module__, f.__name__) for f in KERNEL_FUNCTIONS]
     for module_name in ("_loop", *method.kernels):
         fixed += [(f"{__package__}.{module_name}", n) for n in _kernel_names(module_name)]
