@@ -99,6 +99,20 @@ def _locator() -> str:
     )
 
 
+def method_source(
+    design: Design, saturation: Array, method: CompiledMethod, values: str, parallel: bool
+) -> tuple[str, NDArray[np.float64]]:
+    """The generated part ``method`` needs for ``design``, and its parameters."""
+    return generated_source(
+        design,
+        np.asarray(saturation, dtype=np.float64),
+        part=method.part,
+        pieces=method.generated,
+        values=values,
+        parallel=parallel,
+    )
+
+
 def kernel_source(
     design: Design,
     saturation: NDArray[np.float64],
@@ -108,14 +122,7 @@ def kernel_source(
     parallel: bool = False,
 ) -> tuple[str, NDArray[np.float64]]:
     """The text of the kernel module of ``design`` and ``method``, and its parameters."""
-    generated, params = generated_source(
-        design,
-        np.asarray(saturation, dtype=np.float64),
-        part=method.part,
-        pieces=method.generated,
-        values=values,
-        parallel=parallel,
-    )
+    generated, params = method_source(design, saturation, method, values, parallel)
     parts = [IMPORTS, generated, _locator(), _fixed("_loop")]
     parts += [_fixed(k) for k in method.kernels]
     return "".join(parts), params

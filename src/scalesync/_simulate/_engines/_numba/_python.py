@@ -22,8 +22,7 @@ from numpy.typing import NDArray
 
 from ...._design import Design
 from ..._outcome import EVENT_ITERATIONS, EVENT_SCAN, EVENT_TOL, KERNEL_FUNCTIONS
-from ._cache import Kernel, _fixed
-from ._codegen import generated_source
+from ._cache import Kernel, _fixed, method_source
 from ._method import CompiledMethod
 
 __all__ = ["python_kernel"]
@@ -57,13 +56,7 @@ def python_kernel(
     design: Design, saturation: NDArray[np.float64], method: CompiledMethod, *, values: str
 ) -> Kernel:
     """The kernel of ``design`` and ``method`` as Python (see the module's docstring)."""
-    source, params = generated_source(
-        design,
-        np.asarray(saturation, dtype=np.float64),
-        part=method.part,
-        pieces=method.generated,
-        values=values,
-    )
+    source, params = method_source(design, saturation, method, values, False)
     ns: dict[str, Any] = {"__name__": "scalesync_python_kernel", "math": math, "np": np}
     ns |= {"njit": _no_jit, "prange": range}
     exec(compile(source, "<generated kernel>", "exec"), ns)  # the generated part
