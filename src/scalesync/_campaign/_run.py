@@ -48,6 +48,7 @@ RECORD_FIELDS: tuple[str, ...] = (
     "n_steps",
     "nfev",
     "njev",
+    "accuracy",
     "wall_time",
     "message",
     "traceback",
@@ -151,6 +152,7 @@ def _run_into(task: RunTask, record: dict[str, Any]) -> None:
         n_steps=sim.stats["n_steps"],
         nfev=sim.stats["nfev"],
         njev=sim.stats["njev"],
+        accuracy=sim.accuracy,
         message=sim.message,
         traceback=None,
     )

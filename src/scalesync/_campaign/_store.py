@@ -38,6 +38,7 @@ _TYPES = {
     "saturated_fraction": "REAL",
     "sim_time": "REAL",
     "wall_time": "REAL",
+    "accuracy": "REAL",
 }
 
 

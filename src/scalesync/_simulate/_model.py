@@ -131,8 +131,26 @@ class ClosedLoop:
         """Unsaturated inputs ``u = χ Kᵀ`` for ``chi`` of shape ``(..., N, n)``."""
         return chi @ self.design.feedback.T
 
+    def regions(self, z: Vector) -> NDArray[np.int8]:
+        """Where each input of ``z`` is, shape ``(N, m)``: ``-1`` below its saturation
+        level's negative, ``1`` above the level, ``0`` between (unsaturated)."""
+        chi = self.unpack(z)[1][:, -self.n :]
+        v = self.inputs(chi) / self.saturation
+        return (np.sign(v) * (np.abs(v) > 1.0)).astype(np.int8)
+
     def rhs(self, t: float, z: Vector) -> Vector:
         """``z'`` at ``z`` (the time ``t`` is unused: the system is autonomous)."""
+        return self._rhs(z, None)
+
+    def rhs_in(self, regions: NDArray[np.int8]) -> Any:
+        """The right-hand side with every input held in ``regions`` (see :meth:`regions`):
+        ``σ = u`` where a region is 0, ``±level`` where it is ``±1``. It is affine in
+        ``z``, so smooth; it equals :meth:`rhs` wherever :meth:`regions` is ``regions``."""
+        fixed = np.asarray(regions, dtype=np.float64)
+        return lambda t, z: self._rhs(z, fixed)
+
+    def _rhs(self, z: Vector, fixed: Vector | None) -> Vector:
+        """:meth:`rhs`, with the saturation held in the regions ``fixed`` unless None."""
         d = self.design
         A, B, C = d.agent.A, d.agent.B, d.agent.C
         N, n = self.n_agents, self.n
@@ -147,7 +165,11 @@ class ClosedLoop:
             chi = z[2 * k : 3 * k].reshape(N, n)
         else:
             chi = z[k : 2 * k].reshape(N, n)
-        sat = np.clip(chi @ d.feedback.T, -self.saturation, self.saturation)
+        u = chi @ d.feedback.T
+        if fixed is None:
+            sat = np.clip(u, -self.saturation, self.saturation)
+        else:
+            sat = np.where(fixed == 0.0, u, fixed * self.saturation)
         Bs = sat @ B.T
         out[:k] = (x @ A.T + Bs).ravel()
         if self.partial:
@@ -166,14 +188,22 @@ class ClosedLoop:
 
     def jacobian(self, t: float, z: Vector) -> sparse.csr_array:
         """Sparse Jacobian of :meth:`rhs` (exact where no input is exactly at saturation)."""
+        chi = self.unpack(z)[1][:, -self.n :]
+        u = chi @ self.design.feedback.T
+        return self._jacobian((np.abs(u) < self.saturation).astype(np.float64))
+
+    def jacobian_in(self, regions: NDArray[np.int8]) -> Any:
+        """The (constant) Jacobian of :meth:`rhs_in` ``(regions)``, as ``jac(t, z)``."""
+        jac = self._jacobian((np.asarray(regions) == 0).astype(np.float64))
+        return lambda t, z: jac
+
+    def _jacobian(self, active: Vector) -> sparse.csr_array:
+        """The Jacobian with the unsaturated inputs ``active`` (1.0, else 0.0; (N, m))."""
         d = self.design
         A, B, C = d.agent.A, d.agent.B, d.agent.C
         N, n = self.n_agents, self.n
         Lbar = sparse.csr_array(self._Lbar)  # type: ignore[attr-defined]
         I_N = sparse.identity(N, format="csr")
-        chi = self.unpack(z)[1][:, -n:]
-        u = chi @ d.feedback.T
-        active = (np.abs(u) < self.saturation).astype(np.float64)  # (N, m)
         # d sat / d chi for agent i: diag(active_i) K  -> block diagonal (N m × N n)
         K = d.feedback
         rows = np.repeat(np.arange(N * d.agent.m), n)

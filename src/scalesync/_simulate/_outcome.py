@@ -117,7 +117,8 @@ class Outcome:
 
     ``z`` holds the recorded states in the loop's layout (see
     :class:`scalesync.ClosedLoop`), one row per recorded time ``t``; ``t_event`` is the
-    event time (``None``: no event); ``n_steps`` counts accepted steps.
+    event time (``None``: no event); ``n_steps`` counts accepted steps; ``n_kinks`` the
+    switches of the saturation that were located and stepped to (``None``: not located).
     """
 
     t: NDArray[np.float64]
@@ -129,6 +130,7 @@ class Outcome:
     nfev: int
     njev: int = 0
     t_event: float | None = None
+    n_kinks: int | None = None
 
 
 # The locator: plain arithmetic on a bracket [a, f(a), b, f(b), side] of fractions of the

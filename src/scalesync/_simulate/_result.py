@@ -51,7 +51,9 @@ class Simulation:
     message : str
         What happened, in words.
     stats : dict
-        ``n_steps``, ``nfev``, ``njev``, ``wall_time`` (seconds).
+        ``n_steps``, ``nfev``, ``njev``, ``wall_time`` (seconds); ``n_kinks`` (the
+        saturation's switches located, where the method locates them); ``accuracy`` and
+        ``estimate_time`` (seconds) with the error estimate.
     """
 
     t: Array
@@ -72,6 +74,15 @@ class Simulation:
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
+
+    @property
+    def accuracy(self) -> float | None:
+        """Estimated global error at the last record: ``max_i |x_i - x_i,true|`` (entries)
+        over the initial synchronization error ``max_i ||x_i(0) - x_r(0)||``, from a second
+        solution at ten times the tolerances (``simulate(error_estimate=True)``, the
+        default); ``None`` when not estimated, or for a run that diverged or failed."""
+        value = self.stats.get("accuracy")
+        return None if value is None else float(value)
 
     @property
     def success(self) -> bool:
@@ -234,4 +245,5 @@ class Simulation:
             f"(peak {rel.max():.3g}), settling time (1e-3) {self.settling_time(1e-3):.6g}"
             f"{floor_text}, {self.stats.get('n_steps', 0)} steps, "
             f"{self.stats.get('wall_time', 0.0):.2f} s"
+            + ("" if self.accuracy is None else f", estimated error {self.accuracy:.1e}")
         )

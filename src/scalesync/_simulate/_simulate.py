@@ -19,6 +19,7 @@ from .._errors import DimensionError
 from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_count, as_positive_float
+from ._accuracy import estimate_error
 from ._choose import choose, warn_if_stiff
 from ._engines._base import Engine, Start
 from ._engines._registry import ENGINES, method_names
@@ -189,6 +190,7 @@ def simulate(
     saturation: float | ArrayLike = 1.0,
     threads: int = 1,
     progress: bool = True,
+    error_estimate: bool = True,
 ) -> Simulation:
     """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
 
@@ -260,6 +262,9 @@ def simulate(
         order, which can change the step sizes.
     progress : bool, default True
         Show a progress bar for runs longer than two seconds.
+    error_estimate : bool, default True
+        Estimate the run's global error (``sim.accuracy``): the same run again at ten
+        times the tolerances, about 0.6 of its cost (see docs/simulation.md, "Accuracy").
 
     Returns
     -------
@@ -302,6 +307,8 @@ def simulate(
     ic_size = check_ic_size(ic_size)
     seed = check_seed(seed)
     progress = check_progress(progress)
+    if not isinstance(error_estimate, bool | np.bool_):
+        raise TypeError(f"`error_estimate` must be True or False; got {error_estimate!r}")
     loop = ClosedLoop(design, network, saturation=saturation_levels(saturation, design.agent.m))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     require_run_memory(
@@ -355,7 +362,12 @@ def simulate(
     out = runner.run(loop, start, options)
     wall = time.perf_counter() - began
     chosen = {"engine": engine_name, "why": why, "options": runner.options()}
-    return _result(loop, out, options, chosen, seed, ic_size, wall)
+    extra: dict[str, Any] = {}
+    if error_estimate:
+        began = time.perf_counter()
+        extra["accuracy"] = estimate_error(runner, loop, start, options, out)
+        extra["estimate_time"] = time.perf_counter() - began
+    return _result(loop, out, options, chosen, seed, ic_size, wall, extra)
 
 
 def _result(
@@ -366,6 +378,7 @@ def _result(
     seed: Any,
     ic_size: tuple[float, float],
     wall: float,
+    extra: dict[str, Any],
 ) -> Simulation:
     """The :class:`Simulation` of an engine's outcome."""
     n = loop.n
@@ -408,5 +421,7 @@ def _result(
         settings=settings,
         status=status.label,
         message=message,
-        stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall},
+        stats={"n_steps": out.n_steps, "nfev": out.nfev, "njev": out.njev, "wall_time": wall}
+        | ({} if out.n_kinks is None else {"n_kinks": out.n_kinks})
+        | extra,
     )

@@ -19,7 +19,7 @@ from scipy import integrate
 from ..._progress import time_bar
 from .._model import ClosedLoop
 from .._options import RunOptions
-from .._outcome import Outcome, Status, divergence_bound, locate, status_message
+from .._outcome import EVENT_TOL, Outcome, Status, divergence_bound, locate, status_message
 from ._base import Engine, Start
 
 __all__ = ["SOLVERS", "ScipyEngine"]
@@ -44,22 +44,124 @@ def _on_step(
     return lambda x: gap(dense(t0 + x * h))
 
 
+#: ``kinks="auto"`` locates the saturation's switches for loops of at most this many
+#: inputs (``N·m``), with the explicit methods.
+KINKS_MAX = 2000
+#: Fractions of a step at which the inputs' interpolant is sampled for a switch.
+_SAMPLES = (0.25, 0.5, 0.75)
+
+
+class _Switches:
+    """Where the loop's inputs switch between saturated and not: the regions they are in
+    (:meth:`ClosedLoop.regions`) and the first time in a step that one changes."""
+
+    def __init__(self, loop: ClosedLoop, z0: Vector) -> None:
+        self.loop = loop
+        self.now = loop.regions(z0)
+        n = loop.n
+        self._chi = lambda z: loop.unpack(z)[1][:, -n:]
+
+    def _v(self, z: Vector) -> Vector:
+        return self.loop.inputs(self._chi(z)) / self.loop.saturation
+
+    def _region(self, v: Vector) -> NDArray[np.int8]:
+        return (np.sign(v) * (np.abs(v) > 1.0)).astype(np.int8)
+
+    def changed(self, solver: integrate.OdeSolver, z_old: Vector, f_old: Vector | None,
+                h: float) -> bool:  # fmt: skip
+        """Whether an input leaves its region in the step just taken: at its end, or at
+        the samples of a cubic Hermite interpolant of the inputs (of the step's dense
+        output when the solver keeps no derivative)."""
+        z1 = solver.y
+        if not np.array_equal(self._region(self._v(z1)), self.now):
+            return True
+        f1 = getattr(solver, "f", None)
+        if f_old is None or f1 is None:
+            dense = solver.dense_output()
+            return any(self._differs(dense(solver.t_old + x * h)) for x in _SAMPLES)
+        v0, v1 = self._v(z_old), self._v(z1)
+        d0, d1 = h * self._v(f_old), h * self._v(f1)
+        for x in _SAMPLES:
+            h00, h10 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x
+            h01, h11 = -2 * x**3 + 3 * x**2, x**3 - x**2
+            v = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
+            if not np.array_equal(self._region(v), self.now):
+                return True
+        return False
+
+    def _differs(self, z: Vector) -> bool:
+        return not np.array_equal(self.loop.regions(z), self.now)
+
+    def first(self, dense: Callable[[float], Vector], t0: float, h: float) -> float | None:
+        """The end of a bracket of :data:`EVENT_TOL` of the step around the first switch
+        in it (bisection on "some input has left its region" on the dense output); None
+        when no sample of the dense output shows one."""
+        lo, hi = 0.0, 1.0
+        for x in (*_SAMPLES, 1.0):
+            if self._differs(dense(t0 + x * h)):
+                hi = x
+                break
+            lo = x
+        else:
+            return None
+        while hi - lo > EVENT_TOL:
+            mid = 0.5 * (lo + hi)
+            if self._differs(dense(t0 + mid * h)):
+                hi = mid
+            else:
+                lo = mid
+        return t0 + hi * h
+
+
 class ScipyEngine(Engine):
     """SciPy's solvers on the loop's states (:meth:`ClosedLoop.rhs`, with the exact sparse
-    Jacobian for the implicit methods)."""
+    Jacobian for the implicit methods).
+
+    Parameters
+    ----------
+    kinks : {"auto", True, False}
+        Locate the instants where an input enters or leaves saturation and restart the
+        solver there, so that no step spans a kink of the right-hand side: between them it
+        is smooth (:meth:`ClosedLoop.rhs_in`), and the solver's error estimate holds.
+        ``"auto"``: for the explicit methods on loops of at most :data:`KINKS_MAX` inputs.
+    """
 
     name = "scipy"
+
+    def __init__(self, *, kinks: bool | str = "auto") -> None:
+        if kinks not in ("auto", True, False):
+            raise ValueError(f"`kinks` must be 'auto', True or False; got {kinks!r}")
+        self.kinks = kinks
+
+    def options(self) -> dict[str, Any]:
+        return {"kinks": self.kinks}
+
+    def locates_kinks(self, loop: ClosedLoop, method: str) -> bool:
+        """Whether a run of ``loop`` with ``method`` locates the saturation's switches."""
+        if self.kinks != "auto":
+            return bool(self.kinks)
+        explicit = method in ("RK45", "DOP853", "RK23")
+        return explicit and loop.n_agents * loop.design.agent.m <= KINKS_MAX
 
     def run(self, loop: ClosedLoop, start: Start, options: RunOptions) -> Outcome:
         o = options
         z0 = loop.pack(start.x0, start.controller0, start.xr0)
         N, n = loop.n_agents, loop.n
         kwargs: dict[str, Any] = {"rtol": o.rtol, "atol": o.atol}
-        if o.method in ("BDF", "Radau"):
-            kwargs["jac"] = loop.jacobian
-        elif o.method == "LSODA":
-            kwargs["jac"] = lambda t, z: loop.jacobian(t, z).toarray()
-        solver = SOLVERS[o.method](loop.rhs, 0.0, z0, o.t_final, **kwargs)
+        switches = _Switches(loop, z0) if self.locates_kinks(loop, o.method) else None
+
+        def new_solver(t0: float, y0: Vector, **more: Any) -> integrate.OdeSolver:
+            fun, jac = loop.rhs, loop.jacobian
+            if switches is not None:
+                fun, jac = loop.rhs_in(switches.now), loop.jacobian_in(switches.now)
+            if o.method in ("BDF", "Radau"):
+                more["jac"] = jac
+            elif o.method == "LSODA":
+                more["jac"] = lambda t, z: jac(t, z).toarray()
+            return SOLVERS[o.method](fun, t0, y0, o.t_final, **kwargs, **more)
+
+        solver = new_solver(0.0, z0)
+        n_kinks, nfev, njev = 0, 0, 0
         scale, k = start.sync_error, N * n
 
         def gap(z: Vector) -> float:  # the relative sync error less the level
@@ -88,6 +190,7 @@ class ScipyEngine(Engine):
         try:
             while solver.status == "running":
                 t_old = solver.t
+                z_old, f_old = solver.y, getattr(solver, "f", None)
                 msg = solver.step()
                 if solver.status == "failed":
                     status, detail, t_new = Status.FAILED, f"{msg} at t = {t_old:.6g}", t_old
@@ -98,6 +201,19 @@ class ScipyEngine(Engine):
                     break
                 n_steps += 1
                 dense = None
+                if switches is not None and switches.changed(solver, z_old, f_old, t_new - t_old):
+                    # the step ends at the first switch, where the solver starts again
+                    dense = solver.dense_output()
+                    t_kink = switches.first(dense, t_old, t_new - t_old)
+                    if t_kink is not None:
+                        t_new, z = t_kink, dense(t_kink)
+                        switches.now = loop.regions(z)
+                        n_kinks += 1
+                        nfev += solver.nfev
+                        njev += int(getattr(solver, "njev", 0))
+                        if o.t_final - t_new > 0:
+                            step = min(t_new - t_old, o.t_final - t_new)
+                            solver = new_solver(t_new, z, first_step=step)
                 if g_old is not None:
                     g_new = gap(z)
                     if g_old > 0 >= g_new:
@@ -108,7 +224,7 @@ class ScipyEngine(Engine):
                         status = Status.SYNCHRONIZED
                     g_old = g_new
                 if evals is not None:
-                    upto = np.searchsorted(evals, t_new, side="right")
+                    upto = int(np.searchsorted(evals, t_new, side="right"))
                     if upto > next_eval:
                         dense = dense or solver.dense_output()
                         for s in evals[next_eval:upto]:
@@ -157,7 +273,8 @@ class ScipyEngine(Engine):
             message=message,
             n_steps=n_steps,
             n_rejected=0,
-            nfev=int(solver.nfev),
-            njev=int(getattr(solver, "njev", 0)),
+            nfev=nfev + int(solver.nfev),
+            njev=njev + int(getattr(solver, "njev", 0)),
             t_event=t_event,
+            n_kinks=n_kinks if switches is not None else None,
         )

@@ -123,10 +123,11 @@ def generated_source(
     # right-hand side of one agent, the network sums `net{k}` already gathered
     s_names = [f"s{k}" for k in range(m)]
     lines = [f"    u{r} = {e}" for r, e in enumerate(const.lin(K, chi))]
+    held = list(lines)  # the saturation held in the regions `pat` (the multirate chi)
     for r in range(m):
         lev = const(levels[r])
         lines.append(f"    s{r} = min(max(u{r}, -{lev}), {lev})")
-    u_lines = list(lines)
+        held.append(f"    s{r} = u{r} if pat[{r}] == 0.0 else pat[{r}] * {lev}")
     net = [f"net{k}" for k in range(g)]
     Bs = const.lin(B, s_names)
     Ax = const.lin(A, chi)
@@ -154,7 +155,8 @@ def generated_source(
         + [f"            net{k} += w * {{G}}[j, {k}]" for k in range(g)]
     )
     header = (
-        f"WIDTH = {width}\nEXCHANGE = {g}\nN_STATE = {n}\nPARALLEL = {parallel}\n"
+        f"WIDTH = {width}\nEXCHANGE = {g}\nN_STATE = {n}\nN_INPUT = {m}\n"
+        f"PARALLEL = {parallel}\n"
         + "".join(f"{s.name} = {s.code}\n" for s in Status)
         + "GO_ON = -1\n"
     )
@@ -185,12 +187,23 @@ def generated_source(
         if not network:
             raise ValueError("`chi_f` is generated for the network part only")
         f_lines = [f"    y{k} = xs[{k}]" for k in range(n)]
-        f_lines += u_lines
+        f_lines += held
         f_lines += [f"    out[{k}] = {chi_own[k]} + fv[{k}]" for k in range(n)]
         chunks.append(
-            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, out, PR):\n"
-            '    """out = A chi + B sat(feedback chi) + fv, for one agent."""\n'
+            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, pat, out, PR):\n"
+            '    """out = A chi + B s + fv for one agent, with s = feedback chi where pat\n'
+            '    is 0 and pat times the level where it is +-1 (saturation held)."""\n'
             + "\n".join(f_lines)
+            + "\n"
+        )
+        # the saturation's arguments over their levels: inputs switch where they cross ±1
+        scaled = K / levels[:, None]
+        v_lines = [f"    y{k} = xs[{k}]" for k in range(n)]
+        v_lines += [f"    out[{r}] = {e}" for r, e in enumerate(const.lin(scaled, chi))]
+        chunks.append(
+            "\n\n@njit(cache=True)\ndef chi_v(xs, out, PR):\n"
+            '    """out = (feedback chi) / levels, for one agent (linear in chi)."""\n'
+            + "\n".join(v_lines)
             + "\n"
         )
     params = np.array(const.values, dtype=np.float64)

@@ -73,6 +73,7 @@ class RowsOutcome:
     n_steps: int
     n_rejected: int
     nfev: int
+    n_kinks: int | None = None
 
 
 @contextmanager
@@ -163,6 +164,7 @@ class NumbaEngine(Engine):
             n_rejected=out.n_rejected,
             nfev=out.nfev,
             t_event=out.t_event,
+            n_kinks=out.n_kinks,
         )
 
     def integrate_rows(
@@ -189,6 +191,7 @@ class NumbaEngine(Engine):
             rows=rows0,
             csr=_csr(Lbar, perm),
             n=design.agent.n,
+            m=design.agent.m,
             A=design.agent.A,
             coupling_gain=float(design.coupling_gain),
             partial=loop.partial,
@@ -261,6 +264,7 @@ class NumbaEngine(Engine):
             n_steps=n_acc,
             n_rejected=n_rej,
             nfev=method.nfev(st, n_acc, n_rej),
+            n_kinks=method.kinks(st),
         )
 
     @staticmethod

@@ -47,7 +47,8 @@ __all__ = ["CONTROLS", "FIELDS", "run"]
 # --- kernel ---
 
 # the run state st: time, next step, accepted and rejected steps, evaluations (RKC),
-# largest entry, record spacing, most stages (RKC), which buffer is current
+# largest entry, record spacing, most stages (RKC), which buffer is current, kinks stepped
+# to (MR)
 T = 0
 H = 1
 N_ACC = 2
@@ -57,7 +58,8 @@ BIG = 5
 SPACING = 6
 STAGES = 7
 CUR = 8
-FIELDS = 9
+KINKS = 9
+FIELDS = 10
 # the controls ctl: horizon, step budget of this call, record every step (1) or at rec_t
 # (0), tolerances, divergence bound, event level (<= 0: none), initial sync error
 T_FINAL = 0

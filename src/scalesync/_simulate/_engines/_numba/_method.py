@@ -63,6 +63,7 @@ class Setup:
     rows: Array  # (N, S) full rows [chi, eps(, xi)] at t = 0
     csr: CSR
     n: int  # states of one agent
+    m: int  # inputs of one agent
     A: Array
     coupling_gain: float
     partial: bool
@@ -117,6 +118,11 @@ class CompiledMethod(ABC):
     @abstractmethod
     def rows(self, work: Any, st: Array) -> Array:
         """The full rows at the current point (a new array)."""
+
+    def kinks(self, st: Array) -> int | None:
+        """The saturation's switches the run located and stepped to (None: it does not
+        locate them)."""
+        return None
 
     def nfev(self, st: Array, n_steps: int, n_rejected: int) -> int:
         """Right-hand side evaluations of a run (the start's two included)."""

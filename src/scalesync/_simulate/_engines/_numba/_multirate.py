@@ -17,6 +17,14 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
+from ..._outcome import (
+    EVENT_ITERATIONS,
+    EVENT_SCAN,
+    bracket_done,
+    bracket_next,
+    bracket_start,
+    bracket_update,
+)
 from ._dopri5 import (
     TABLEAU,
     dense,
@@ -26,11 +34,18 @@ from ._dopri5 import (
     dp_shrink,
     dp_work,
 )
-from ._loop import CUR, LEVEL, put, put1
+from ._loop import CUR, KINKS, LEVEL, put, put1
 from ._method import CompiledMethod, Setup
-from ._system import N_STATE, PARALLEL, chi_f
+from ._system import N_STATE, PARALLEL, chi_f, chi_v
 
 __all__ = ["Multirate"]
+
+#: The agents' own steps (``χ``) are taken to this fraction of ``rtol`` and ``atol``. Their
+#: local errors are what the saturated transients amplify (the network rows are linear
+#: and decay): at ``rtol = 1e-8`` the global error on random models of every class fell
+#: from up to 1.5e-5 to at most 1e-6 of the initial error (``benchmarks/accuracy.py``)
+#: while the network's steps stay as they were.
+CHI_TOL = 0.01
 
 
 class Multirate(
@@ -43,7 +58,7 @@ class Multirate(
     """Multirate Dormand-Prince: network rows and each agent's ``χ`` on their own steps."""
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
-        n = setup.n
+        n, m = setup.n, setup.m
         X = np.ascontiguousarray(setup.rows[:, :n])
         network = np.ascontiguousarray(setup.rows[:, n:])
         dp, h0 = dp_work(setup, network, module, params, rtol, atol)
@@ -57,7 +72,8 @@ class Multirate(
             float(setup.coupling_gain), bool(setup.partial),
             tab_a, tab_b, tab_c, tab_e,
             np.zeros((n, order)), np.zeros((n, order)), np.zeros((ns + 1, n)),
-            np.zeros(n), np.zeros(n), np.zeros(n), float(rtol), float(atol),
+            np.zeros(n), np.zeros(n), np.zeros(n), float(rtol) * CHI_TOL, float(atol) * CHI_TOL,
+            np.zeros(m), np.zeros(m), np.zeros((ns + 1, m)), np.zeros((m, order)),
         )  # fmt: skip
         return (dp, chi), h0
 
@@ -65,10 +81,17 @@ class Multirate(
         dp, chi = work
         return np.hstack([chi[0], dp[0][int(st[CUR])]])
 
+    def kinks(self, st: Any) -> int | None:
+        return int(st[KINKS])
+
 
 # --- kernel ---
 
 LANDS_ON_RECORDS = True
+#: Switches of the saturation: the fraction of a local step within which an exit counts
+#: as the step's end (or start), and the most times one step is taken again to reach one.
+KINK_END = 1e-7
+KINK_TRIES = 4
 
 
 @njit(cache=True)
@@ -109,22 +132,112 @@ def forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fc, ec):
 
 
 @njit(cache=True)
-def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
-              kk, xs, ys, fv, PR):  # fmt: skip
+def poly(vc, r, x):
+    """Row r of the polynomial coefficients vc at x (Horner)."""
+    acc = 0.0
+    for q in range(vc.shape[1] - 1, -1, -1):
+        acc = acc * x + vc[r, q]
+    return acc
+
+
+@njit(cache=True)
+def inside(v, p, side):
+    """Positive while the argument v (over its level) stays in region p: for p = 0 the
+    distance to the level on `side` (+1 or -1), for p = +-1 the distance past it."""
+    if p == 0.0:
+        return 1.0 - v if side > 0.0 else v + 1.0
+    return p * v - 1.0
+
+
+@njit(cache=True)
+def kink(pat, vs, kk, d, P, vk, vc, PR):
+    """Where in a local step of length d an input first leaves its region pat, from the
+    dense output of the step taken with the saturation held in pat: (fraction, input,
+    region entered), the fraction 1.0 when none does (-1, 0.0).
+
+    Held in pat the right-hand side is smooth (affine), so its dense output is accurate
+    up to and past the switch; the arguments over their levels are linear in chi, so on
+    it they are polynomials of the fraction (coefficients vc). They are sampled at every
+    EVENT_SCAN-th of the step and the first exit is located by Illinois; the end of the
+    bracket past the exit is returned."""
+    m = vs.size
+    ns1, order = P.shape
+    for j in range(ns1):
+        chi_v(kk[j], vk[j], PR)
+    near = False
+    for r in range(m):
+        vc[r, 0] = vs[r]
+        reach = 0.0
+        for q in range(order):
+            acc = 0.0
+            for j in range(ns1):
+                acc += P[j, q] * vk[j, r]
+            vc[r, q + 1] = d * acc
+            reach += abs(vc[r, q + 1])
+        # |v(x) - vs| <= reach on the step: no exit unless a level is within reach
+        if pat[r] != 0.0 or 1.0 - abs(vs[r]) <= reach:
+            near = True
+    if not near:
+        return 1.0, -1, 0.0
+    lo = 0.0
+    for s in range(1, EVENT_SCAN + 1):
+        hi = s / EVENT_SCAN
+        best, which, enters = 1.0, -1, 0.0
+        for r in range(m):
+            for side in (1.0, -1.0):
+                if pat[r] != 0.0 and side != pat[r]:
+                    continue
+                fb = inside(poly(vc, r, hi), pat[r], side)
+                if fb > 0.0:
+                    continue
+                new = side if pat[r] == 0.0 else 0.0
+                fa = inside(poly(vc, r, lo), pat[r], side)
+                if fa <= 0.0:  # already out at the start of the scan interval
+                    if lo < best:
+                        best, which, enters = lo, r, new
+                    continue
+                br = bracket_start(lo, fa, hi, fb)
+                for _ in range(EVENT_ITERATIONS):
+                    if bracket_done(br):
+                        break
+                    x = bracket_next(br)
+                    bracket_update(br, x, inside(poly(vc, r, x), pat[r], side))
+                if br[2] < best:
+                    best, which, enters = br[2], r, new
+        if which >= 0:
+            return best, which, enters
+        lo = hi
+    return 1.0, -1, 0.0
+
+
+@njit(cache=True)
+def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e, P,
+              kk, xs, ys, fv, vs, pat, vk, vc, PR):  # fmt: skip
     """Agent i's chi over [0, t_end] of the global step (length h), Dormand-Prince with
-    its own steps (delta[i] on entry: the proposed step; on exit: the next proposal)."""
+    its own steps (delta[i] on entry: the proposed step; on exit: the next proposal).
+
+    Each step holds the saturation in the regions the inputs are in (pat); a step in
+    which one leaves its region (:func:`kink`) is taken again up to the exit, where the
+    region changes, so that no step spans a kink of the right-hand side. Returns the
+    number of switches stepped to."""
     n = X.shape[1]
+    m = vs.size
     ns = tab_b.size
     for k in range(n):
         xs[k] = X[i, k]
     tau = 0.0
     d = delta[i]
+    chi_v(xs, vs, PR)
+    for r in range(m):
+        pat[r] = 1.0 if vs[r] > 1.0 else (-1.0 if vs[r] < -1.0 else 0.0)
     force(fc, 0.0, fv)
-    chi_f(xs, fv, kk[0], PR)
+    chi_f(xs, fv, pat, kk[0], PR)
     rejected = False
     prop = d
+    tries = 0  # steps taken again to reach the current switch
+    kinks = 0
     while t_end - tau > 1e-13 * max(1.0, h):
-        if not rejected:
+        if not rejected and tries == 0:
             prop = d
         d = min(d, t_end - tau)
         for st in range(1, ns):
@@ -134,14 +247,14 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
                     acc += tab_a[st, j] * kk[j, k]
                 ys[k] = xs[k] + d * acc
             force(fc, (tau + tab_c[st] * d) / h, fv)
-            chi_f(ys, fv, kk[st], PR)
+            chi_f(ys, fv, pat, kk[st], PR)
         for k in range(n):
             acc = 0.0
             for j in range(ns):
                 acc += tab_b[j] * kk[j, k]
             ys[k] = xs[k] + d * acc
         force(fc, (tau + d) / h, fv)
-        chi_f(ys, fv, kk[ns], PR)
+        chi_f(ys, fv, pat, kk[ns], PR)
         err = 0.0
         for k in range(n):
             e = 0.0
@@ -150,39 +263,73 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
             r = d * e / (atol + rtol * max(abs(xs[k]), abs(ys[k])))
             err += r * r
         err = math.sqrt(err / n)
-        if err < 1.0:
-            factor = dp_grow(err, rejected)
-            clipped = d < prop
-            tau += d
-            for k in range(n):
-                xs[k] = ys[k]
-                kk[0, k] = kk[ns, k]
-            d = prop if clipped else d * factor
-            rejected = False
-        else:
+        if err >= 1.0:
             d = d * dp_shrink(err)
             rejected = True
+            continue
+        x, which, enters = kink(pat, vs, kk, d, P, vk, vc, PR)
+        if which >= 0 and tries < KINK_TRIES:
+            if x <= KINK_END:  # out at the start: switch, step again
+                pat[which] = enters
+                chi_f(xs, fv_at(fc, tau / h, fv), pat, kk[0], PR)
+                kinks += 1
+                tries += 1
+                continue
+            if x < 1.0 - KINK_END:  # step to the exit instead
+                d = x * d
+                tries += 1
+                continue
+        factor = dp_grow(err, rejected)
+        clipped = d < prop
+        tau += d
+        for k in range(n):
+            xs[k] = ys[k]
+            kk[0, k] = kk[ns, k]
+        chi_v(xs, vs, PR)
+        if which >= 0:  # the step ends on the exit: the input enters its new region
+            pat[which] = enters
+            chi_f(xs, fv_at(fc, tau / h, fv), pat, kk[0], PR)
+            kinks += 1
+        tries = 0
+        d = prop if clipped else d * factor
+        rejected = False
     for k in range(n):
         X[i, k] = xs[k]
     delta[i] = d
+    return kinks
+
+
+@njit(cache=True)
+def fv_at(fc, x, fv):
+    """The forcing at fraction x of the global step (into fv, which is returned)."""
+    force(fc, x, fv)
+    return fv
 
 
 @njit(cache=True, parallel=PARALLEL)
 def all_chi(X, WE, K, slot, P, h, t_end, delta, ch, PR):
     """Every agent's chi over [0, t_end] of the step, in blocks of agents that each have
-    their own scratch arrays (the blocks run on Numba's threads in the parallel kernel)."""
+    their own scratch arrays (the blocks run on Numba's threads in the parallel kernel).
+    Returns the number of kinks stepped to."""
     Amat, cgain, partial = ch[7], ch[8], ch[9]
     tab_a, tab_b, tab_c, tab_e = ch[10], ch[11], ch[12], ch[13]
     fc, ec, kk, xs, ys, fv = ch[14], ch[15], ch[16], ch[17], ch[18], ch[19]
     rtol, atol = ch[20], ch[21]
+    vs, pat, vk, vc = ch[22], ch[23], ch[24], ch[25]
     N = X.shape[0]
-    for blk in prange((N + 4095) // 4096):
+    nblk = (N + 4095) // 4096
+    kinks = np.zeros(nblk, dtype=np.int64)
+    for blk in prange(nblk):
         fcb, ecb, kkb = np.empty_like(fc), np.empty_like(ec), np.empty_like(kk)
         xsb, ysb, fvb = np.empty_like(xs), np.empty_like(ys), np.empty_like(fv)
+        vsb, patb = np.empty_like(vs), np.empty_like(pat)
+        vkb, vcb = np.empty_like(vk), np.empty_like(vc)
         for i in range(blk * 4096, min(N, (blk + 1) * 4096)):
             forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fcb, ecb)
-            chi_agent(X, i, fcb, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
-                      kkb, xsb, ysb, fvb, PR)  # fmt: skip
+            kinks[blk] += chi_agent(X, i, fcb, h, t_end, delta, rtol, atol, tab_a, tab_b,
+                                    tab_c, tab_e, P, kkb, xsb, ysb, fvb, vsb, patb, vkb,
+                                    vcb, PR)  # fmt: skip
+    return kinks.sum()
 
 
 @njit(cache=True)
@@ -215,7 +362,7 @@ def accept(work, st, ctl, h, PR):
         put(Xold, X, 0)
         put1(dold, delta)
     Wb, K, slot = dp[0], dp[1], dp[2]
-    all_chi(X, Wb[int(st[CUR])], K, slot, dp[10], h, h, delta, ch, PR)
+    st[KINKS] += all_chi(X, Wb[int(st[CUR])], K, slot, dp[10], h, h, delta, ch, PR)
     big = 0.0
     for i in range(X.shape[0]):
         for k in range(X.shape[1]):

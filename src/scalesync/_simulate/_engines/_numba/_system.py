@@ -21,6 +21,7 @@ __all__ = [
     "FINISHED",
     "GO_ON",
     "LANDS_ON_RECORDS",
+    "N_INPUT",
     "N_STATE",
     "PARALLEL",
     "SYNCHRONIZED",
@@ -28,6 +29,7 @@ __all__ = [
     "accept",
     "attempt",
     "chi_f",
+    "chi_v",
     "commit",
     "derivative",
     "exchange_row",
@@ -44,8 +46,8 @@ __all__ = [
     "stage6",
 ]
 
-#: States per agent row, exchanged values per agent, states of one agent (``n``).
-WIDTH, EXCHANGE, N_STATE = 0, 0, 0
+#: States per agent row, exchanged values per agent, states and inputs of one agent.
+WIDTH, EXCHANGE, N_STATE, N_INPUT = 0, 0, 0, 0
 #: Whether the passes over the agents run on Numba's threads.
 PARALLEL = False
 #: Status codes (from :class:`scalesync._simulate._outcome.Status`); ``GO_ON``: not stopped.
@@ -70,8 +72,11 @@ derivative = _generated
 stage1 = stage2 = stage3 = stage4 = stage5 = stage6 = _generated
 #: ``rkc_stage(...)``: one Runge-Kutta-Chebyshev stage fused with its derivative.
 rkc_stage = _generated
-#: ``chi_f(xs, fv, out, PR)``: one agent's ``A χ + B σ(feedback χ) + forcing``.
+#: ``chi_f(xs, fv, pat, out, PR)``: one agent's ``A χ + B σ + forcing``, with ``σ`` held in
+#: the regions ``pat`` (0: ``feedback χ``; ±1: ± the level).
 chi_f = _generated
+#: ``chi_v(xs, out, PR)``: one agent's saturation arguments over their levels (linear).
+chi_v = _generated
 
 #: The method's hooks (see :mod:`._method`).
 attempt = accept = rows_at = new_error = commit = grow = shrink = _generated
