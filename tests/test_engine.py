@@ -114,7 +114,8 @@ def test_step_budget_in_the_compiled_engine():
 def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
     d = ss.design(ss.example(1).agent)
     net = ss.networks.scale_free(400, m=2, seed=7)
-    kw = dict(t_final=20.0, seed=1, t_eval=[0.0, 10.0, 20.0], rtol=1e-11, progress=False)
+    kw = dict(t_final=20.0, seed=1, t_eval=[0.0, 10.0, 20.0], rtol=1e-11, progress=False,
+              error_estimate=False)  # fmt: skip
     plain = ss.simulate(d, net, engine="numba", **kw)
     monkeypatch.setattr(_engine, "REORDER_MIN", 10)
     seen = []
@@ -320,7 +321,7 @@ def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
     texts = _kernel_texts(tmp_path)
     assert len(texts) == 1  # one compilation for both designs
     (text,) = texts.values()
-    assert "1.25" not in text and "min(max(u0, -PR[" in text
+    assert "1.25" not in text and "hold[1] = reg[0] * PR[" in text
     assert "def chi_f(" in text and "def rkc_stage(" not in text
 
 
@@ -536,7 +537,7 @@ def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monk
     sim = ss.simulate(d, net, t_final=1.0, seed=0, engine=engine, progress=False)
     assert sim.settings["engine_options"] == {"values": "literal", "jit": True}
     plain = ss.simulate(d, net, t_final=1.0, seed=0, engine="scipy", progress=False)
-    assert plain.settings["engine_options"] == {}
+    assert plain.settings["engine_options"] == {"kinks": "auto"}
     from scalesync._simulate._choose import choose
 
     monkeypatch.setenv("SCALESYNC_CACHE_DIR", str(tmp_path))

@@ -167,6 +167,7 @@ def settling_times(
                 rtol=rtol,
                 max_wall_time=max_wall_time,
                 progress=False,
+                error_estimate=False,  # only the settling time counts here
             )
             k += 1
             out.append(float(sim.t[-1]) if sim.status == "synchronized" else math.inf)

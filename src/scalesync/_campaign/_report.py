@@ -144,6 +144,7 @@ _FAMILY_HEADER = [
     "converged",
     "median settling time",
     "worst settling time",
+    "worst estimated error",
     "sizes N",
 ]
 
@@ -154,6 +155,7 @@ def _family_rows(records: list[dict[str, Any]]) -> list[list[str]]:
         sel = [r for r in records if r["family"] == family]
         ok = [r for r in sel if r["converged"]]
         st = _finite([r["settling_time"] for r in ok])
+        acc = _finite([r.get("accuracy") for r in sel])
         rows.append(
             [
                 family,
@@ -161,6 +163,7 @@ def _family_rows(records: list[dict[str, Any]]) -> list[list[str]]:
                 f"{100 * len(ok) / len(sel):.1f}%",
                 f"{np.median(st):.4g}" if st else "–",
                 f"{max(st):.4g}" if st else "–",
+                f"{max(acc):.1e}" if acc else "–",
                 ", ".join(str(n) for n in sorted({r["n_agents"] for r in sel})),
             ]
         )

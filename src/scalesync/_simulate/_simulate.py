@@ -236,13 +236,13 @@ def simulate(
         the agent loop is stiff) or RK45 (SciPy's), or when the network or gains make the
         problem stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
     rtol, atol : float
-        Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (its
-        trajectories then stay within 1e-3 of a tight reference, relative to the initial
-        synchronization error, on the test problems; 1e-6 does not under saturation) and
-        to ``1e-6`` with SciPy's (``1e-8`` with JAX); ``atol`` defaults to
-        ``1e-3 · rtol · max(1, max |z0|)``.
-        Long saturated transients are sensitive to tolerances: keep ``rtol <= 1e-6``
-        for accurate trajectories.
+        Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (with
+        the multirate method the global error at the horizon is then at most 1e-6 of the
+        initial synchronization error on random models of every class under saturation:
+        it locates every switch of the saturation, see docs/simulation.md, "Accuracy")
+        and to ``1e-6`` with SciPy's (``1e-8`` with JAX); ``atol`` defaults to
+        ``1e-3 · rtol · max(1, max |z0|)``. The global error scales with them;
+        ``sim.accuracy`` estimates it.
     t_eval : array_like, optional
         Record at these times (strictly increasing, within ``[0, t_final]``); default:
         every accepted step, thinned by halves beyond

@@ -94,7 +94,8 @@ _ENGINES = [
         "compiled for each system with Numba, in error coordinates (the default)",
         [
             MethodInfo("MR", "numba", 1e-8, "multirate Dormand-Prince: global steps on the "
-                       "linear network part, each agent's saturated part on its own steps",
+                       "linear network part, each agent's saturated part on its own steps, "
+                       "stepping to every switch of its saturation",
                        threads=True, target=f"{_N}._multirate:Multirate"),
             MethodInfo("RK45", "numba", 1e-8, "Dormand-Prince 5(4) on the whole state",
                        threads=True, batch=True, target=f"{_N}._rk45:RK45"),

@@ -123,11 +123,14 @@ def generated_source(
     # right-hand side of one agent, the network sums `net{k}` already gathered
     s_names = [f"s{k}" for k in range(m)]
     lines = [f"    u{r} = {e}" for r, e in enumerate(const.lin(K, chi))]
-    held = list(lines)  # the saturation held in the regions `pat` (the multirate chi)
+    held = list(lines)  # the saturation held in its regions (the multirate chi)
+    hold_lines: list[str] = []
     for r in range(m):
         lev = const(levels[r])
         lines.append(f"    s{r} = min(max(u{r}, -{lev}), {lev})")
-        held.append(f"    s{r} = u{r} if pat[{r}] == 0.0 else pat[{r}] * {lev}")
+        held.append(f"    s{r} = hold[{r}] * u{r} + hold[{m + r}]")
+        hold_lines.append(f"    hold[{r}] = 1.0 if reg[{r}] == 0.0 else 0.0")
+        hold_lines.append(f"    hold[{m + r}] = reg[{r}] * {lev}")
     net = [f"net{k}" for k in range(g)]
     Bs = const.lin(B, s_names)
     Ax = const.lin(A, chi)
@@ -190,10 +193,16 @@ def generated_source(
         f_lines += held
         f_lines += [f"    out[{k}] = {chi_own[k]} + fv[{k}]" for k in range(n)]
         chunks.append(
-            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, pat, out, PR):\n"
-            '    """out = A chi + B s + fv for one agent, with s = feedback chi where pat\n'
-            '    is 0 and pat times the level where it is +-1 (saturation held)."""\n'
+            "\n\n@njit(cache=True)\ndef chi_f(xs, fv, hold, out, PR):\n"
+            '    """out = A chi + B s + fv for one agent, s = hold[:m] feedback chi + hold[m:]\n'
+            '    (the saturation held in its regions: see chi_hold)."""\n'
             + "\n".join(f_lines)
+            + "\n"
+        )
+        chunks.append(
+            "\n\n@njit(cache=True)\ndef chi_hold(reg, hold, PR):\n"
+            '    """hold for the regions reg (0: unsaturated; +-1: at +-the level)."""\n'
+            + "\n".join(hold_lines)
             + "\n"
         )
         # the saturation's arguments over their levels: inputs switch where they cross ±1

@@ -3,10 +3,13 @@
 Global Dormand-Prince steps on the linear network rows ``W = [ε(, ξ)]``, error-controlled
 on them alone (they never see the saturation); after each accepted step every agent's
 ``χ`` is integrated on its own Dormand-Prince steps, driven by the step's dense output
-(the forcing ``c ξ`` or ``A ε - ε'``, a polynomial in the step's fraction). Interpolating
-``χ`` would mean integrating it again, so steps end on record times; the event is located
-by integrating ``χ`` to each trial point. Everything after the ``kernel`` line is kernel
-code (see :mod:`._cache`).
+(the forcing ``c ξ`` or ``A ε - ε'``, a polynomial in the step's fraction), to a hundredth
+of the tolerances (:data:`CHI_TOL`). Each agent's steps hold its saturation in the regions
+its inputs are in and end on every switch between them (:func:`kink`), so that no step
+spans a kink; the network rows never see the switches. Interpolating ``χ`` would mean
+integrating it again, so steps end on record times; the event is located by integrating
+``χ`` to each trial point. Everything after the ``kernel`` line is kernel code (see
+:mod:`._cache`).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from ._dopri5 import (
 )
 from ._loop import CUR, KINKS, LEVEL, put, put1
 from ._method import CompiledMethod, Setup
-from ._system import N_STATE, PARALLEL, chi_f, chi_v
+from ._system import N_STATE, PARALLEL, chi_f, chi_hold, chi_v
 
 __all__ = ["Multirate"]
 
@@ -73,7 +76,8 @@ class Multirate(
             tab_a, tab_b, tab_c, tab_e,
             np.zeros((n, order)), np.zeros((n, order)), np.zeros((ns + 1, n)),
             np.zeros(n), np.zeros(n), np.zeros(n), float(rtol) * CHI_TOL, float(atol) * CHI_TOL,
-            np.zeros(m), np.zeros(m), np.zeros((ns + 1, m)), np.zeros((m, order)),
+            np.zeros(m), np.zeros(m), np.zeros(2 * m), np.zeros((ns + 1, m)),
+            np.zeros((m, order)),
         )  # fmt: skip
         return (dp, chi), h0
 
@@ -175,7 +179,7 @@ def kink(pat, vs, kk, d, P, vk, vc, PR):
             vc[r, q + 1] = d * acc
             reach += abs(vc[r, q + 1])
         # |v(x) - vs| <= reach on the step: no exit unless a level is within reach
-        if pat[r] != 0.0 or 1.0 - abs(vs[r]) <= reach:
+        if (1.0 - abs(vs[r]) if pat[r] == 0.0 else pat[r] * vs[r] - 1.0) <= reach:
             near = True
     if not near:
         return 1.0, -1, 0.0
@@ -212,7 +216,7 @@ def kink(pat, vs, kk, d, P, vk, vc, PR):
 
 @njit(cache=True)
 def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e, P,
-              kk, xs, ys, fv, vs, pat, vk, vc, PR):  # fmt: skip
+              kk, xs, ys, fv, vs, pat, hold, vk, vc, PR):  # fmt: skip
     """Agent i's chi over [0, t_end] of the global step (length h), Dormand-Prince with
     its own steps (delta[i] on entry: the proposed step; on exit: the next proposal).
 
@@ -230,8 +234,9 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
     chi_v(xs, vs, PR)
     for r in range(m):
         pat[r] = 1.0 if vs[r] > 1.0 else (-1.0 if vs[r] < -1.0 else 0.0)
+    chi_hold(pat, hold, PR)
     force(fc, 0.0, fv)
-    chi_f(xs, fv, pat, kk[0], PR)
+    chi_f(xs, fv, hold, kk[0], PR)
     rejected = False
     prop = d
     tries = 0  # steps taken again to reach the current switch
@@ -247,14 +252,14 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
                     acc += tab_a[st, j] * kk[j, k]
                 ys[k] = xs[k] + d * acc
             force(fc, (tau + tab_c[st] * d) / h, fv)
-            chi_f(ys, fv, pat, kk[st], PR)
+            chi_f(ys, fv, hold, kk[st], PR)
         for k in range(n):
             acc = 0.0
             for j in range(ns):
                 acc += tab_b[j] * kk[j, k]
             ys[k] = xs[k] + d * acc
         force(fc, (tau + d) / h, fv)
-        chi_f(ys, fv, pat, kk[ns], PR)
+        chi_f(ys, fv, hold, kk[ns], PR)
         err = 0.0
         for k in range(n):
             e = 0.0
@@ -271,7 +276,8 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
         if which >= 0 and tries < KINK_TRIES:
             if x <= KINK_END:  # out at the start: switch, step again
                 pat[which] = enters
-                chi_f(xs, fv_at(fc, tau / h, fv), pat, kk[0], PR)
+                chi_hold(pat, hold, PR)
+                chi_f(xs, fv_at(fc, tau / h, fv), hold, kk[0], PR)
                 kinks += 1
                 tries += 1
                 continue
@@ -288,7 +294,8 @@ def chi_agent(X, i, fc, h, t_end, delta, rtol, atol, tab_a, tab_b, tab_c, tab_e,
         chi_v(xs, vs, PR)
         if which >= 0:  # the step ends on the exit: the input enters its new region
             pat[which] = enters
-            chi_f(xs, fv_at(fc, tau / h, fv), pat, kk[0], PR)
+            chi_hold(pat, hold, PR)
+            chi_f(xs, fv_at(fc, tau / h, fv), hold, kk[0], PR)
             kinks += 1
         tries = 0
         d = prop if clipped else d * factor
@@ -315,20 +322,20 @@ def all_chi(X, WE, K, slot, P, h, t_end, delta, ch, PR):
     tab_a, tab_b, tab_c, tab_e = ch[10], ch[11], ch[12], ch[13]
     fc, ec, kk, xs, ys, fv = ch[14], ch[15], ch[16], ch[17], ch[18], ch[19]
     rtol, atol = ch[20], ch[21]
-    vs, pat, vk, vc = ch[22], ch[23], ch[24], ch[25]
+    vs, pat, hold, vk, vc = ch[22], ch[23], ch[24], ch[25], ch[26]
     N = X.shape[0]
     nblk = (N + 4095) // 4096
     kinks = np.zeros(nblk, dtype=np.int64)
     for blk in prange(nblk):
         fcb, ecb, kkb = np.empty_like(fc), np.empty_like(ec), np.empty_like(kk)
         xsb, ysb, fvb = np.empty_like(xs), np.empty_like(ys), np.empty_like(fv)
-        vsb, patb = np.empty_like(vs), np.empty_like(pat)
+        vsb, patb, holdb = np.empty_like(vs), np.empty_like(pat), np.empty_like(hold)
         vkb, vcb = np.empty_like(vk), np.empty_like(vc)
         for i in range(blk * 4096, min(N, (blk + 1) * 4096)):
             forcing(WE, K, slot, P, h, i, Amat, cgain, partial, fcb, ecb)
             kinks[blk] += chi_agent(X, i, fcb, h, t_end, delta, rtol, atol, tab_a, tab_b,
-                                    tab_c, tab_e, P, kkb, xsb, ysb, fvb, vsb, patb, vkb,
-                                    vcb, PR)  # fmt: skip
+                                    tab_c, tab_e, P, kkb, xsb, ysb, fvb, vsb, patb,
+                                    holdb, vkb, vcb, PR)  # fmt: skip
     return kinks.sum()
 
 

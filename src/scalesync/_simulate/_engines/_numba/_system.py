@@ -29,6 +29,7 @@ __all__ = [
     "accept",
     "attempt",
     "chi_f",
+    "chi_hold",
     "chi_v",
     "commit",
     "derivative",
@@ -72,9 +73,12 @@ derivative = _generated
 stage1 = stage2 = stage3 = stage4 = stage5 = stage6 = _generated
 #: ``rkc_stage(...)``: one Runge-Kutta-Chebyshev stage fused with its derivative.
 rkc_stage = _generated
-#: ``chi_f(xs, fv, pat, out, PR)``: one agent's ``A χ + B σ + forcing``, with ``σ`` held in
-#: the regions ``pat`` (0: ``feedback χ``; ±1: ± the level).
+#: ``chi_f(xs, fv, hold, out, PR)``: one agent's ``A χ + B σ + forcing``, with ``σ`` held
+#: in its regions: ``σ = hold[:m]·(feedback χ) + hold[m:]``.
 chi_f = _generated
+#: ``chi_hold(reg, hold, PR)``: ``hold`` for the regions ``reg`` (0: unsaturated; ±1: at
+#: ± the level).
+chi_hold = _generated
 #: ``chi_v(xs, out, PR)``: one agent's saturation arguments over their levels (linear).
 chi_v = _generated
 
