@@ -321,7 +321,7 @@ def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
     texts = _kernel_texts(tmp_path)
     assert len(texts) == 1  # one compilation for both designs
     (text,) = texts.values()
-    assert "1.25" not in text and "hold[1] = reg[0] * PR[" in text
+    assert "1.25" not in text and "hold[2] = reg[0] * PR[" in text
     assert "def chi_f(" in text and "def rkc_stage(" not in text
 
 
