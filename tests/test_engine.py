@@ -154,8 +154,9 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
     assert rel_dev(rkc, ref) < 1e-3
     assert rel_dev(tight, ref) < rel_dev(rkc, ref) / 4
     assert rkc.stats["nfev"] < ref.stats["nfev"] / 2
-    # the default for a stiff loop too large for the implicit solver: RKC, with a warning
-    big = ss.networks.scale_free(4000, m=2, hubs="receive", seed=1)
+    # the default past MR_STIFF_MAX (a hub listening to 1,499 agents: rate ~3,000): RKC,
+    # with a warning
+    big = ss.networks.star(1500, direction="both")
     with pytest.warns(ss.StiffnessWarning, match="Runge-Kutta-Chebyshev"):
         auto = ss.simulate(d, big, t_final=1.0, seed=2, progress=False)
     assert auto.settings["engine"] == "numba" and auto.settings["method"] == "RKC"
@@ -177,7 +178,11 @@ def test_engine_selection():
     # loose tolerances: Dormand-Prince on the whole state; tight: multirate
     assert _chosen(d, small, rtol=1e-3, engine="numba") == ("numba", "RK45")
     assert _chosen(d, small, rtol=1e-4) == ("numba", "MR")
-    assert _chosen(d, ss.networks.star(200, direction="both")) == ("scipy", "BDF")
+    # a stiff network part (rate 399) holds the multirate method's global steps, and it
+    # is still the fastest (MR_STIFF_MAX); SciPy's engine picks its BDF
+    assert _chosen(d, ss.networks.star(200, direction="both")) == ("numba", "MR")
+    star = ss.networks.star(200, direction="both")
+    assert _chosen(d, star, engine="scipy") == ("scipy", "BDF")
     assert set(ss.ENGINES) == {"numba", "scipy", "jax"}
     info = ss.ENGINES["numba"].methods["RK45"]
     assert info.batch and info.threads and info.default_rtol == 1e-8

@@ -312,17 +312,24 @@ def test_default_initial_conditions_follow_the_stated_distribution():
     np.testing.assert_array_equal(sim.x, again.x)
 
 
-def test_stiff_network_uses_the_implicit_solver_and_agrees():
+def test_stiff_network_runs_multirate_and_agrees():
+    """A hub that listens to 59 agents makes the network part stiff (rate 119): the
+    multirate method's global steps are held by stability, and it is still the default
+    (faster than BDF, see MR_STIFF_MAX). Against DOP853 at rtol 1e-10 with the switches
+    located: within the stated default accuracy (1e-6 of the initial error)."""
     d = ss.design(ss.example(1).agent)
-    hub = ss.networks.star(60, direction="both")  # the hub listens to 59 agents
-    auto = ss.simulate(d, hub, t_final=5.0, seed=1, progress=False)
-    assert auto.settings["method"] == "BDF"
-    ref = ss.simulate(
-        d, hub, t_final=5.0, seed=1, method="DOP853", rtol=1e-10, t_eval=auto.t, progress=False
-    )
-    scale = np.abs(ref.x).max()
-    # BDF at SciPy's default rtol 1e-6: measured 8.4e-6 of the state scale; bound 1e-4
-    np.testing.assert_allclose(auto.x, ref.x, atol=1e-4 * scale)
+    hub = ss.networks.star(60, direction="both")
+    kw = dict(t_final=5.0, seed=1, t_eval=[0.0, 2.5, 5.0], progress=False)
+    auto = ss.simulate(d, hub, **kw)
+    assert (auto.settings["engine"], auto.settings["method"]) == ("numba", "MR")
+    assert "stiff network part" in auto.settings["choice"]
+    ref = ss.simulate(d, hub, engine="scipy", method="DOP853", rtol=1e-10, **kw)
+    scale = np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max()
+    np.testing.assert_allclose(auto.x, ref.x, atol=1e-6 * scale)
+    # SciPy's engine on its own picks its implicit solver
+    bdf = ss.simulate(d, hub, engine="scipy", **kw)
+    assert bdf.settings["method"] == "BDF"
+    np.testing.assert_allclose(bdf.x, ref.x, atol=1e-4 * scale)
 
 
 def test_stiff_and_large_warns():

@@ -38,8 +38,14 @@ STIFF_RATE = 50.0
 #: From this relative tolerance on, the compiled engine's default is Dormand-Prince on the
 #: whole state instead of the multirate method (see :func:`fast_method`).
 LOOSE_RTOL = 1e-3
-#: Largest state for which BDF with a sparse LU is used automatically.
-IMPLICIT_MAX_SIZE = 20_000
+#: Up to this network rate the multirate method, its global steps held by stability to
+#: about ``3 / rate``, is faster than Runge-Kutta-Chebyshev and far faster than BDF; past
+#: it RKC is (Example 1, t in [0, 30], on two cores: stars of 60 and 200 agents, rates 119
+#: and 399: MR 0.06 s and 0.39 s, RKC 0.13 s and 0.56 s, BDF 0.79 s and 1.95 s; a star of
+#: 1,000, rate 1,999: MR 6.7 s, RKC 2.4 s, BDF 6.5 s). Real weighted graphs are in
+#: between: Zachary's karate club (rate 96) and Les Misérables (316) with Example 2's
+#: design synchronize in 1.0 s and 12 s with MR against 19 s and 122 s with BDF.
+MR_STIFF_MAX = 700.0
 #: Largest state that runs on SciPy's DOP853 when its compiled kernel is not cached yet:
 #: compiling costs 10-15 s, DOP853 on such a loop a second or two.
 TINY_SIZE = 200
@@ -69,6 +75,10 @@ def stiffness_rate(loop: ClosedLoop) -> float:
     return max(float(np.abs(loop.design.linear_loop_eigenvalues).max()), network_rate(loop))
 
 
+#: Largest state for which SciPy's engine picks BDF with a sparse LU by itself.
+IMPLICIT_MAX_SIZE = 20_000
+
+
 def choose_method(loop: ClosedLoop) -> str:
     """SciPy's method: ``"RK45"``, or ``"BDF"`` (exact sparse Jacobian) when the loop is
     stiff and small."""
@@ -79,7 +89,8 @@ def choose_method(loop: ClosedLoop) -> str:
 def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
     """The compiled engine's method for ``method="auto"``.
 
-    RKC when the network part is stiff; else the multirate method, except at loose
+    RKC when the network part is stiffer than :data:`MR_STIFF_MAX`; else the multirate
+    method (whose global steps a stiff network part holds by stability), except at loose
     tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
     Dormand-Prince on the whole state is faster (1.1-2.2× on 10⁵-10⁶ agents) at an
     accuracy of the same order (up to twice the error at 10⁶ agents: its RMS norm lets a
@@ -87,7 +98,7 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
     would be, so the multirate method's separate per-agent integration only adds a second
     pass over the agents each step. See docs/simulation.md.
     """
-    if network_rate(loop) > STIFF_RATE:
+    if network_rate(loop) > MR_STIFF_MAX:
         return "RKC"
     loose = rtol is not None and rtol >= LOOSE_RTOL
     return "RK45" if loose and stiffness_rate(loop) <= STIFF_RATE else "MR"
@@ -99,10 +110,9 @@ def choose(
     """The engine, method, reason and default ``rtol`` of ``simulate(engine=engine,
     method=method)``.
 
-    With ``engine="auto"``: the compiled engine's :func:`fast_method` while the network
-    part is not stiff (a stiff agent loop costs the multirate method only each agent's own
-    steps); for a stiff network part, SciPy's BDF (exact sparse Jacobian) while the state
-    is small enough for its sparse LU, else the compiled Runge-Kutta-Chebyshev; a method
+    With ``engine="auto"``: the compiled engine's :func:`fast_method` (a stiff agent loop
+    costs the multirate method only each agent's own steps, a stiff network part its
+    global steps, up to :data:`MR_STIFF_MAX`; past that, Runge-Kutta-Chebyshev); a method
     only SciPy has goes to SciPy. A loop of at most :data:`TINY_SIZE` states whose compiled
     kernel is not cached runs on SciPy's DOP853 instead of compiling (a newcomer's first
     runs, or a new agent's), at the compiled method's default tolerance, unless ``threads``
@@ -133,9 +143,6 @@ def _choose(
         if method in ENGINES["numba"].methods:
             return "numba", method, "the compiled engine has this method", ("numba", method)
         return "scipy", method, "only SciPy has this method", ("scipy", method)
-    if network_rate(loop) > STIFF_RATE and loop.size <= IMPLICIT_MAX_SIZE:
-        why = "the network part is stiff and the state small: implicit BDF"
-        return "scipy", "BDF", why, ("scipy", "BDF")
     chosen = fast_method(loop, rtol)
     if loop.size <= TINY_SIZE and stiffness_rate(loop) <= STIFF_RATE and threads == 1:
         from ._engines._numba._cache import kernel_is_cached  # compiles nothing
@@ -157,6 +164,11 @@ def _why_fast(loop: ClosedLoop, method: str) -> str:
         return "the compiled engine: the network part is stiff, Runge-Kutta-Chebyshev"
     if method == "RK45":
         return "the compiled engine: at rtol >= 1e-3, Dormand-Prince on the whole state"
+    if network_rate(loop) > STIFF_RATE:
+        return (
+            "the compiled engine's default: multirate Dormand-Prince, its global steps held "
+            f"by the stiff network part (rate {network_rate(loop):.3g} <= {MR_STIFF_MAX:g})"
+        )
     return "the compiled engine's default: multirate Dormand-Prince"
 
 

@@ -224,17 +224,18 @@ def simulate(
         ODE solvers, the reference; ``"jax"``: Dormand-Prince in error coordinates with JAX,
         on a GPU when JAX has one (extra ``gpu``; records at ``t_eval`` or at
         ``max_points`` evenly spaced times); ``"auto"`` (default): ``"numba"``, or
-        ``"scipy"`` for a method only it has, for stiff loops small enough for its implicit
-        BDF, and for a loop of at most 200 states whose compiled kernel is not cached yet
-        (DOP853, instead of compiling for 10-15 s). ``sim.settings["choice"]`` says why.
+        ``"scipy"`` for a method only it has and for a loop of at most 200 states, not
+        stiff, whose compiled kernel is not cached yet (DOP853, instead of compiling for
+        10-15 s). ``sim.settings["choice"]`` says why.
     method : str, default "auto"
         ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
         part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
         ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks; ``"jax"`` has
         RK45 only), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"``
         (``"scipy"``) or ``"auto"``: MR (compiled engine; RK45 at ``rtol >= 1e-3`` unless
-        the agent loop is stiff) or RK45 (SciPy's), or when the network or gains make the
-        problem stiff BDF with the exact sparse Jacobian (state up to 20,000) or RKC.
+        the agent loop is stiff; RKC when the network part's rate passes 700) or, with
+        SciPy's engine, RK45 (BDF with the exact sparse Jacobian for a stiff loop of up to
+        20,000 states).
     rtol, atol : float
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (with
         the multirate method the global error at the horizon is then at most 1e-6 of the
