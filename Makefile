@@ -36,6 +36,7 @@ demo: $(STAMP)
 # Long (tens of minutes on 2 cores), resumable: see benchmarks/README.md.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/engine.py benchmarks/results/engine
+	$(BIN)/python benchmarks/accuracy.py benchmarks/results/accuracy
 	$(BIN)/python benchmarks/tuning.py benchmarks/results/tuning
 
 lint: $(STAMP)

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/accuracy.py OUT [--old SRC] [table] [large]
+    python benchmarks/accuracy.py OUT [--old SRC] [table] [large] [graphs]
 
 ``table``: random models of every class (``tests/conftest.random_model``: the class's block
 structure, generic B and C, hidden by a similarity transform of condition 10), both
@@ -18,6 +18,10 @@ subprocess in the same session.
 
 ``large``: N = 10⁵ (scale-free, Example 1, partial-state), the default against a run at
 rtol 1e-11, with the same for ``--old``.
+
+``graphs``: NetworkX's karate club and Les Misérables graphs (both directions, their
+weights), root the first node, Example 2's design, ``until=1e-3``: what ``simulate``
+picks, and with ``--old`` what that version picked.
 
 Writes ``OUT/results.json`` and ``OUT/summary.md``.
 """
@@ -95,6 +99,27 @@ def worker(task: dict, folder: Path) -> dict:
                             "accuracy": sim.stats.get("accuracy"),
                             "estimate_s": sim.stats.get("estimate_time")}  # fmt: skip
                 print(key, out[key], flush=True)
+    elif task["what"] == "graphs":
+        import networkx as nx
+
+        import scalesync as ss
+
+        d = ss.design(ss.example(2).agent)
+        for name, graph in (("karate", nx.karate_club_graph()),
+                            ("lesmis", nx.les_miserables_graph())):  # fmt: skip
+            net = ss.Network.from_networkx(graph, roots=[next(iter(graph.nodes))])
+            kw = dict(t_final=5000.0, until=1e-3, seed=0, progress=False)
+            ss.simulate(d, net, **(kw | {"t_final": 0.01}))  # compile or load the kernel
+            t0 = time.perf_counter()
+            sim = ss.simulate(d, net, **kw)
+            wall = time.perf_counter() - t0
+            out[f"graphs/{name}/{task['label']}"] = {
+                "wall_s": wall, "run_s": sim.stats["wall_time"], "steps": sim.stats["n_steps"],
+                "method": sim.settings["method"], "t_sync": float(sim.t[-1]),
+                "status": sim.status, "accuracy": sim.stats.get("accuracy"),
+                "estimate_s": sim.stats.get("estimate_time"),
+            }  # fmt: skip
+            print(name, out[f"graphs/{name}/{task['label']}"], flush=True)
     else:
         import scalesync as ss
 
@@ -150,6 +175,11 @@ def main(argv: list[str]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for w in what:
+            if w == "graphs":
+                new = _spawn({"what": w, "label": "new"}, folder, None)
+                olds = _spawn({"what": w, "label": "old"}, folder, old) if old else {}
+                results[w] = new | olds
+                continue
             specs = NEW_TABLE if w == "table" else NEW_LARGE
             new = _spawn({"what": w, "specs": specs}, folder, None)
             olds = _spawn({"what": w, "specs": {"old": {}}}, folder, old) if old else {}
@@ -208,6 +238,26 @@ def _summary(res: dict) -> str:
         lines += ["", "Cost over the 24 runs (steps; simulation seconds, kernels warm): "
                   + "; ".join(f"{c}: {steps[c]} steps, {walls[c]:.2f} s" for c, _ in cols)
                   + f"; the default's error estimates {est:.2f} s.", ""]  # fmt: skip
+    if "graphs" in res:
+        g = res["graphs"]
+        lines.append(
+            "Real weighted graphs, Example 2's design, `until=1e-3`, what `simulate` "
+            "picks (seed 0; times include the error estimate where there is one):"
+        )
+        for name, label in (
+            ("karate", "Zachary's karate club (34 agents)"),
+            ("lesmis", "Les Misérables (77 agents, weights to 31)"),
+        ):
+            cells = []
+            for which in ("old", "new"):
+                v = g.get(f"graphs/{name}/{which}")
+                if v is not None:
+                    est = "" if v.get("accuracy") is None else f", estimate {v['accuracy']:.1e}"
+                    cells.append(f"{which}: {v['method']} {v['wall_s']:.1f} s ({v['run_s']:.1f} s "
+                                 f"run, {v['steps']} steps), synchronized at t = "
+                                 f"{v['t_sync']:.1f}{est}")  # fmt: skip
+            lines.append(f"- {label}: " + "; ".join(cells))
+        lines.append("")
     if "large" in res:
         r = res["large"]["large"]
         lines.append("N = 10⁵ (scale-free, Example 1, partial-state), t in [0, 30], against "

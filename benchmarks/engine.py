@@ -66,6 +66,14 @@ CASES = ("scaling", "batch", "accurate", "stiff", "large-sf", "large-tree", "val
 T_FINAL = 30.0
 
 
+def _sim(*args, **kw):
+    """``ss.simulate`` without its error estimate: the engine's run is what is timed here
+    (the estimate's cost is measured in ``accuracy.py``)."""
+    import scalesync as ss
+
+    return ss.simulate(*args, error_estimate=False, **kw)
+
+
 def _peak_gib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
@@ -83,10 +91,9 @@ def _accuracy(sim, ref) -> float:
 
 
 def _run(design, net, **kw):
-    import scalesync as ss
 
     t0 = time.perf_counter()
-    sim = ss.simulate(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
+    sim = _sim(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
                       progress=False, **kw)  # fmt: skip
     return sim, time.perf_counter() - t0
 
@@ -96,7 +103,7 @@ def _warm(design, threads: int = 1) -> None:
     import scalesync as ss
 
     for method in ("MR", "RK45", "RKC"):
-        ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
+        _sim(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
                     engine="numba", method=method, threads=threads, progress=False)  # fmt: skip
 
 
@@ -191,7 +198,7 @@ def case_stiff() -> dict:
     import scalesync as ss
 
     t0 = time.perf_counter()
-    base = ss.simulate(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
+    base = _sim(design, net, t_final=T_FINAL, seed=3, t_eval=[0.0, T_FINAL],
                        engine="numba", method="RK45", rtol=1e-3, max_wall_time=120.0,
                        progress=False)  # fmt: skip
     spent = time.perf_counter() - t0
@@ -227,14 +234,14 @@ def case_batch(n_networks: int = 10_000, subset: int = 10) -> dict:
     t0 = time.perf_counter()
     devs = []
     for k in range(subset):
-        ref = ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="scipy",
+        ref = _sim(design, nets[k], t_final=200.0, seed=kids[k], engine="scipy",
                           rtol=rtol, progress=False)  # fmt: skip
         devs.append(float(np.abs(batch.x_final[k] - ref.x[-1]).max() / _scale(ref)))
     loop = (time.perf_counter() - t0) / subset * n_networks
     _warm(design)  # the single runs' kernel, compiled outside the timing
     t0 = time.perf_counter()
     for k in range(subset):
-        ss.simulate(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", rtol=rtol,
+        _sim(design, nets[k], t_final=200.0, seed=kids[k], engine="numba", rtol=rtol,
                     progress=False)  # fmt: skip
     loop_fast = (time.perf_counter() - t0) / subset * n_networks
     return {
@@ -268,11 +275,11 @@ def case_scaling() -> dict:
         best = np.inf
         for _ in range(2 if N < 10**6 else 1):
             t0 = time.perf_counter()
-            sim = ss.simulate(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
+            sim = _sim(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
                               max_steps=steps, progress=False)  # fmt: skip
             best = min(best, time.perf_counter() - t0)
         t0 = time.perf_counter()
-        ss.simulate(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
+        _sim(design, net, t_final=1e9, seed=3, t_eval=[0.0], engine="numba",
                     max_steps=1, progress=False)  # fmt: skip
         fixed = time.perf_counter() - t0
         per_step = (best - fixed) / (steps - 1)
@@ -296,7 +303,7 @@ def case_values() -> dict:
     steps: dict[str, int] = {}
     finals: dict[str, np.ndarray] = {}
     for engine in engines.values():  # compile both outside the timings
-        ss.simulate(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
+        _sim(design, ss.networks.scale_free(50, seed=0), t_final=1.0, seed=0,
                     engine=engine, progress=False)  # fmt: skip
     for _ in range(3):
         for values, engine in engines.items():
@@ -310,12 +317,12 @@ def case_values() -> dict:
         os.environ["SCALESYNC_CACHE_DIR"] = cache
         fresh = ss.design(agent, coupling="partial")
         t0 = time.perf_counter()
-        ss.simulate(fresh, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
+        _sim(fresh, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
                     engine="numba")  # fmt: skip
         compile_s = time.perf_counter() - t0
         other = ss.design(agent, coupling="partial", coupling_gain=2.0, observer_decay=1.5)
         t0 = time.perf_counter()
-        ss.simulate(other, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
+        _sim(other, ss.networks.paper_network(2), t_final=10.0, seed=0, progress=False,
                     engine="numba")  # fmt: skip
         reuse_s = time.perf_counter() - t0
     return {

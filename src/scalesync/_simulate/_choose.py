@@ -44,7 +44,7 @@ LOOSE_RTOL = 1e-3
 #: and 399: MR 0.06 s and 0.39 s, RKC 0.13 s and 0.56 s, BDF 0.79 s and 1.95 s; a star of
 #: 1,000, rate 1,999: MR 6.7 s, RKC 2.4 s, BDF 6.5 s). Real weighted graphs are in
 #: between: Zachary's karate club (rate 96) and Les Misérables (316) with Example 2's
-#: design synchronize in 1.0 s and 12 s with MR against 19 s and 122 s with BDF.
+#: design synchronize in 0.7 s and 12.4 s with MR against 18.6 s and 95.4 s with BDF.
 MR_STIFF_MAX = 700.0
 #: Largest state that runs on SciPy's DOP853 when its compiled kernel is not cached yet:
 #: compiling costs 10-15 s, DOP853 on such a loop a second or two.

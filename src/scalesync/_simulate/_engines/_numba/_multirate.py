@@ -45,9 +45,10 @@ __all__ = ["Multirate"]
 
 #: The agents' own steps (``χ``) are taken to this fraction of ``rtol`` and ``atol``. Their
 #: local errors are what the saturated transients amplify (the network rows are linear
-#: and decay): at ``rtol = 1e-8`` the global error on random models of every class fell
-#: from up to 1.5e-5 to at most 1e-6 of the initial error (``benchmarks/accuracy.py``)
-#: while the network's steps stay as they were.
+#: and decay). At ``rtol = 1e-8`` on random models of every class, with the switches
+#: located, the worst global error (over max |x(0)|) was 5.8e-6 with the agents at
+#: ``rtol`` itself, 9.2e-7 at a tenth and 3.0e-7 at a hundredth, the network's steps the
+#: same; a hundredth costs 1.5x the agents' steps at ``rtol`` (``benchmarks/accuracy.py``).
 CHI_TOL = 0.01
 
 
