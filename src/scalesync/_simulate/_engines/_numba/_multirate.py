@@ -48,7 +48,7 @@ __all__ = ["Multirate"]
 #: and decay). At ``rtol = 1e-8`` on random models of every class, with the switches
 #: located, the worst global error (over max |x(0)|) was 5.8e-6 with the agents at
 #: ``rtol`` itself, 9.2e-7 at a tenth and 3.0e-7 at a hundredth, the network's steps the
-#: same; a hundredth costs 1.5x the agents' steps at ``rtol`` (``benchmarks/accuracy.py``).
+#: same; a run at 10⁴ agents took 2.1 s against 1.8 s at ``rtol`` (``benchmarks/accuracy.py``).
 CHI_TOL = 0.01
 
 
