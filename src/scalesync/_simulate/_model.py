@@ -39,6 +39,12 @@ _DENSE_MAX = 64
 Vector = NDArray[np.float64]
 
 
+def region_of(v: Vector) -> NDArray[np.int8]:
+    """The region of each saturation argument over its level: -1 below -1, 1 above 1,
+    0 between."""
+    return (np.sign(v) * (np.abs(v) > 1.0)).astype(np.int8)
+
+
 @dataclass(frozen=True, eq=False)
 class ClosedLoop:
     """The closed loop of ``design`` on ``network``: right-hand side, Jacobian, layout.
@@ -135,8 +141,7 @@ class ClosedLoop:
         """Where each input of ``z`` is, shape ``(N, m)``: ``-1`` below its saturation
         level's negative, ``1`` above the level, ``0`` between (unsaturated)."""
         chi = self.unpack(z)[1][:, -self.n :]
-        v = self.inputs(chi) / self.saturation
-        return (np.sign(v) * (np.abs(v) > 1.0)).astype(np.int8)
+        return region_of(self.inputs(chi) / self.saturation)
 
     def rhs(self, t: float, z: Vector) -> Vector:
         """``z'`` at ``z`` (the time ``t`` is unused: the system is autonomous)."""

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy import integrate
 
 from ..._progress import time_bar
-from .._model import ClosedLoop
+from .._model import ClosedLoop, region_of
 from .._options import RunOptions
 from .._outcome import EVENT_TOL, Outcome, Status, divergence_bound, locate, status_message
 from ._base import Engine, Start
@@ -64,16 +64,13 @@ class _Switches:
     def _v(self, z: Vector) -> Vector:
         return self.loop.inputs(self._chi(z)) / self.loop.saturation
 
-    def _region(self, v: Vector) -> NDArray[np.int8]:
-        return (np.sign(v) * (np.abs(v) > 1.0)).astype(np.int8)
-
     def changed(self, solver: integrate.OdeSolver, z_old: Vector, f_old: Vector | None,
                 h: float) -> bool:  # fmt: skip
         """Whether an input leaves its region in the step just taken: at its end, or at
         the samples of a cubic Hermite interpolant of the inputs (of the step's dense
         output when the solver keeps no derivative)."""
         z1 = solver.y
-        if not np.array_equal(self._region(self._v(z1)), self.now):
+        if not np.array_equal(region_of(self._v(z1)), self.now):
             return True
         f1 = getattr(solver, "f", None)
         if f_old is None or f1 is None:
@@ -85,7 +82,7 @@ class _Switches:
             h00, h10 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x
             h01, h11 = -2 * x**3 + 3 * x**2, x**3 - x**2
             v = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
-            if not np.array_equal(self._region(v), self.now):
+            if not np.array_equal(region_of(v), self.now):
                 return True
         return False
 
