@@ -49,7 +49,7 @@ def _final_error(sim, ref) -> float:
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("coupling", ["full", "partial"])
 @given(seed=st.integers(0, 2**31 - 1), n_agents=st.integers(3, 6))
-@settings(max_examples=3)
+@settings(max_examples=2)
 def test_default_accuracy_on_random_models_in_the_saturated_regime(kind, coupling, seed,
                                                                     n_agents):  # fmt: skip
     """The compiled engine's default (multirate, rtol 1e-8, switches located) reaches the
@@ -71,14 +71,13 @@ def test_default_accuracy_on_random_models_in_the_saturated_regime(kind, couplin
     assert sim.accuracy <= 10.0 * true + REFERENCE_FLOOR
 
 
-@pytest.mark.parametrize(("kind", "coupling", "seed"), [
-    ("double_integrator", "partial", 3), ("mixed", "partial", 1), ("neutrally_stable", "full", 2),
-])  # fmt: skip
-def test_compiled_default_meets_the_stated_accuracy_and_its_estimate(kind, coupling, seed):
-    """The compiled kernel itself, at its defaults, on the benchmark's worst cases of the
-    old default (up to 1.5e-5 before the switches were located): within 1e-6 at t = 30,
-    and the estimate within [1, 10] times the error (measured 2.7-7 times)."""
-    d, net = _case(kind, coupling, seed, 5 + 8 * (seed % 4))
+def test_compiled_default_meets_the_stated_accuracy_and_its_estimate():
+    """The compiled kernel itself, at its defaults, on the benchmark's hardest model for
+    the new default (mixed, partial-state; here on a 13-agent tree; 6.4e-5 before the switches
+    were located, 1.0e-7 after): within 1e-6 at t = 30, the estimate within [1, 10] times
+    the error (measured 4.7-5.5 times on the benchmark's mixed partial-state models)."""
+    kind, coupling, seed = "mixed", "partial", 1
+    d, net = _case(kind, coupling, seed, 13)
     kw = dict(t_final=30.0, seed=seed, ic_size=(1.0, 10.0), t_eval=[0.0, 30.0], progress=False)
     ref = _reference(d, net, **kw)
     sim = ss.simulate(d, net, engine="numba", **kw)

@@ -89,6 +89,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "max_steps",
         "max_wall_time",
         "threads",
+        "error_estimate",
         "x0",
         "xr0",
         "controller0",
