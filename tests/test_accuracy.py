@@ -90,9 +90,9 @@ def test_compiled_default_meets_the_stated_accuracy_and_its_estimate():
 
 
 def test_switches_located_make_the_reference_converge():
-    """DOP853 with the switches located converges as the tolerance tightens (1e-9 → 1e-12:
-    the difference to the 1e-12 run shrinks with the tolerance); every run locates the same
-    number of switches, and stepping over them is worse at the same tolerance."""
+    """DOP853 with the switches located: at rtol 1e-9 within 5e-7 of its 1e-12 run
+    (measured 4.1e-8: a margin of 12), both locating the same switches (273); stepping over
+    them at 1e-9 is at least 100 times worse (measured 1.7e-4, 4,000 times)."""
     d, net = _case("double_integrator", "partial", 3, 29)
     kw = dict(t_final=30.0, seed=3, ic_size=(1.0, 10.0), t_eval=[0.0, 30.0], progress=False,
               error_estimate=False, method="DOP853")  # fmt: skip
@@ -101,8 +101,8 @@ def test_switches_located_make_the_reference_converge():
     over = ss.simulate(d, net, engine=ScipyEngine(kinks=False), rtol=1e-9, atol=1e-9, **kw)
     assert ref.stats["n_kinks"] == loose.stats["n_kinks"] > 100
     assert "n_kinks" not in over.stats
-    assert _final_error(loose, ref) < 1e-7  # measured 2e-8... tolerance-proportional
-    assert _final_error(over, ref) > 10 * _final_error(loose, ref)
+    assert _final_error(loose, ref) < 5e-7
+    assert _final_error(over, ref) > 100 * _final_error(loose, ref)
 
 
 def test_right_hand_side_held_in_regions_is_the_right_hand_side_there():

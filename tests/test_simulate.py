@@ -316,7 +316,8 @@ def test_stiff_network_runs_multirate_and_agrees():
     """A hub that listens to 59 agents makes the network part stiff (rate 119): the
     multirate method's global steps are held by stability, and it is still the default
     (faster than BDF, see MR_STIFF_MAX). Against DOP853 at rtol 1e-10 with the switches
-    located: within the stated default accuracy (1e-6 of the initial error)."""
+    located: within the stated default accuracy, 1e-6 of the initial error (measured
+    1.2e-9). SciPy's BDF at its default rtol 1e-6: within 1e-4 (measured 1.9e-5)."""
     d = ss.design(ss.example(1).agent)
     hub = ss.networks.star(60, direction="both")
     kw = dict(t_final=5.0, seed=1, t_eval=[0.0, 2.5, 5.0], progress=False)
