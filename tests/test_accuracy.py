@@ -149,3 +149,16 @@ def test_bad_accuracy_options():
         ss.simulate(d, ss.networks.paper_network(1), t_final=1.0, seed=0, error_estimate="y")
     with pytest.raises(ValueError, match="`kinks` must be 'auto', True or False"):
         ScipyEngine(kinks="sometimes")
+
+
+def test_until_event_in_a_step_that_ends_on_a_switch():
+    """SciPy's engine restarts its solver at a switch; an ``until`` crossing in that same
+    step is located on the step's own dense output (it used to ask the new solver for
+    one, which has none). The event agrees with the multirate method's to 1e-6."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(2)
+    kw = dict(t_final=300.0, seed=1, progress=False, until=0.5, error_estimate=False)
+    sim = ss.simulate(d, net, engine="scipy", method="DOP853", **kw)
+    assert sim.status == "synchronized" and sim.stats["n_kinks"] > 0
+    mr = ss.simulate(d, net, engine="numba", method="MR", **kw)
+    assert sim.t[-1] == pytest.approx(mr.t[-1], rel=1e-6)

@@ -25,9 +25,12 @@ __all__ = ["LOOSER", "SPREAD", "estimate_error"]
 
 #: The second solution's tolerances are this many times the run's.
 LOOSER = 10.0
-#: The difference of the two solutions over this is the estimate: the looser one's error
-#: is between 2 and 20 times the run's on the random models of ``benchmarks/accuracy.py``,
-#: so the estimate is then between 1 and 10 times the run's error.
+#: The difference of the two solutions over this is the estimate. With the multirate
+#: method at its default tolerance the looser one's error was 5.5-14.5 times the run's on
+#: the random models of ``benchmarks/accuracy.py``, so the estimate is 2.3-7.8 times the
+#: run's error there. Where kinks are stepped over (RK45, RKC, JAX, the implicit methods)
+#: or at loose tolerances, errors are not proportional to the tolerance and the estimate
+#: is only an indication; with ``rtol * LOOSER >= 1`` there is none.
 SPREAD = 2.0
 
 

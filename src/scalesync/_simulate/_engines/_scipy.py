@@ -214,7 +214,7 @@ class ScipyEngine(Engine):
                 if g_old is not None:
                     g_new = gap(z)
                     if g_old > 0 >= g_new:
-                        dense = solver.dense_output()
+                        dense = dense or solver.dense_output()  # the step's, if restarted
                         x = locate(_on_step(gap, dense, t_old, t_new - t_old))
                         t_new = t_event = t_old + x * (t_new - t_old)
                         z = dense(t_event)
