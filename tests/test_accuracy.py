@@ -147,8 +147,15 @@ def test_bad_accuracy_options():
     d = ss.design(ss.example(1).agent)
     with pytest.raises(TypeError, match="`error_estimate` must be True or False"):
         ss.simulate(d, ss.networks.paper_network(1), t_final=1.0, seed=0, error_estimate="y")
-    with pytest.raises(ValueError, match="`kinks` must be 'auto', True or False"):
-        ScipyEngine(kinks="sometimes")
+    for bad in ("sometimes", 1, None):
+        with pytest.raises(ValueError, match="`kinks` must be 'auto', True or False"):
+            ScipyEngine(kinks=bad)
+    loop = ss.ClosedLoop(d, ss.networks.paper_network(1))
+    for bad in (np.full((3, 1), 2), np.zeros((3, 2)), 0, np.full((3, 1), True)):
+        with pytest.raises(ValueError, match=r"`regions` must be an array of shape \(3, 1\)"):
+            loop.rhs_in(bad)
+        with pytest.raises(ValueError, match=r"`regions` must be an array of shape \(3, 1\)"):
+            loop.jacobian_in(bad)
 
 
 def test_until_event_in_a_step_that_ends_on_a_switch():

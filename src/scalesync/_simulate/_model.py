@@ -151,8 +151,19 @@ class ClosedLoop:
         """The right-hand side with every input held in ``regions`` (see :meth:`regions`):
         ``σ = u`` where a region is 0, ``±level`` where it is ``±1``. It is affine in
         ``z``, so smooth; it equals :meth:`rhs` wherever :meth:`regions` is ``regions``."""
-        fixed = np.asarray(regions, dtype=np.float64)
+        fixed = self._check_regions(regions).astype(np.float64)
         return lambda t, z: self._rhs(z, fixed)
+
+    def _check_regions(self, regions: Any) -> NDArray[np.int8]:
+        """``regions`` as an (N, m) array of -1, 0 and 1, or a ValueError that says so."""
+        arr = np.asarray(regions)
+        shape = (self.n_agents, self.design.agent.m)
+        if arr.shape != shape or arr.dtype.kind not in "iuf" or not np.isin(arr, (-1, 0, 1)).all():
+            raise ValueError(
+                f"`regions` must be an array of shape {shape} with entries -1, 0 or 1 (as "
+                f"ClosedLoop.regions returns); got shape {arr.shape}, dtype {arr.dtype}"
+            )
+        return arr.astype(np.int8)
 
     def _rhs(self, z: Vector, fixed: Vector | None) -> Vector:
         """:meth:`rhs`, with the saturation held in the regions ``fixed`` unless None."""
@@ -199,7 +210,7 @@ class ClosedLoop:
 
     def jacobian_in(self, regions: NDArray[np.int8]) -> Any:
         """The (constant) Jacobian of :meth:`rhs_in` ``(regions)``, as ``jac(t, z)``."""
-        jac = self._jacobian((np.asarray(regions) == 0).astype(np.float64))
+        jac = self._jacobian((self._check_regions(regions) == 0).astype(np.float64))
         return lambda t, z: jac
 
     def _jacobian(self, active: Vector) -> sparse.csr_array:

@@ -126,7 +126,7 @@ class ScipyEngine(Engine):
     name = "scipy"
 
     def __init__(self, *, kinks: bool | str = "auto") -> None:
-        if kinks not in ("auto", True, False):
+        if not (isinstance(kinks, bool) or (isinstance(kinks, str) and kinks == "auto")):
             raise ValueError(f"`kinks` must be 'auto', True or False; got {kinks!r}")
         self.kinks = kinks
 
