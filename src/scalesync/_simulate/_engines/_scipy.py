@@ -70,7 +70,7 @@ class _Switches:
         the samples of a cubic Hermite interpolant of the inputs (of the step's dense
         output when the solver keeps no derivative)."""
         z1 = solver.y
-        if not np.array_equal(region_of(self._v(z1)), self.now):
+        if self._differs(z1):
             return True
         f1 = getattr(solver, "f", None)
         if f_old is None or f1 is None:
