@@ -21,7 +21,8 @@ rtol 1e-11, with the same for ``--old``.
 
 ``graphs``: NetworkX's karate club and Les Misérables graphs (both directions, their
 weights), root the first node, Example 2's design, ``until=1e-3``: what ``simulate``
-picks, and with ``--old`` what that version picked.
+picks, and with ``--old`` what that version picked; and the error at t = 100 (over the
+initial synchronization error) against the multirate method at rtol 1e-11.
 
 Writes ``OUT/results.json`` and ``OUT/summary.md``.
 """
@@ -113,6 +114,15 @@ def worker(task: dict, folder: Path) -> dict:
             t0 = time.perf_counter()
             sim = ss.simulate(d, net, **kw)
             wall = time.perf_counter() - t0
+            # accuracy: the state at t = 100, from the default and (new only) a reference
+            acc = dict(t_final=100.0, seed=0, t_eval=[0.0, 100.0], progress=False,
+                       error_estimate=False)  # fmt: skip
+            x100 = ss.simulate(d, net, **acc)
+            scale = float(np.linalg.norm(x100.x[0] - x100.xr[0], axis=1).max())
+            np.save(folder / f"graphs__{name}__{task['label']}.npy", x100.x[-1] / scale)
+            if task["label"] == "new":
+                ref = ss.simulate(d, net, **(acc | {"method": "MR", "rtol": 1e-11}))
+                np.save(folder / f"graphs__{name}__reference.npy", ref.x[-1] / scale)
             out[f"graphs/{name}/{task['label']}"] = {
                 "wall_s": wall, "run_s": sim.stats["wall_time"], "steps": sim.stats["n_steps"],
                 "method": sim.settings["method"], "t_sync": float(sim.t[-1]),
@@ -179,6 +189,11 @@ def main(argv: list[str]) -> None:
                 new = _spawn({"what": w, "label": "new"}, folder, None)
                 olds = _spawn({"what": w, "label": "old"}, folder, old) if old else {}
                 results[w] = new | olds
+                for key, v in results[w].items():  # error at t = 100 against the reference
+                    _, name, label = key.split("/")
+                    ref = np.load(folder / f"graphs__{name}__reference.npy")
+                    x = np.load(folder / f"graphs__{name}__{label}.npy")
+                    v["error_t100"] = float(np.abs(x - ref).max())
                 continue
             specs = NEW_TABLE if w == "table" else NEW_LARGE
             new = _spawn({"what": w, "specs": specs}, folder, None)
@@ -253,6 +268,8 @@ def _summary(res: dict) -> str:
                 v = g.get(f"graphs/{name}/{which}")
                 if v is not None:
                     est = "" if v.get("accuracy") is None else f", estimate {v['accuracy']:.1e}"
+                    if "error_t100" in v:
+                        est += f"; error at t = 100 {v['error_t100']:.1e}"
                     cells.append(f"{which}: {v['method']} {v['wall_s']:.1f} s ({v['run_s']:.1f} s "
                                  f"run, {v['steps']} steps), synchronized at t = "
                                  f"{v['t_sync']:.1f}{est}")  # fmt: skip

@@ -410,9 +410,9 @@ def case_passes() -> dict:
             ch = work[1]
             X, delta = ch[0], np.full(N, 0.5)
             Xs = np.ascontiguousarray(X[:10])
-            m.all_chi(Xs, W[:10], K[:, :10], dp[2], dp[10], 0.5, 0.5, delta[:10], ch, PR)
+            m.all_chi(Xs, W[:10], K[:, :10], dp[2], dp[10], False, 0.5, 0.5, delta[:10], ch, PR)
             t0 = time.perf_counter()
-            m.all_chi(X, W, K, dp[2], dp[10], 0.5, 0.5, delta, ch, PR)
+            m.all_chi(X, W, K, dp[2], dp[10], False, 0.5, 0.5, delta, ch, PR)
             out["chi_per_step_s"] = time.perf_counter() - t0
     return out
 

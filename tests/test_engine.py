@@ -178,10 +178,10 @@ def test_engine_selection():
     # loose tolerances: Dormand-Prince on the whole state; tight: multirate
     assert _chosen(d, small, rtol=1e-3, engine="numba") == ("numba", "RK45")
     assert _chosen(d, small, rtol=1e-4) == ("numba", "MR")
-    # a stiff network part (rate 399) holds the multirate method's global steps, and it
-    # is still the fastest (MR_STIFF_MAX); SciPy's engine picks its BDF
-    assert _chosen(d, ss.networks.star(200, direction="both")) == ("numba", "MR")
+    # a stiff network part (rate 399) small enough to advance exactly: the exponential
+    # multirate method (exponential_fits); SciPy's engine picks its BDF
     star = ss.networks.star(200, direction="both")
+    assert _chosen(d, star) == ("numba", "EMR")
     assert _chosen(d, star, engine="scipy") == ("scipy", "BDF")
     assert set(ss.ENGINES) == {"numba", "scipy", "jax"}
     info = ss.ENGINES["numba"].methods["RK45"]

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 import scalesync as ss
 from conftest import ALL_PROTOCOLS
 from scalesync._simulate._model import ClosedLoop
+from scalesync.engines import ScipyEngine
 
 
 def _assembled_matrix(design, net):
@@ -312,21 +313,26 @@ def test_default_initial_conditions_follow_the_stated_distribution():
     np.testing.assert_array_equal(sim.x, again.x)
 
 
-def test_stiff_network_runs_multirate_and_agrees():
-    """A hub that listens to 59 agents makes the network part stiff (rate 119): the
-    multirate method's global steps are held by stability, and it is still the default
-    (faster than BDF, see MR_STIFF_MAX). Against DOP853 at rtol 1e-10 with the switches
-    located: within the stated default accuracy, 1e-6 of the initial error (measured
-    1.2e-9). SciPy's BDF at its default rtol 1e-6: within 1e-4 (measured 1.9e-5)."""
+def test_stiff_network_runs_the_exponential_method_and_agrees():
+    """A hub that listens to 59 agents makes the network part stiff (rate 119): ``auto``
+    picks the exponential multirate method, whose network steps follow the accuracy, not
+    the stiffness (fewer than a third of MR's, held to about 3 / rate by stability).
+    Against DOP853 at rtol 1e-10 with the switches located: within the stated default
+    accuracy, 1e-6 of the initial error, locating the same switches. SciPy's BDF at its
+    default rtol 1e-6: within 1e-4 (measured 1.9e-5)."""
     d = ss.design(ss.example(1).agent)
     hub = ss.networks.star(60, direction="both")
     kw = dict(t_final=5.0, seed=1, t_eval=[0.0, 2.5, 5.0], progress=False)
     auto = ss.simulate(d, hub, **kw)
-    assert (auto.settings["engine"], auto.settings["method"]) == ("numba", "MR")
-    assert "stiff network part" in auto.settings["choice"]
-    ref = ss.simulate(d, hub, engine="scipy", method="DOP853", rtol=1e-10, **kw)
+    assert (auto.settings["engine"], auto.settings["method"]) == ("numba", "EMR")
+    assert "stiff (rate 119)" in auto.settings["choice"]
+    ref = ss.simulate(d, hub, engine=ScipyEngine(kinks=True), method="DOP853", rtol=1e-10,
+                      error_estimate=False, **kw)  # fmt: skip
     scale = np.linalg.norm(ref.x[0] - ref.xr[0], axis=1).max()
     np.testing.assert_allclose(auto.x, ref.x, atol=1e-6 * scale)
+    assert auto.stats["n_kinks"] == ref.stats["n_kinks"]
+    mr = ss.simulate(d, hub, method="MR", error_estimate=False, **kw)
+    assert 3 * auto.stats["n_steps"] < mr.stats["n_steps"]
     # SciPy's engine on its own picks its implicit solver
     bdf = ss.simulate(d, hub, engine="scipy", **kw)
     assert bdf.settings["method"] == "BDF"

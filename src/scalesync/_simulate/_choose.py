@@ -79,6 +79,20 @@ def stiffness_rate(loop: ClosedLoop) -> float:
 IMPLICIT_MAX_SIZE = 20_000
 
 
+def exponential_fits(loop: ClosedLoop) -> bool:
+    """Whether the exponential multirate method takes this loop: its network rows are few
+    enough to hold ``exp(M h)`` densely, or its network is undirected (symmetric weights:
+    ``L̄``'s eigenvectors are orthogonal) with few enough agents to work in its modes."""
+    from ._engines._numba._linear import DENSE_MAX, MODES_MAX
+
+    N = loop.network.n_agents
+    rows = N * loop.design.agent.n * (2 if loop.partial else 1)
+    if rows <= DENSE_MAX:
+        return True
+    adj = loop.network.adjacency
+    return N <= MODES_MAX and abs(adj - adj.T).max() == 0.0
+
+
 def choose_method(loop: ClosedLoop) -> str:
     """SciPy's method: ``"RK45"``, or ``"BDF"`` (exact sparse Jacobian) when the loop is
     stiff and small."""
@@ -89,7 +103,10 @@ def choose_method(loop: ClosedLoop) -> str:
 def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
     """The compiled engine's method for ``method="auto"``.
 
-    RKC when the network part is stiffer than :data:`MR_STIFF_MAX`; else the multirate
+    With a stiff network part (rate above :data:`STIFF_RATE`), the exponential multirate
+    method where it fits (:func:`exponential_fits`): its network steps follow the accuracy,
+    not the stiffness. Else RKC when the network part is stiffer than
+    :data:`MR_STIFF_MAX`; else the multirate
     method (whose global steps a stiff network part holds by stability), except at loose
     tolerances (``rtol >= 1e-3``) with an agent loop that is not stiff either, where
     Dormand-Prince on the whole state is faster (1.1-2.2× on 10⁵-10⁶ agents) at an
@@ -98,7 +115,10 @@ def fast_method(loop: ClosedLoop, rtol: float | None = None) -> str:
     would be, so the multirate method's separate per-agent integration only adds a second
     pass over the agents each step. See docs/simulation.md.
     """
-    if network_rate(loop) > MR_STIFF_MAX:
+    rate = network_rate(loop)
+    if rate > STIFF_RATE and exponential_fits(loop):
+        return "EMR"
+    if rate > MR_STIFF_MAX:
         return "RKC"
     loose = rtol is not None and rtol >= LOOSE_RTOL
     return "RK45" if loose and stiffness_rate(loop) <= STIFF_RATE else "MR"
@@ -164,6 +184,11 @@ def _why_fast(loop: ClosedLoop, method: str) -> str:
         return "the compiled engine: the network part is stiff, Runge-Kutta-Chebyshev"
     if method == "RK45":
         return "the compiled engine: at rtol >= 1e-3, Dormand-Prince on the whole state"
+    if method == "EMR":
+        return (
+            f"the compiled engine: the network part is stiff (rate {network_rate(loop):.3g}) "
+            "and small enough to advance exactly, exponential multirate"
+        )
     if network_rate(loop) > STIFF_RATE:
         return (
             "the compiled engine's default: multirate Dormand-Prince, its global steps held "

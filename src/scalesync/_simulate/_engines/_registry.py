@@ -99,6 +99,11 @@ _ENGINES = [
                        threads=True, target=f"{_N}._multirate:Multirate"),
             MethodInfo("RK45", "numba", 1e-8, "Dormand-Prince 5(4) on the whole state",
                        threads=True, batch=True, target=f"{_N}._rk45:RK45"),
+            MethodInfo("EMR", "numba", 1e-8, "exponential multirate: the linear network part "
+                       "exactly (exp(M h), in the Laplacian's modes or dense), each agent's "
+                       "saturated part as MR's; for stiff small and medium networks",
+                       threads=True,
+                       target=f"{_N}._expmr:ExpMultirate"),
             MethodInfo("RKC", "numba", 1e-8, "damped second-order Runge-Kutta-Chebyshev, "
                        "for networks whose in-degrees make them stiff", threads=True,
                        target=f"{_N}._rkc:RKC"),

@@ -197,6 +197,7 @@ class NumbaEngine(Engine):
             partial=loop.partial,
             rho=rho,
             exchange=int(mod.EXCHANGE),
+            t_final=float(o.t_final),
         )
         work, h0 = method.work(setup, mod, PR, o.rtol, o.atol)
         adaptive = o.t_eval is None

@@ -36,6 +36,7 @@ from ._system import (
     commit,
     derivative,
     exchange_row,
+    fit,
     grow,
     new_error,
     rows_at,
@@ -193,6 +194,12 @@ def no_accept(work, st, ctl, h, PR):
 
 
 @njit(cache=True, inline="always")
+def no_fit(work, t, h):
+    """The fit hook of a method that takes a step of any size: h itself."""
+    return h
+
+
+@njit(cache=True, inline="always")
 def gap(work, st, x, h, target, buf, PR):
     """The sync error at fraction x of the accepted step, less the target."""
     rows_at(work, st, x, h, buf, PR)
@@ -243,6 +250,7 @@ def run(work, st, ctl, g_now, rec_t, rec_err, rec_states, rec_next, buf, out, PR
         h_use = min(h, t_final - t)
         if LANDS_ON_RECORDS and not adaptive and rec_next[0] < rec_t.size:
             h_use = min(h_use, rec_t[rec_next[0]] - t)
+        h_use = fit(work, t, h_use)
         clipped = h_use < h
         err, big = attempt(work, st, ctl, h_use, PR)
         if not (err < 1e300):

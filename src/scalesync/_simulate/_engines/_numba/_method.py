@@ -14,6 +14,9 @@ of arrays the host side allocated (:meth:`CompiledMethod.work`). ``st`` is the r
 ``attempt(work, st, ctl, h, PR) -> (err, big)``
     Try a step of size ``h`` from the current point: ``err``, the error norm (``inf`` when
     the candidate is not finite), and ``big``, the candidate's largest entry.
+``fit(work, t, h) -> float``
+    The step the method takes at time ``t`` where the loop would take ``h`` (at most
+    ``h``): ``h`` itself for a method that takes steps of any size (``no_fit``).
 ``accept(work, st, ctl, h, PR) -> big``
     The step was accepted: finish it (the multirate method integrates each agent's own
     part here) and return the largest entry of what it computed (0 when nothing).
@@ -69,6 +72,7 @@ class Setup:
     partial: bool
     rho: float  # bound on the spectral radius of the Jacobian
     exchange: int  # exchanged values per agent
+    t_final: float  # the run's horizon
 
 
 class CompiledMethod(ABC):

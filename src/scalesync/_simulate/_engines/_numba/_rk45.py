@@ -38,6 +38,7 @@ from ._loop import (
     exchange,
     initial_step,
     no_accept,
+    no_fit,
     put,
     put1,
     row_error,
@@ -67,6 +68,7 @@ LANDS_ON_RECORDS = False
 
 attempt = dp_attempt
 accept = no_accept
+fit = no_fit
 rows_at = dp_rows_at
 new_error = dp_error
 commit = dp_commit

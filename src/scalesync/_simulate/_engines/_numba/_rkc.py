@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from ._loop import ATOL, NFEV, RTOL, STAGES, no_accept, put, row_error
+from ._loop import ATOL, NFEV, RTOL, STAGES, no_accept, no_fit, put, row_error
 from ._method import CompiledMethod, Setup
 from ._system import PARALLEL, derivative, exchange_row, rkc_stage
 
@@ -141,6 +141,7 @@ def attempt(work, st, ctl, h, PR):
 
 
 accept = no_accept
+fit = no_fit
 
 
 @njit(cache=True, inline="always")

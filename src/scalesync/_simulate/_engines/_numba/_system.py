@@ -34,6 +34,7 @@ __all__ = [
     "commit",
     "derivative",
     "exchange_row",
+    "fit",
     "grow",
     "new_error",
     "rkc_stage",
@@ -83,5 +84,5 @@ chi_hold = _generated
 chi_v = _generated
 
 #: The method's hooks (see :mod:`._method`).
-attempt = accept = rows_at = new_error = commit = grow = shrink = _generated
+attempt = accept = fit = rows_at = new_error = commit = grow = shrink = _generated
 LANDS_ON_RECORDS = False
