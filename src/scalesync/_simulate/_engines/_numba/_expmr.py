@@ -4,20 +4,22 @@ The network rows ``W = [ε(, ξ)]`` obey a linear system ``W' = M W`` that never
 saturation, so they are advanced exactly: ``W(t + h) = exp(M h) W(t)``, whatever the
 stiffness of ``M``. The steps are powers of two of the horizon, ``h_j = t_final 2^-j``, so
 that one matrix exponential (SciPy's, at the finest level) and one squaring per coarser
-level give every step's ``exp(M h_j)`` (squared in the kernel when a level is first
-needed). Within a step the rows are sampled exactly at its eighths; the forcing of each
-agent's ``χ`` is the degree-8 polynomial through those samples, and the step's error is
-that polynomial's distance from the exact rows at the 16ths next to its ends (it falls
-like ``h^9``, so a step is doubled or halved). Each agent's ``χ`` then takes its own
-steps through the switches of its saturation, as in the multirate method (:mod:`._agents`).
+level give every step's ``exp(M h_j)``: squared in the kernel when a level is first needed,
+and kept as ``exp(M h_j) - I`` so that the squarings do not accumulate rounding. Within a
+step the rows are sampled exactly at its eighths; the forcing of each agent's ``χ`` is the
+degree-8 polynomial through those samples, and the step's error is that polynomial's
+distance from the exact rows at the 16ths next to its ends (it falls like ``h^9``, so a
+step is doubled or halved). Each agent's ``χ`` then takes its own steps through the
+switches of its saturation, as in the multirate method (:mod:`._agents`).
 
-``M = I ⊗ M1 + L̄ ⊗ M2``: where ``L̄`` has well-conditioned eigenvectors (always when the
-network is undirected), ``exp(M h)`` is block diagonal in its modes, one ``S × S`` block per
-eigenvalue (``2S × 2S`` per complex pair), and a step costs about ``9 N² S`` to bring the
-samples back to the rows. Otherwise (a directed tree's ``L̄`` is often defective)
-``exp(M h)`` is dense: ``D³`` per level and ``10 D²`` per step for ``D = N S`` states, up to
-:data:`._linear.DENSE_MAX`. Records inside a step come from the polynomial and from ``χ`` integrated
-again to them. Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
+``M = I ⊗ M1 + L̄ ⊗ M2`` (:mod:`._linear`): where ``L̄`` has well-conditioned eigenvectors
+(always when the network is undirected), ``exp(M h)`` is block diagonal in its modes, one
+``S × S`` block per eigenvalue (``2S × 2S`` per complex pair), and a step costs about
+``9 N² S`` to bring the samples back to the rows. Otherwise (a directed tree's ``L̄`` is
+often defective) ``exp(M h)`` is dense: ``D³`` per level and ``10 D²`` per step for
+``D = N S`` states, up to :data:`._linear.DENSE_MAX`. Records inside a step come from the
+polynomial and from ``χ`` integrated again to them. Everything after the ``kernel`` line
+is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,14 @@ from numba import njit
 from scipy import linalg
 
 from ._agents import agent_work, all_chi, largest, pair_error
-from ._linear import DENSE_MAX, MODES_MAX, network_blocks, network_matrix, network_modes
+from ._linear import (
+    DENSE_MAX,
+    MODES_MAX,
+    expm1_blocks,
+    network_blocks,
+    network_matrix,
+    network_modes,
+)
 from ._loop import ADAPTIVE, ATOL, KINKS, LEVEL, RTOL, exchange, put, put1
 from ._method import CompiledMethod, Setup
 from ._system import N_STATE, derivative
@@ -81,13 +90,22 @@ class ExpMultirate(
         soff = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
         moff = np.concatenate([[0], np.cumsum(sizes**2)[:-1]]).astype(np.int64)
         phi = np.empty((jf + 1, int((sizes**2).sum())))
-        hf = math.ldexp(T0, -jf)
-        for b, o in zip(blocks, moff, strict=True):
-            phi[jf, o : o + b.size] = linalg.expm(b * hf).ravel()
+        # exp(M h_l) - I: each level of the modes directly (small blocks; squaring from
+        # the finest would double the rounding at every level), the dense one at the
+        # finest level only, the kernel squaring the others when first needed
+        if modes is None:
+            first = jf
+            phi[jf] = (linalg.expm(M * math.ldexp(T0, -jf)) - np.eye(D)).ravel()
+        else:
+            first = 0
+            for level in range(jf + 1):
+                E = expm1_blocks(blocks, math.ldexp(T0, -level))
+                for e, o in zip(E, moff, strict=True):
+                    phi[level, o : o + e.size] = e.ravel()
+        top = np.array([first], dtype=np.int64)
         Xt = network.ravel().copy() if modes is None else (np.linalg.inv(V) @ network).ravel()
         modal = (np.ascontiguousarray(V), Xt, np.empty((NODES, D)),
                  sizes, soff, moff, np.empty(D), np.empty(D))  # fmt: skip
-        top = np.array([jf], dtype=np.int64)
         c = setup.csr
         G = np.empty((N, setup.exchange))
         f0, f1, Y = np.empty((N, S)), np.empty((N, S)), np.empty((N, S))
@@ -151,15 +169,17 @@ def level_of(T0, h):
 
 @njit(cache=True)
 def ensure(phi, top, j, sizes, moff):
-    """exp(M h_l) for every level l >= j: each coarser one the square of the next, block
-    by block."""
+    """exp(M h_l) - I for every level l >= j, block by block: each coarser one from the
+    next, (I + E)^2 - I = 2 E + E E. Kept less the identity, the fine levels keep their
+    relative accuracy (squaring exp(M h) itself would double the rounding of I + E at
+    every level: about 1e-10 after the 20-odd levels of a stiff run)."""
     while top[0] > j:
         t = top[0]
         for k in range(sizes.size):
             b, o = sizes[k], moff[k]
             for r in range(b):
                 for c in range(b):
-                    acc = 0.0
+                    acc = 2.0 * phi[t, o + r * b + c]
                     for q in range(b):
                         acc += phi[t, o + r * b + q] * phi[t, o + q * b + c]
                     phi[t - 1, o + r * b + c] = acc
@@ -173,17 +193,17 @@ def ensure_dense(phi, top, j):
     while top[0] > j:
         t = top[0]
         E = phi[t].reshape((D, D))
-        phi[t - 1] = np.dot(E, E).ravel()
+        phi[t - 1] = (np.dot(E, E) + 2.0 * E).ravel()
         top[0] = t - 1
 
 
 @njit(cache=True)
 def propagate(E, sizes, soff, moff, x, out):
-    """out = exp(M h) x, block by block (E: one level of phi)."""
+    """out = exp(M h) x = x + E x, block by block (E: one level of phi)."""
     for k in range(sizes.size):
         b, so, o = sizes[k], soff[k], moff[k]
         for r in range(b):
-            acc = 0.0
+            acc = x[so + r]
             for q in range(b):
                 acc += E[o + r * b + q] * x[so + q]
             out[so + r] = acc
@@ -224,12 +244,12 @@ def attempt(work, st, ctl, h, PR):
         Xn[0, k] = Xt[k]
     for q in range(1, NODES):
         if dense:
-            Xn[q] = np.dot(E8.reshape((D, D)), Xn[q - 1])
+            Xn[q] = Xn[q - 1] + np.dot(E8.reshape((D, D)), Xn[q - 1])
         else:
             propagate(E8, sizes, soff, moff, Xn[q - 1], Xn[q])
     if dense:
-        a = np.dot(E16.reshape((D, D)), Xn[0])
-        b = np.dot(E16.reshape((D, D)), Xn[NODES - 2])
+        a = Xn[0] + np.dot(E16.reshape((D, D)), Xn[0])
+        b = Xn[NODES - 2] + np.dot(E16.reshape((D, D)), Xn[NODES - 2])
     else:
         a, b = np.empty(D), np.empty(D)
         propagate(E16, sizes, soff, moff, Xn[0], a)

@@ -6,6 +6,7 @@ multirate method (:mod:`._expmr`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,14 @@ from scipy import linalg, sparse
 
 from ._method import Setup
 
-__all__ = ["DENSE_MAX", "MODES_MAX", "network_blocks", "network_matrix", "network_modes"]
+__all__ = [
+    "DENSE_MAX",
+    "MODES_MAX",
+    "expm1_blocks",
+    "network_blocks",
+    "network_matrix",
+    "network_modes",
+]
 
 #: The most network states ``D = N × (n or 2n)`` for which ``exp(M h)`` is held densely:
 #: one ``D × D`` matrix per level of step size (about 25 levels in a run), a ``D³``
@@ -107,3 +115,26 @@ def network_modes(M1: Array, M2: Array, L: Array) -> tuple[Array, list[Array]] |
         blocks.append(np.kron(np.eye(w), M1) + np.kron(B[k : k + w, k : k + w], M2))
         k += w
     return V, blocks
+
+
+def expm1_blocks(blocks: list[Array], h: float) -> list[Array]:
+    """``exp(B h) - I`` for every block, those of one size together: Taylor's series to
+    degree 12 of ``B h / 2^s`` (norm at most 1/4, so exact to rounding) and ``s`` squarings
+    of ``I + E`` kept as ``E`` (``2 E + E E``), as few as the largest norm needs."""
+    out: list[Array] = [np.empty(0)] * len(blocks)
+    for size in {b.shape[0] for b in blocks}:
+        which = [k for k, b in enumerate(blocks) if b.shape[0] == size]
+        X = np.stack([blocks[k] for k in which]) * h
+        norm = float(np.abs(X).sum(axis=1).max())
+        s = max(0, math.ceil(math.log2(4.0 * norm))) if norm > 0.0 else 0
+        X /= 2.0**s
+        E = X.copy()
+        term = X
+        for k in range(2, 13):
+            term = term @ X / k
+            E += term
+        for _ in range(s):
+            E = 2.0 * E + E @ E
+        for k, e in zip(which, E, strict=True):
+            out[k] = e
+    return out
