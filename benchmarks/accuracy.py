@@ -185,6 +185,7 @@ def main(argv: list[str]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for w in what:
+            results[f"{w}_date"] = results["date"]
             if w == "graphs":
                 new = _spawn({"what": w, "label": "new"}, folder, None)
                 olds = _spawn({"what": w, "label": "old"}, folder, old) if old else {}
@@ -228,7 +229,11 @@ def _compare(what: str, runs: dict, folder: Path) -> dict:
 
 def _summary(res: dict) -> str:
     lines = ["# Accuracy through the saturation's kinks", "",
-             f"Machine: {res['machine']}; {res['date']}.", ""]  # fmt: skip
+             f"Machine: {res['machine']}. Each part: its date of measurement.", ""]  # fmt: skip
+    for part in ("table", "large", "graphs"):
+        if part in res:
+            lines.append(f"- `{part}`: {res.get(f'{part}_date', res['date'])}")
+    lines.append("")
     if "table" in res:
         t = res["table"]
         cols = [("old", "earlier default (MR, rtol 1e-8, kinks stepped over)"),

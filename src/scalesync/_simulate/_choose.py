@@ -38,13 +38,14 @@ STIFF_RATE = 50.0
 #: From this relative tolerance on, the compiled engine's default is Dormand-Prince on the
 #: whole state instead of the multirate method (see :func:`fast_method`).
 LOOSE_RTOL = 1e-3
-#: Up to this network rate the multirate method, its global steps held by stability to
-#: about ``3 / rate``, is faster than Runge-Kutta-Chebyshev and far faster than BDF; past
-#: it RKC is (Example 1, t in [0, 30], on two cores: stars of 60 and 200 agents, rates 119
-#: and 399: MR 0.06 s and 0.39 s, RKC 0.13 s and 0.56 s, BDF 0.79 s and 1.95 s; a star of
-#: 1,000, rate 1,999: MR 6.7 s, RKC 2.4 s, BDF 6.5 s). Real weighted graphs are in
-#: between: Zachary's karate club (rate 96) and Les Misérables (316) with Example 2's
-#: design synchronize in 0.7 s and 12.4 s with MR against 18.6 s and 95.4 s with BDF.
+#: Where the exponential multirate method does not fit (:func:`exponential_fits`): up to
+#: this network rate the multirate method, its global steps held by stability to about
+#: ``3 / rate``, is faster than Runge-Kutta-Chebyshev and far faster than BDF; past it RKC
+#: is (Example 1, t in [0, 30], on two cores: stars of 60 and 200 agents, rates 119 and
+#: 399: MR 0.06 s and 0.39 s, RKC 0.13 s and 0.56 s, BDF 0.79 s and 1.95 s; a star of
+#: 1,000, rate 1,999: MR 6.7 s, RKC 2.4 s, BDF 6.5 s). Where it fits, EMR is faster than
+#: all three (the same stars, both ways: 0.02 s, 0.08 s and 0.73 s; Les Misérables with
+#: Example 2's design, rate 316, until 1e-3: 3.0 s against 15.8 s with MR).
 MR_STIFF_MAX = 700.0
 #: Largest state that runs on SciPy's DOP853 when its compiled kernel is not cached yet:
 #: compiling costs 10-15 s, DOP853 on such a loop a second or two.
