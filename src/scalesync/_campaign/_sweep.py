@@ -107,7 +107,15 @@ def _client(scheduler: str | None, n_workers: int | None, max_worker_deaths: int
     import dask
     from distributed import Client, LocalCluster
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": max_worker_deaths - 1}):
+    # one run at a time on each worker: a run queued on a worker also counts a death
+    # against itself when that worker dies, so with Dask's default read-ahead (1.1 × the
+    # threads, two runs on a one-thread worker) an innocent run queued behind one that
+    # kills its workers could be quarantined with it
+    settings = {
+        "distributed.scheduler.allowed-failures": max_worker_deaths - 1,
+        "distributed.scheduler.worker-saturation": 1.0,
+    }
+    with dask.config.set(settings):
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)

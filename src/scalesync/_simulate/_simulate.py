@@ -229,16 +229,19 @@ def simulate(
         10-15 s). ``sim.settings["choice"]`` says why.
     method : str, default "auto"
         ``"MR"`` (``"numba"``: multirate Dormand-Prince, global steps on the linear network
-        part and each agent's saturated part on its own steps), ``"RK45"`` (both engines),
-        ``"RKC"`` (``"numba"``: Runge-Kutta-Chebyshev, for stiff networks; ``"jax"`` has
-        RK45 only), ``"DOP853"``, ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"``
-        (``"scipy"``) or ``"auto"``: MR (compiled engine; RK45 at ``rtol >= 1e-3`` unless
-        the agent loop is stiff; RKC when the network part's rate passes 700) or, with
+        part and each agent's saturated part on its own steps), ``"EMR"`` (``"numba"``:
+        exponential multirate, the linear network part advanced exactly, for stiff small
+        and medium networks), ``"RK45"`` (both engines), ``"RKC"`` (``"numba"``:
+        Runge-Kutta-Chebyshev, for stiff networks; ``"jax"`` has RK45 only), ``"DOP853"``,
+        ``"RK23"``, ``"BDF"``, ``"Radau"``, ``"LSODA"`` (``"scipy"``) or ``"auto"``: MR
+        (compiled engine; RK45 at ``rtol >= 1e-3`` unless the agent loop is stiff; EMR when
+        the network part's rate passes 50 and it fits: at most 1,500 network states, or
+        undirected with at most 1,000 agents; else RKC when the rate passes 700) or, with
         SciPy's engine, RK45 (BDF with the exact sparse Jacobian for a stiff loop of up to
         20,000 states).
     rtol, atol : float
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (with
-        the multirate method the global error at the horizon is then at most 1e-6 of the
+        the multirate methods the global error at the horizon is then at most 1e-6 of the
         initial synchronization error on random models of every class under saturation:
         it locates every switch of the saturation, see docs/simulation.md, "Accuracy")
         and to ``1e-6`` with SciPy's (``1e-8`` with JAX); ``atol`` defaults to
