@@ -429,8 +429,9 @@ def test_batch_networks_must_not_be_coupled():
 
 @pytest.mark.parametrize(
     ("engine", "method"),
-    [("numba", "MR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"), ("jax", "RK45")],
-)
+    [("numba", "MR"), ("numba", "EMR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"),
+     ("jax", "RK45")],
+)  # fmt: skip
 def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
     """Every engine stops before the first step whose largest entry passes
     DIVERGENCE·(1 + max |initial entry|), with the same message; that step is not taken."""
@@ -557,8 +558,9 @@ def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monk
 
 @pytest.mark.parametrize(
     ("engine", "method"),
-    [("numba", "MR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"), ("jax", "RK45")],
-)
+    [("numba", "MR"), ("numba", "EMR"), ("numba", "RK45"), ("numba", "RKC"), ("scipy", "RK45"),
+     ("jax", "RK45")],
+)  # fmt: skip
 def test_records_are_the_t_eval_times_when_the_run_finishes(engine, method):
     """A run that reaches t_final records at t_eval and nowhere else."""
     if engine == "jax":

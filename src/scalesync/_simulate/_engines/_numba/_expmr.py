@@ -281,14 +281,7 @@ def attempt(work, st, ctl, h, PR):
     err = math.sqrt(max(sa, sb) / D)
     if j == jf - 4:  # the finest level: the polynomial is exact to rounding there
         err = min(err, 0.5)
-    big = 0.0
-    for k in range(D):
-        v = abs(Wn[NODES - 1, k])
-        if not (v <= big):
-            if v != v:
-                return np.inf, np.inf
-            big = v
-    return err, big
+    return err, largest(Wn[NODES - 1 :])  # a NaN makes err NaN: the loop stops, diverged
 
 
 @njit(cache=True)
