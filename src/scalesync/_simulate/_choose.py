@@ -91,7 +91,7 @@ def exponential_fits(loop: ClosedLoop) -> bool:
     if rows <= DENSE_MAX:
         return True
     adj = loop.network.adjacency
-    return N <= MODES_MAX and abs(adj - adj.T).max() == 0.0
+    return 0 < loop.network.n_edges and N <= MODES_MAX and abs(adj - adj.T).max() == 0.0
 
 
 def choose_method(loop: ClosedLoop) -> str:

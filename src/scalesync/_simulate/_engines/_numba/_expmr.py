@@ -2,21 +2,22 @@
 
 The network rows ``W = [ε(, ξ)]`` obey a linear system ``W' = M W`` that never sees the
 saturation, so they are advanced exactly: ``W(t + h) = exp(M h) W(t)``, whatever the
-stiffness of ``M``. The steps are powers of two of the horizon, ``h_j = t_final 2^-j``, so
-that one matrix exponential (SciPy's, at the finest level) and one squaring per coarser
-level give every step's ``exp(M h_j)``: squared in the kernel when a level is first needed,
-and kept as ``exp(M h_j) - I`` so that the squarings do not accumulate rounding. Within a
-step the rows are sampled exactly at its eighths; the forcing of each agent's ``χ`` is the
-degree-8 polynomial through those samples, and the step's error is that polynomial's
-distance from the exact rows at the 16ths next to its ends (it falls like ``h^9``, so a
-step is doubled or halved). Each agent's ``χ`` then takes its own steps through the
+stiffness of ``M``. The steps are powers of two of the horizon, ``h_j = t_final 2^-j``,
+so that a few matrices serve every step, each kept as ``exp(M h_j) - I`` (which keeps a
+slow mode's small entries accurate). Within a step the rows are sampled exactly at its
+eighths; the forcing of each agent's ``χ`` is the degree-8 polynomial through those
+samples, and the step's error is that polynomial's distance from the exact rows at the
+16ths next to its ends (it falls like ``h^9``, so a step is doubled or quadrupled, halved
+or quartered). Each agent's ``χ`` then takes its own steps through the
 switches of its saturation, as in the multirate method (:mod:`._agents`).
 
 ``M = I ⊗ M1 + L̄ ⊗ M2`` (:mod:`._linear`): where ``L̄`` has well-conditioned eigenvectors
 (always when the network is undirected), ``exp(M h)`` is block diagonal in its modes, one
-``S × S`` block per eigenvalue (``2S × 2S`` per complex pair), and a step costs about
-``9 N² S`` to bring the samples back to the rows. Otherwise (a directed tree's ``L̄`` is
-often defective) ``exp(M h)`` is dense: ``D³`` per level and ``10 D²`` per step for
+``S × S`` block per eigenvalue (``2S × 2S`` per complex pair), every level computed
+directly on the host (:func:`._linear.expm1_blocks`), and a step costs about ``11 N² S`` to
+bring the samples and the error back to the rows. Otherwise (a directed tree's ``L̄`` is
+often defective) ``exp(M h)`` is dense: its finest level from Taylor's series, each coarser
+one squared in the kernel when first needed (``D³``), and ``10 D²`` per step for
 ``D = N S`` states, up to :data:`._linear.DENSE_MAX`. Records inside a step come from the
 polynomial and from ``χ`` integrated again to them. Everything after the ``kernel`` line
 is kernel code (see :mod:`._cache`).
@@ -29,7 +30,6 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy import linalg
 
 from ._agents import agent_work, all_chi, largest, pair_error
 from ._linear import (
@@ -92,10 +92,11 @@ class ExpMultirate(
         phi = np.empty((jf + 1, int((sizes**2).sum())))
         # exp(M h_l) - I: each level of the modes directly (small blocks; squaring from
         # the finest would double the rounding at every level), the dense one at the
-        # finest level only, the kernel squaring the others when first needed
+        # finest level only (Taylor: exp(M h) - I would round a slow mode's small
+        # entries), the kernel squaring the others when first needed
         if modes is None:
             first = jf
-            phi[jf] = (linalg.expm(M * math.ldexp(T0, -jf)) - np.eye(D)).ravel()
+            phi[jf] = expm1_blocks([M], math.ldexp(T0, -jf))[0].ravel()
         else:
             first = 0
             for level in range(jf + 1):
@@ -219,10 +220,17 @@ def to_rows(V, xt, out):
 
 @njit(cache=True, inline="always")
 def fit(work, t, h):
-    """The largest step T0 2^-j <= h, none finer than the finest level the samples allow
-    (every step is a multiple of that one, so no step passes t_final)."""
+    """The largest step T0 2^-j at most h and at most what remains of the horizon, none
+    finer than the finest level the samples allow. Every step is a multiple of that one,
+    so what remains is too: it is counted in whole finest steps, so that the rounding of
+    t (a horizon like 0.1 is no binary fraction) neither splits the last steps nor lets
+    one pass t_final."""
     ex = work[0]
-    return math.ldexp(ex[2], -min(level_of(ex[2], h), ex[3] - 4))
+    T0, jmax = ex[2], ex[3] - 4
+    unit = math.ldexp(T0, -jmax)
+    left = max(math.floor((T0 - t) / unit + 0.5), 1.0) * unit
+    cap = min(h, left) * (1.0 + 1e-9)  # a level a rounding below h or left is still it
+    return math.ldexp(T0, -min(level_of(T0, cap), jmax))
 
 
 @njit(cache=True, inline="always")

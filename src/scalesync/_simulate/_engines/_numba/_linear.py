@@ -25,8 +25,9 @@ __all__ = [
 ]
 
 #: The most network states ``D = N × (n or 2n)`` for which ``exp(M h)`` is held densely:
-#: one ``D × D`` matrix per level of step size (about 25 levels in a run), a ``D³``
-#: product to square each.
+#: one ``D × D`` matrix per level of step size (about 30 levels in a run: 0.5 GB at this
+#: size, though only the levels a run reaches are touched), a ``D³`` product to square
+#: each.
 DENSE_MAX = 1500
 #: The most agents for which the rows are advanced in the modes of ``L̄`` (``V`` is dense;
 #: each step costs about ``9 N² S`` to bring the samples back to the rows).
@@ -118,9 +119,12 @@ def network_modes(M1: Array, M2: Array, L: Array) -> tuple[Array, list[Array]] |
 
 
 def expm1_blocks(blocks: list[Array], h: float) -> list[Array]:
-    """``exp(B h) - I`` for every block, those of one size together: Taylor's series to
-    degree 12 of ``B h / 2^s`` (norm at most 1/4, so exact to rounding) and ``s`` squarings
-    of ``I + E`` kept as ``E`` (``2 E + E E``), as few as the largest norm needs."""
+    """``exp(B h) - I`` for every block, those of one size together: Taylor's series of
+    ``B h / 2^s`` (norm at most 1/4), up to the first term below ``2^-60`` of the sum (at
+    most degree 12: exact to rounding), and ``s`` squarings of ``I + E`` kept as ``E``
+    (``2 E + E E``), as few as the largest norm needs. Unlike ``expm(B h) - I``, it keeps
+    the relative accuracy of a small ``E`` (a slow mode's ``λ h``), which the squarings
+    to coarser levels then carry."""
     out: list[Array] = [np.empty(0)] * len(blocks)
     for size in {b.shape[0] for b in blocks}:
         which = [k for k, b in enumerate(blocks) if b.shape[0] == size]
@@ -133,6 +137,8 @@ def expm1_blocks(blocks: list[Array], h: float) -> list[Array]:
         for k in range(2, 13):
             term = term @ X / k
             E += term
+            if np.abs(term).max() <= 2.0**-60 * np.abs(E).max():
+                break
         for _ in range(s):
             E = 2.0 * E + E @ E
         for k, e in zip(which, E, strict=True):
