@@ -104,9 +104,14 @@ class ExpMultirate(
                 for e, o in zip(E, moff, strict=True):
                     phi[level, o : o + e.size] = e.ravel()
         top = np.array([first], dtype=np.int64)
-        Xt = network.ravel().copy() if modes is None else (np.linalg.inv(V) @ network).ravel()
-        modal = (np.ascontiguousarray(V), Xt, np.empty((NODES, D)),
-                 sizes, soff, moff, np.empty(D), np.empty(D))  # fmt: skip
+        # the current rows and the step's samples, and the same in the modes (dense: the
+        # same arrays, the rows are their own modes)
+        Wcur, Wn = network.ravel().copy(), np.empty((NODES, D))
+        if modes is None:
+            Xt, Xn = Wcur, Wn
+        else:
+            Xt, Xn = (np.linalg.inv(V) @ network).ravel(), np.empty((NODES, D))
+        modal = (np.ascontiguousarray(V), Xt, Xn, sizes, soff, moff, np.empty(D), np.empty(D))
         c = setup.csr
         G = np.empty((N, setup.exchange))
         f0, f1, Y = np.empty((N, S)), np.empty((N, S)), np.empty((N, S))
@@ -120,7 +125,7 @@ class ExpMultirate(
         nodes = np.linspace(0.0, 1.0, NODES)
         coef = np.ascontiguousarray(np.linalg.inv(np.vander(nodes, NODES, increasing=True)))
         ex = (
-            phi, top, T0, jf, network.ravel().copy(), np.empty((NODES, D)),
+            phi, top, T0, jf, Wcur, Wn,
             np.empty((NODES, N, n)), np.empty((NODES - 1, N, n)),
             np.arange(NODES - 1, dtype=np.int64), np.eye(NODES - 1), coef,
             np.stack([node_weights(1.0 / 16.0), node_weights(15.0 / 16.0)]),
@@ -242,7 +247,7 @@ def attempt(work, st, ctl, h, PR):
     modal, V, Xt, Xn, sizes, soff, moff, ea, eb = ex[17:26]
     j = level_of(T0, h)
     D = Wn.shape[1]
-    dense = not modal and sizes.size == 1 and sizes[0] == D
+    dense = not modal  # then Xt, Xn are Wcur, Wn themselves
     if dense:
         ensure_dense(phi, top, j)
     else:
@@ -275,10 +280,6 @@ def attempt(work, st, ctl, h, PR):
             to_rows(V, Xn[q], Wn[q])
         to_rows(V, ea.copy(), ea)
         to_rows(V, eb.copy(), eb)
-    else:
-        for q in range(NODES):
-            for k in range(D):
-                Wn[q, k] = Xn[q, k]
     rtol, atol = ctl[RTOL], ctl[ATOL]
     sa = 0.0
     sb = 0.0
@@ -376,7 +377,7 @@ def commit(work, st):
     Wcur, Wn, Xt, Xn = ex[4], ex[5], ex[19], ex[20]
     for k in range(Wcur.size):
         Wcur[k] = Wn[NODES - 1, k]
-        Xt[k] = Xn[NODES - 1, k]
+        Xt[k] = Xn[NODES - 1, k]  # the same again when dense
 
 
 @njit(cache=True)
