@@ -20,6 +20,9 @@ Simulation
     :func:`simulate`, :class:`Simulation`, :func:`simulate_batch`, :class:`Batch`,
     :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`; the engines'
     contract and registry in :mod:`scalesync.engines`
+Deployment
+    :class:`Sampling` (``simulate(sampling=...)``), :class:`DiscreteController`
+    (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -30,7 +33,15 @@ Errors
 from . import engines, networks
 from ._agent import Agent
 from ._classify import KINDS, Check, ClassificationReport, Tolerances, classify
-from ._design import PROTOCOLS, Controller, Design, Gains, ProtocolSpec, design
+from ._design import (
+    PROTOCOLS,
+    Controller,
+    Design,
+    DiscreteController,
+    Gains,
+    ProtocolSpec,
+    design,
+)
 from ._errors import (
     AssumptionError,
     DimensionError,
@@ -42,12 +53,14 @@ from ._errors import (
 from ._examples import PaperExample, example
 from ._files import package_version
 from ._floor import input_floor
+from ._margin import Margin, MarginRow, margin
 from ._network import Network
 from ._saturation import saturate
 from ._simulate import (
     ENGINES,
     Batch,
     ClosedLoop,
+    Sampling,
     Simulation,
     StiffnessWarning,
     simulate,
@@ -70,13 +83,17 @@ __all__ = [
     "Controller",
     "Design",
     "DimensionError",
+    "DiscreteController",
     "GainError",
     "Gains",
+    "Margin",
+    "MarginRow",
     "MemoryLimitError",
     "Network",
     "NetworkError",
     "PaperExample",
     "ProtocolSpec",
+    "Sampling",
     "ScalesyncError",
     "Simulation",
     "StiffnessWarning",
@@ -87,6 +104,7 @@ __all__ = [
     "engines",
     "example",
     "input_floor",
+    "margin",
     "networks",
     "saturate",
     "simulate",

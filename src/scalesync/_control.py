@@ -16,11 +16,12 @@ import numpy as np
 from ._saturation import saturate
 
 if TYPE_CHECKING:
-    from ._design import Controller
+    from ._design import Controller, DiscreteController
 
 __all__ = [
     "closed_loop_to_control",
     "controller_to_control",
+    "discrete_controller_to_control",
     "import_control",
     "matrices_from_control",
 ]
@@ -124,7 +125,32 @@ def controller_to_control(
     )
 
 
-def _state_names(ctrl: Controller) -> list[str]:
+def discrete_controller_to_control(ctrl: DiscreteController, *, name: str | None = None) -> Any:
+    """The linear part of the sampled controller ``ctrl`` as a discrete-time
+    ``control.StateSpace`` (``dt = ctrl.period``): inputs ``sat_u``, ``zeta_bar`` and
+    ``zeta_hat``, outputs ``u`` and ``xi``."""
+    control = import_control()
+    m, p, q = ctrl.B_d.shape[1], ctrl.C_d.shape[1], ctrl.D_d.shape[1]
+    k = ctrl.H_c.shape[0]
+    return control.ss(
+        ctrl.A_d,
+        np.hstack([ctrl.B_d, ctrl.C_d, ctrl.D_d]),
+        np.vstack([ctrl.F_c, ctrl.H_c]),
+        np.block(
+            [
+                [np.zeros((m, m)), np.zeros((m, p)), np.zeros((m, q))],
+                [ctrl.E_c, np.zeros((k, p)), np.zeros((k, q))],
+            ]
+        ),
+        ctrl.period,
+        inputs=_names("sat_u", m) + _names("zeta_bar", p) + _names("zeta_hat", q),
+        outputs=_names("u", m) + _names("xi", k),
+        states=_state_names(ctrl),
+        name=name or ("root_controller" if ctrl.root else "controller"),
+    )
+
+
+def _state_names(ctrl: Controller | DiscreteController) -> list[str]:
     out: list[str] = []
     for block in ctrl.state:  # "chi[2]", "x_hat[2]"
         base, size = block.rstrip("]").split("[")

@@ -19,6 +19,7 @@ __all__ = [
     "power_ranks",
     "range_basis",
     "rank_decision",
+    "zoh",
 ]
 
 #: A singular value within this factor of the threshold makes a rank decision ambiguous.
@@ -174,3 +175,23 @@ def cluster_eigenvalues(
         groups.values(), key=lambda g: (eigenvalues[g].real.mean(), eigenvalues[g].imag.mean())
     )
     return [np.array(g, dtype=np.intp) for g in order]
+
+
+def zoh(
+    A: NDArray[np.float64], B: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The exact zero-order-hold discretization of ``x' = A x + B w`` over a period ``h``:
+    ``(Φ, Γ)`` with ``Φ = exp(A h)`` and ``Γ = ∫_0^h exp(A s) ds B``, so that
+    ``x(t + h) = Φ x(t) + Γ w`` for ``w`` held over the period.
+
+    Both come from one exponential of the block matrix ``[[A, B], [0, 0]] h`` (Van Loan),
+    which stays accurate where ``A`` is singular (the integrators of every agent class).
+    """
+    from scipy import linalg
+
+    n, k = B.shape
+    M = np.zeros((n + k, n + k))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = linalg.expm(M * h)
+    return np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:])

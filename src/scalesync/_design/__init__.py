@@ -2,6 +2,7 @@
 
 from ._controller import Controller
 from ._design import DESIGNERS, Design, design
+from ._discrete import DiscreteController
 from ._protocol import PROTOCOLS, Designer, Gains, ProtocolSpec
 
 __all__ = [
@@ -10,6 +11,7 @@ __all__ = [
     "Controller",
     "Design",
     "Designer",
+    "DiscreteController",
     "Gains",
     "ProtocolSpec",
     "design",

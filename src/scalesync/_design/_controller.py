@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 from .._saturation import saturate
 from ._checks import Matrix
 from ._protocol import ProtocolSpec
+
+if TYPE_CHECKING:
+    from ._discrete import DiscreteController
 
 __all__ = ["Controller", "build_controller"]
 
@@ -93,6 +96,26 @@ class Controller:
             + self.C_c @ np.asarray(zeta_bar, dtype=np.float64)
             + self.D_c @ np.asarray(zeta_hat, dtype=np.float64)
         )
+
+    def discretize(self, period: float) -> DiscreteController:
+        """This controller on a digital clock: the exact zero-order-hold discretization.
+
+        Parameters
+        ----------
+        period : float
+            The sampling period ``h > 0``.
+
+        Returns
+        -------
+        DiscreteController
+            ``x_c[k+1] = A_d x_c[k] + B_d σ(u[k]) + C_d ζ̄[k] + D_d ζ̂[k]`` with
+            ``A_d = exp(A_c h)`` and the input matrices integrated exactly over the period
+            with ``σ(u[k])``, ``ζ̄[k]`` and ``ζ̂[k]`` held: what
+            ``simulate(sampling=Sampling(period=h))`` runs on each agent.
+        """
+        from ._discrete import discretize
+
+        return discretize(self, period)
 
     def to_control(self, *, name: str | None = None, saturation: bool = True) -> Any:
         """This controller as a python-control system, with the paper's signal names.

@@ -5,12 +5,14 @@ from ._choose import StiffnessWarning
 from ._engines._registry import ENGINES
 from ._model import ClosedLoop
 from ._result import Simulation
+from ._sampling import Sampling
 from ._simulate import simulate
 
 __all__ = [
     "ENGINES",
     "Batch",
     "ClosedLoop",
+    "Sampling",
     "Simulation",
     "StiffnessWarning",
     "simulate",

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._memory import require_memory
 from .._validation import as_count, as_positive_float
+from ._sampling import ResolvedSampling
 
 __all__ = [
     "LARGEST_STATE",
@@ -59,6 +60,9 @@ class RunOptions:
     max_wall_time : float or None
     threads : int
     progress : bool
+    sampling : ResolvedSampling or None
+        The agents' clocks of a sampled-data run (methods with the ``sampling``
+        capability); None: continuous-time controllers.
     """
 
     t_final: float
@@ -72,6 +76,7 @@ class RunOptions:
     max_wall_time: float | None = None
     threads: int = 1
     progress: bool = False
+    sampling: ResolvedSampling | None = None
 
 
 def check_level(level: Any, name: str) -> float:

@@ -20,9 +20,10 @@ from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_count, as_positive_float
 from ._accuracy import estimate_error
+from ._choices import check_method, check_threads, resolve_engine, sampled_method
 from ._choose import choose, warn_if_stiff
 from ._engines._base import Engine, Start
-from ._engines._registry import ENGINES, method_names
+from ._engines._registry import ENGINES
 from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._options import (
@@ -40,8 +41,9 @@ from ._options import (
 )
 from ._outcome import Outcome, Status
 from ._result import Simulation
+from ._sampling import Sampling, check_sampling
 
-__all__ = ["RECORD_BYTES", "check_method", "resolve_engine", "simulate"]
+__all__ = ["RECORD_BYTES", "simulate"]
 
 #: The compiled engine keeps recorded trajectories under about this many bytes by
 #: recording fewer points (``max_points``) on large networks.
@@ -52,72 +54,6 @@ def record_points(max_points: int, state_size: int) -> int:
     """Records kept without ``t_eval``: at most ``max_points``, and fewer for a large state so
     that the record stays under :data:`RECORD_BYTES`."""
     return max(2, min(max_points, RECORD_BYTES // (8 * max(state_size, 1))))
-
-
-def resolve_engine(engine: Any) -> tuple[str, Engine | None]:
-    """``engine``, checked: its name (or ``"auto"``) and the instance when one was given."""
-    if isinstance(engine, Engine):
-        name = getattr(engine, "name", None)
-        if not isinstance(name, str) or name not in ENGINES:
-            raise ValueError(
-                f"engine {type(engine).__name__} has name {name!r}, which is not registered: "
-                "set its class's `name` and add it with "
-                "scalesync.engines.register(EngineInfo(...))"
-            )
-        if not isinstance(engine, type(ENGINES[name].engine())):
-            raise ValueError(
-                f"engine {type(engine).__name__} calls itself {name!r}, but that name is "
-                f"registered for {ENGINES[name].target}: give your engine a name of its own"
-            )
-        return name, engine
-    if isinstance(engine, type) and issubclass(engine, Engine):
-        raise TypeError(
-            f"`engine` is the class {engine.__name__}; pass an instance: {engine.__name__}()"
-        )
-    if not isinstance(engine, str):
-        raise TypeError(
-            f"`engine` must be a registered engine's name ({['auto', *ENGINES]}) or an "
-            f"instance of a scalesync.engines.Engine; got {type(engine).__name__}"
-        )
-    if engine != "auto" and engine not in ENGINES:
-        close = [e for e in ENGINES if e.lower() == engine.lower()]
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(
-            f"unknown engine {engine!r}{hint}; choose 'auto' or a registered engine: "
-            f"{list(ENGINES)}"
-        )
-    return engine, None
-
-
-def check_method(engine: str, method: Any) -> None:
-    """``method``, checked against the registry: ``"auto"`` or one of ``engine``'s."""
-    known = method_names()
-    if not isinstance(method, str) or (method != "auto" and method not in known):
-        close = [m for m in known if isinstance(method, str) and m.lower() == method.lower()]
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"unknown method {method!r}{hint}; choose 'auto' or one of {known}")
-    if engine == "auto" or method == "auto" or method in ENGINES[engine].methods:
-        return
-    owners = [e for e, info in ENGINES.items() if method in info.methods]
-    raise ValueError(
-        f"engine {engine!r} has methods {list(ENGINES[engine].methods)}; got "
-        f"method={method!r}: pass engine={owners[0]!r} (or 'auto') for it"
-    )
-
-
-def check_threads(value: Any) -> int:
-    """``threads``, checked: an int from 1 to the number of threads Numba can run."""
-    value = as_count(value, "threads")
-    if value > 1:
-        import numba
-
-        most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
-        if value > most:
-            raise ValueError(
-                f"`threads={value}` is more than the {most} threads Numba can run on this "
-                f"machine: pass at most {most} (or set NUMBA_NUM_THREADS before the import)"
-            )
-    return int(value)
 
 
 def _block(
@@ -191,6 +127,7 @@ def simulate(
     threads: int = 1,
     progress: bool = True,
     error_estimate: bool = True,
+    sampling: Sampling | None = None,
 ) -> Simulation:
     """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
 
@@ -269,6 +206,13 @@ def simulate(
     error_estimate : bool, default True
         Estimate the run's global error (``sim.accuracy``): the same run again at ten
         times the tolerances, about 0.6 of its cost (see docs/simulation.md, "Accuracy").
+        Sampled-data runs are exact to rounding and have none (``sim.accuracy`` is 0).
+    sampling : Sampling, optional
+        Run each agent's controller on a digital clock with a zero-order hold (its exact
+        discretization, :meth:`scalesync.Controller.discretize`), simulated exactly
+        (method ``"ZOH"``); the recorded controller states hold between samples. Random
+        clocks (``offsets="random"``, jitter) are drawn from ``seed``, apart from the
+        initial states. See docs/deployment.md.
 
     Returns
     -------
@@ -313,6 +257,8 @@ def simulate(
     progress = check_progress(progress)
     if not isinstance(error_estimate, bool | np.bool_):
         raise TypeError(f"`error_estimate` must be True or False; got {error_estimate!r}")
+    sampling = check_sampling(sampling)
+    engine_name, method, sampled_why = sampled_method(engine_name, method, sampling)
     loop = ClosedLoop(design, network, saturation=saturation_levels(saturation, design.agent.m))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     require_run_memory(
@@ -322,6 +268,7 @@ def simulate(
         n_edges=network.n_edges,
         what=f"simulating {N} agents",
     )
+    clocks = None if sampling is None else sampling.resolve(N, seed)
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
     engine_name, method, why, default_rtol = choose(
@@ -337,7 +284,9 @@ def simulate(
             f"(method {method!r}), which runs on one thread: leave threads=1, or pick a method "
             f"that has threads ({', '.join(threaded)})"
         )
-    if requested == "auto":
+    if sampled_why:
+        why = sampled_why
+    if requested == "auto" and sampling is None:
         warn_if_stiff(loop, engine_name, method)
     if rtol is None:
         rtol = default_rtol
@@ -359,6 +308,7 @@ def simulate(
         max_wall_time=max_wall_time,
         threads=threads,
         progress=progress,
+        sampling=clocks,
     )
     runner = instance if instance is not None else ENGINES[engine_name].engine()
     runner.require()
@@ -367,7 +317,11 @@ def simulate(
     wall = time.perf_counter() - began
     chosen = {"engine": engine_name, "why": why, "options": runner.options()}
     extra: dict[str, Any] = {}
-    if error_estimate:
+    if sampling is not None:
+        chosen["sampling"] = sampling.settings()
+        if error_estimate:  # exact: a discrete map and matrix exponentials
+            extra["accuracy"], extra["estimate_time"] = 0.0, 0.0
+    elif error_estimate:
         began = time.perf_counter()
         extra["accuracy"] = estimate_error(runner, loop, start, options, out)
         extra["estimate_time"] = time.perf_counter() - began
@@ -413,6 +367,8 @@ def _result(
         "choice": chosen["why"],
         "engine_options": chosen["options"],
     }
+    if "sampling" in chosen:
+        settings["sampling"] = chosen["sampling"]
     return Simulation(
         t=out.t,
         x=x,

@@ -39,6 +39,8 @@ class MethodInfo:
         Runs on a GPU when one is there.
     implicit : bool
         Uses the Jacobian (for stiff loops).
+    sampling : bool
+        Runs sampled-data loops (``simulate(sampling=...)``), and only those.
     summary : str
     target : str
         The import path (``"module:Class"``) of a compiled method's host side (see
@@ -54,6 +56,7 @@ class MethodInfo:
     batch: bool = False
     gpu: bool = False
     implicit: bool = False
+    sampling: bool = False
     target: str = ""
 
     def compiled(self) -> Any:
@@ -107,6 +110,10 @@ _ENGINES = [
             MethodInfo("RKC", "numba", 1e-8, "damped second-order Runge-Kutta-Chebyshev, "
                        "for networks whose in-degrees make them stiff", threads=True,
                        target=f"{_N}._rkc:RKC"),
+            MethodInfo("ZOH", "numba", 1e-8, "sampled-data controllers with zero-order "
+                       "holds, exactly: each agent's exact discretization at its samples, "
+                       "matrix exponentials between them", sampling=True,
+                       target=f"{_N}._sampled:Sampled"),
         ],
     ),
     _engine(

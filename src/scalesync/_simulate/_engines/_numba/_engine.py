@@ -11,7 +11,7 @@ import itertools
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -198,6 +198,12 @@ class NumbaEngine(Engine):
             rho=rho,
             exchange=int(mod.EXCHANGE),
             t_final=float(o.t_final),
+            levels=np.asarray(loop.saturation, dtype=np.float64),
+            iota=np.asarray(loop.network.iota, dtype=np.float64)[
+                perm if perm is not None else slice(None)
+            ],
+            design=design,
+            sampling=_permuted(o.sampling, perm),
         )
         work, h0 = method.work(setup, mod, PR, o.rtol, o.atol)
         adaptive = o.t_eval is None
@@ -350,6 +356,13 @@ class NumbaEngine(Engine):
         )  # fmt: skip
         statuses = [Status.from_code(int(c)) for c in codes]
         return W, rec_err, statuses, t_end, t_event, steps.astype(np.int64)
+
+
+def _permuted(sampling: Any, perm: NDArray[np.int64] | None) -> Any:
+    """The clocks of a sampled-data run in the kernel's numbering."""
+    if sampling is None or perm is None:
+        return sampling
+    return replace(sampling, offsets=sampling.offsets[perm], seeds=sampling.seeds[perm])
 
 
 def _unpermute(rows: Array, perm: NDArray[np.int64], axis: int = 0) -> Array:

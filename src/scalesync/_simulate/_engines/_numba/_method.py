@@ -73,6 +73,10 @@ class Setup:
     rho: float  # bound on the spectral radius of the Jacobian
     exchange: int  # exchanged values per agent
     t_final: float  # the run's horizon
+    levels: Array | None = None  # saturation levels (m,)
+    iota: Array | None = None  # root indicator per row (N,)
+    design: Any = None  # the Design
+    sampling: Any = None  # the run's resolved sampling (a sampled-data run), else None
 
 
 class CompiledMethod(ABC):

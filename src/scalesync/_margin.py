@@ -1,0 +1,325 @@
+"""``margin``: how far a deployment imperfection can go before synchronization is lost.
+
+For each network family and size, :func:`margin` finds by bisection the largest value of
+a parameter (the sampling period today) at which *every* run synchronizes, and says what
+happens just past it. A protocol whose margin stays flat as ``N`` grows tolerates that
+imperfection scale-free: the empirical counterpart of the paper's claim that the gains
+depend on the agent alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from ._design import Design
+from ._validation import as_count, as_positive_float
+
+__all__ = ["PARAMETERS", "Margin", "MarginRow", "margin"]
+
+#: The parameters :func:`margin` searches, with what each means.
+PARAMETERS: dict[str, str] = {
+    "sampling_period": "the period of every agent's digital clock (zero-order hold)",
+}
+#: A run synchronizes when its relative error reaches this within its horizon.
+LEVEL = 1e-3
+#: The horizon of a run is this many times the continuous loop's time to reach LEVEL.
+HORIZON = 10.0
+
+
+@dataclass(frozen=True)
+class MarginRow:
+    """The margin on one family at one size.
+
+    Attributes
+    ----------
+    family : str
+    n_agents : int
+    value : float
+        The largest value tried at which every run synchronized (the margin); ``nan``
+        when none did down to the search's floor.
+    failing : float
+        The smallest value tried at which some run did not (``inf`` when every run
+        synchronized up to the search's ceiling). The margin lies in ``[value, failing)``.
+    beyond : str
+        What the first run that failed at ``failing`` did: ``"diverged"``,
+        ``"oscillates"`` (bounded, not converging), ``"stalls"`` (still converging, too
+        slowly for the horizon), or ``""``.
+    horizons : tuple of float
+        Each seed's horizon (``HORIZON`` times its continuous loop's time to ``LEVEL``).
+    runs : int
+        Simulations this row took.
+    """
+
+    family: str
+    n_agents: int
+    value: float
+    failing: float
+    beyond: str
+    horizons: tuple[float, ...]
+    runs: int
+
+
+@dataclass(frozen=True)
+class Margin:
+    """What :func:`margin` found: one :class:`MarginRow` per family and size.
+
+    Attributes
+    ----------
+    parameter : str
+    rows : tuple of MarginRow
+    settings : dict
+        How it was searched (seeds, tolerance, level, horizon factor).
+    wall_time : float
+    """
+
+    parameter: str
+    rows: tuple[MarginRow, ...]
+    settings: dict[str, Any] = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    def values(self, family: str) -> tuple[list[int], list[float]]:
+        """Sizes and margins of one family, by size."""
+        rows = sorted((r for r in self.rows if r.family == family), key=lambda r: r.n_agents)
+        if not rows:
+            raise KeyError(f"no family {family!r} here; it has {self.families}")
+        return [r.n_agents for r in rows], [r.value for r in rows]
+
+    @property
+    def families(self) -> list[str]:
+        """The families searched, in order."""
+        return list(dict.fromkeys(r.family for r in self.rows))
+
+    def flatness(self, family: str) -> float:
+        """Smallest over largest margin across the sizes of ``family`` (1: flat in N)."""
+        _, values = self.values(family)
+        arr = np.asarray(values)
+        return float(arr.min() / arr.max()) if np.all(np.isfinite(arr)) else float("nan")
+
+    def table(self) -> str:
+        """The margins as a Markdown table."""
+        lines = [
+            f"| family | N | {self.parameter} margin | fails at | past it |",
+            "|---|---|---|---|---|",
+        ]
+        for r in self.rows:
+            lines.append(
+                f"| {r.family} | {r.n_agents} | {r.value:.4g} | {r.failing:.4g} | {r.beyond} |"
+            )
+        return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Margin against ``N`` per family (log-log): a scale-free margin is flat."""
+        if ax is None:
+            from .plotting import _pyplot
+
+            ax = _pyplot().subplots(figsize=(6, 4))[1]
+        for fam in self.families:
+            sizes, values = self.values(fam)
+            ax.plot(sizes, values, "o-", label=fam)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("agents N")
+        ax.set_ylabel(f"{self.parameter} margin")
+        ax.legend()
+        return ax
+
+
+def _outcome(sim: Any) -> str:
+    """``""`` for a run that synchronized, else what it did instead."""
+    if sim.status == "synchronized":
+        return ""
+    if sim.status == "diverged":
+        return "diverged"
+    err = sim.sync_error() / max(sim.sync_error()[0], 1e-300)
+    t = sim.t
+    late = err[t >= 0.9 * t[-1]]
+    middle = err[(t >= 0.4 * t[-1]) & (t <= 0.5 * t[-1])]
+    if late.size and middle.size and late.max() < 0.5 * middle.min():
+        return "stalls"
+    return "oscillates"
+
+
+def _search(
+    fails: Callable[[float], str], start: float, *, floor: float, ceiling: float, rtol: float
+) -> tuple[float, float, str]:
+    """The bracket ``[lo, hi)`` of the largest value at which ``fails`` returns ``""``:
+    from ``start``, halved or doubled to a bracket within ``[floor, ceiling]``, then
+    bisected geometrically to ``hi / lo <= 1 + rtol``; with what ``fails(hi)`` said."""
+    lo, hi, beyond = math.nan, math.inf, ""
+    value = start
+    what = fails(value)
+    if what:
+        hi, beyond = value, what
+        while value > floor:
+            value = max(value / 2.0, floor)
+            what = fails(value)
+            if not what:
+                lo = value
+                break
+            hi, beyond = value, what
+    else:
+        lo = value
+        while value < ceiling:
+            value = min(value * 2.0, ceiling)
+            what = fails(value)
+            if what:
+                hi, beyond = value, what
+                break
+            lo = value
+    while np.isfinite(lo) and np.isfinite(hi) and hi / lo > 1.0 + rtol:
+        mid = math.sqrt(lo * hi)
+        what = fails(mid)
+        if what:
+            hi, beyond = mid, what
+        else:
+            lo = mid
+    return lo, hi, beyond
+
+
+def _failure(
+    design: Design, cases: list[Any], value: float, *, ic_size: Sequence[float], count: list[int]
+) -> str:
+    """``""`` when every case synchronizes with the sampling period ``value``, else what
+    the first one that did not did instead; ``count[0]`` counts the runs."""
+    from ._simulate import Sampling, simulate
+
+    for net, run_seed, horizon in cases:
+        count[0] += 1
+        sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
+                       ic_size=ic_size, sampling=Sampling(period=value), progress=False,
+                       error_estimate=False)  # fmt: skip
+        what = _outcome(sim)
+        if what:
+            return what
+    return ""
+
+
+def margin(
+    design: Design,
+    parameter: str,
+    *,
+    families: Sequence[str] = ("random_tree", "scale_free"),
+    sizes: Sequence[int] = (10, 100, 1000),
+    seeds: int = 3,
+    seed: int = 0,
+    rtol: float = 0.02,
+    start: float | None = None,
+    floor: float = 1e-4,
+    ceiling: float = 100.0,
+    ic_size: Sequence[float] = (1.0, 10.0),
+    family_params: dict[str, dict[str, Any]] | None = None,
+    progress: bool = True,
+) -> Margin:
+    """The largest value of ``parameter`` at which every run synchronizes, per family and N.
+
+    For each family and size, ``seeds`` networks and initial states are drawn; each run
+    synchronizes when its relative error reaches 1e-3 within ten times the time its
+    continuous loop takes to. The value is bracketed (from ``start``, doubling or halving)
+    and bisected geometrically until the bracket's ratio is below ``1 + rtol``.
+
+    Parameters
+    ----------
+    design : Design
+    parameter : {"sampling_period"}
+        What to search (see :data:`PARAMETERS`).
+    families : sequence of str
+        Network families (:data:`scalesync.campaigns.FAMILIES`).
+    sizes : sequence of int
+        Numbers of agents.
+    seeds : int, default 3
+        Networks and initial states per family and size.
+    seed : int, default 0
+        Root of every network's and run's seed.
+    rtol : float, default 0.02
+        Relative width of the final bracket.
+    start : float, optional
+        Where the bracketing starts (default: the linear-regime loop's fastest time
+        scale, ``1 / max(1, max |λ(A + B·feedback)|)``).
+    floor, ceiling : float
+        Limits of the search: a margin below ``floor`` is reported as ``nan``, one above
+        ``ceiling`` as ``ceiling`` with ``failing = inf``.
+    ic_size : (float, float)
+        Size range of the drawn initial entries (as :func:`scalesync.simulate`'s).
+    family_params : dict, optional
+        Parameters per family (as in a campaign's ``[families]`` table).
+    progress : bool, default True
+        Print one line per family and size.
+
+    Returns
+    -------
+    Margin
+
+    Raises
+    ------
+    ValueError
+        For an unknown parameter or family, or a bad size, count or tolerance.
+    """
+    from ._campaign._families import FAMILIES
+    from ._simulate import simulate
+
+    if not isinstance(design, Design):
+        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
+    if parameter not in PARAMETERS:
+        raise ValueError(f"unknown parameter {parameter!r}; `margin` searches {list(PARAMETERS)}")
+    if isinstance(families, str):
+        families = [families]
+    for fam in families:
+        if fam not in FAMILIES:
+            raise ValueError(f"unknown family {fam!r}; choose from {sorted(FAMILIES)}")
+    sizes_ = [as_count(s, "sizes", 2) for s in sizes]
+    if not sizes_:
+        raise ValueError("`sizes` is empty: give at least one number of agents")
+    seeds = as_count(seeds, "seeds")
+    rtol = as_positive_float(rtol, "rtol")
+    floor = as_positive_float(floor, "floor")
+    ceiling = as_positive_float(ceiling, "ceiling")
+    if floor >= ceiling:
+        raise ValueError(f"`floor` ({floor:g}) must be below `ceiling` ({ceiling:g})")
+    params = dict(family_params or {})
+    if start is None:
+        fastest = float(np.abs(design.linear_loop_eigenvalues).max())
+        start = 1.0 / max(1.0, fastest)
+    start = min(max(as_positive_float(start, "start"), floor), ceiling)
+    began = time.perf_counter()
+    rows = []
+    for f_index, fam in enumerate(families):
+        for N in sizes_:
+            cases = []
+            for s in range(seeds):
+                root = np.random.SeedSequence(seed, spawn_key=(f_index, N, s))
+                net_seed, ic_seed = root.spawn(2)
+                net = FAMILIES[fam].build(N, net_seed, params.get(fam, {}))
+                run_seed = int(ic_seed.generate_state(1)[0])
+                cont = simulate(design, net, t_final=1e6, seed=run_seed, until=LEVEL,
+                                ic_size=ic_size, progress=False, error_estimate=False)  # fmt: skip
+                cases.append((net, run_seed, HORIZON * float(cont.t[-1])))
+            count = [0]
+            fails = partial(_failure, design, cases, ic_size=ic_size, count=count)
+            lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
+            row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0])
+            rows.append(row)
+            if progress:
+                past = beyond or "-"
+                print(f"{fam} N={N}: {parameter} margin {lo:.4g} (fails at {hi:.4g}: {past}), "
+                      f"{count[0]} runs")  # fmt: skip
+    return Margin(
+        parameter=parameter,
+        rows=tuple(rows),
+        settings={
+            "seeds": seeds,
+            "seed": seed,
+            "rtol": rtol,
+            "level": LEVEL,
+            "horizon": HORIZON,
+            "ic_size": list(ic_size),
+            "start": start,
+        },
+        wall_time=time.perf_counter() - began,
+    )

@@ -1,0 +1,363 @@
+"""Sampled-data controllers (``simulate(sampling=...)``, method ``"ZOH"``).
+
+Each agent's controller runs its exact zero-order-hold discretization
+(:meth:`Controller.discretize`) at its samples and holds its input between them; the
+simulator advances the agents exactly. The tests check the discretization against its
+defining identities, the simulator against the exported discrete controllers wired agent
+by agent (on a common clock and with offsets), the linear regime against powers of the
+lifted closed-loop matrix, the first-order convergence to the continuous loop as the
+period shrinks, and every bad input.
+
+The kernel code runs as Python (``NumbaEngine(jit=False)``, the same code) except where a
+test says it is compiled.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+import scalesync as ss
+from conftest import random_model
+from scalesync.engines import NumbaEngine
+
+KINDS = ["neutrally_stable", "double_integrator", "mixed"]
+PYTHON = NumbaEngine(jit=False)
+
+
+def _model(kind: str, coupling: str, seed: int) -> ss.Design:
+    A, B, C = random_model(kind, seed, cond=10.0)
+    agent = ss.Agent(A, B, None if coupling == "full" else C)
+    return ss.design(agent, coupling=coupling, kind=kind)
+
+
+def _hold(A, B, tau):
+    """exp(A tau) and its integral times B, from SciPy's expm of the block matrix."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = linalg.expm(M * tau)
+    return E[:n, :n], E[:n, n:]
+
+
+def _wired(design, net, h, t_final, x0, xr0, xc0, offsets):
+    """The sampled loop event by event, agent by agent, from the exported discrete
+    controllers alone: returns x - x_r and the controller states at t_final."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    N = net.n_agents
+    adj = net.adjacency.toarray()
+    Lbar = net.expanded_laplacian().toarray()
+    ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
+    xt = x0 - xr0
+    cur, nxt = xc0.copy(), xc0.copy()
+    held = np.array([ss.saturate(c.input(v)) for c, v in zip(ctrl, cur, strict=True)])
+    xi = np.array([c.message(v) for c, v in zip(ctrl, cur, strict=True)])
+    ks = [np.arange(int((t_final - o) / h) + 1) for o in offsets]
+    times = sorted({round(o + k * h, 12) for o, kk in zip(offsets, ks, strict=True) for k in kk})
+    t = 0.0
+    for te in times:
+        P, G = _hold(A, B, te - t)
+        xt, t = xt @ P.T + held @ G.T, te
+        due = [
+            i for i in range(N) if np.isclose((te - offsets[i]) / h, round((te - offsets[i]) / h))
+        ]
+        for i in due:  # every agent due publishes first
+            cur[i] = nxt[i]
+            held[i] = ss.saturate(ctrl[i].input(cur[i]))
+            xi[i] = ctrl[i].message(cur[i])
+        y = xt @ C.T
+        for i in due:
+            zeta_hat = sum(adj[i, j] * (xi[i] - xi[j]) for j in range(N))
+            nxt[i] = ctrl[i].step(cur[i], Lbar[i] @ y, zeta_hat)
+    P, G = _hold(A, B, t_final - t)
+    return xt @ P.T + held @ G.T, cur
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+def test_discretization_obeys_its_defining_identities(kind, coupling):
+    """``A_d = exp(A_c h)`` and ``Γ = ∫_0^h exp(A_c s) ds`` satisfy ``A_c Γ = A_d - I``
+    (exactly, singular ``A_c`` included), the semigroup law at ``2h`` and ``Γ ≈ h`` as
+    ``h → 0`` (to its first-order term); root controllers differ."""
+    d = _model(kind, coupling, seed=4)
+    for root in (False, True):
+        ctrl = d.controller(root=root)
+        h = 0.07
+        dc = ctrl.discretize(h)
+        dc2 = ctrl.discretize(2 * h)
+        inputs = np.hstack([ctrl.B_c, ctrl.C_c, ctrl.D_c])
+        gamma_in = np.hstack([dc.B_d, dc.C_d, dc.D_d])
+        np.testing.assert_allclose(dc.A_d, linalg.expm(ctrl.A_c * h), atol=1e-13)
+        np.testing.assert_allclose(ctrl.A_c @ gamma_in, (dc.A_d - np.eye(ctrl.n_c)) @ inputs,
+                                   atol=1e-12 * max(1.0, np.abs(inputs).max()))  # fmt: skip
+        np.testing.assert_allclose(dc2.A_d, dc.A_d @ dc.A_d, atol=1e-12)
+        np.testing.assert_allclose(np.hstack([dc2.B_d, dc2.C_d, dc2.D_d]),
+                                   gamma_in + dc.A_d @ gamma_in, atol=1e-12)  # fmt: skip
+        tiny = ctrl.discretize(1e-7)  # Γ / h = inputs + (h / 2) A_c inputs + ...
+        first = 1e-7 * np.abs(ctrl.A_c).sum(axis=1).max() * np.abs(inputs).max()
+        np.testing.assert_allclose(np.hstack([tiny.B_d, tiny.C_d, tiny.D_d]) / 1e-7, inputs,
+                                   atol=first)  # fmt: skip
+        assert dc.period == h and dc.root == root and dc.state == ctrl.state
+    assert not np.allclose(d.controller(root=True).discretize(0.1).A_d,
+                           d.controller().discretize(0.1).A_d)  # fmt: skip
+
+
+def test_discrete_controller_exports(tmp_path):
+    """JSON round trip, and python-control's discrete-time system with the paper's names."""
+    d = ss.design(ss.example(1).agent)
+    dc = d.controller(root=True).discretize(0.05)
+    path = dc.save(tmp_path / "ctrl.json")
+    data = __import__("json").loads(path.read_text())
+    assert data["period"] == 0.05 and data["root"] is True
+    np.testing.assert_array_equal(np.array(data["A_d"]), dc.A_d)
+    control = pytest.importorskip("control")
+    sys = dc.to_control()
+    assert sys.dt == 0.05 and isinstance(sys, control.StateSpace)
+    assert sys.input_labels[0] == "sat_u[0]" and sys.output_labels[-1].startswith("xi[")
+    np.testing.assert_array_equal(sys.A, dc.A_d)
+    with pytest.raises(ValueError, match="`period` must be a finite number > 0"):
+        d.controller().discretize(0.0)
+
+
+@pytest.mark.parametrize("number", [1, 2])
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+@pytest.mark.parametrize("offsets", ["common", "staggered"])
+def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, offsets):
+    """The simulator equals the exported discrete controllers wired agent by agent, event
+    by event (under saturation, |u| up to 40), to 1e-12 of the states: both are exact,
+    so only rounding differs."""
+    ex = ss.example(number)
+    agent = ex.agent if coupling == "partial" else ss.Agent(ex.agent.A, ex.agent.B)
+    d = ss.design(agent, coupling=coupling)
+    net = ss.networks.paper_network(1)
+    N, n, nc = net.n_agents, d.agent.n, d.controller().n_c
+    rng = np.random.default_rng(number)
+    x0, xr0 = rng.uniform(-3, 3, (N, n)), rng.uniform(-1, 1, n)
+    xc0 = rng.uniform(-3, 3, (N, nc))
+    h, T = 0.1, 3.05 if number == 1 else 1.05  # Example 2's Python run is slower
+    offs = np.zeros(N) if offsets == "common" else np.array([0.0, 0.03, 0.07])
+    sim = ss.simulate(d, net, t_final=T, x0=x0, xr0=xr0, controller0=xc0, t_eval=[T],
+                      sampling=ss.Sampling(period=h, offsets=offs), engine=PYTHON,
+                      progress=False)  # fmt: skip
+    xt, xc = _wired(d, net, h, T, x0, xr0, xc0, offs)
+    assert sim.success and sim.settings["method"] == "ZOH"
+    assert np.abs(sim.u).max() > 1.0 or np.abs(xc0 @ d.controller().F_c.T).max() > 1.0
+    scale = np.abs(xt).max()
+    np.testing.assert_allclose(sim.x[-1] - sim.xr[-1], xt, atol=1e-12 * scale)
+    np.testing.assert_allclose(sim.controller[-1], xc, atol=1e-12 * max(scale, 1.0))
+    periods = int(T / h) + 1
+    steps = periods if offsets == "common" else 3 * periods - 1  # one per distinct instant
+    assert sim.stats["n_steps"] == steps
+
+
+def _lifted(design, net, h):
+    """The linear-regime sampled loop over one period: z[k+1] = M z[k] with z the agents'
+    (x - x_r, x_c), built from the exported discrete controllers."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    N, n = net.n_agents, design.agent.n
+    ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
+    nc = ctrl[0].n_c
+    P, G = _hold(A, B, h)
+    Lbar = net.expanded_laplacian().toarray()
+    L = Lbar - np.diag(net.iota)
+    w = n + nc
+    M = np.zeros((N * w, N * w))
+    for i, c in enumerate(ctrl):
+        xi_of = c.H_c + c.E_c @ c.F_c  # ξ = (H_c + E_c F_c) x_c without saturation
+        r = slice(i * w, i * w + n)
+        rc = slice(i * w + n, (i + 1) * w)
+        M[r, r] = P
+        M[r, rc] = G @ c.F_c
+        M[rc, rc] += c.A_d + c.B_d @ c.F_c
+        for j in range(N):
+            M[rc, j * w : j * w + n] += Lbar[i, j] * c.C_d @ C
+            M[rc, j * w + n : (j + 1) * w] += L[i, j] * c.D_d @ xi_of
+    return M
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+def test_linear_regime_is_the_lifted_discrete_loop(kind, coupling):
+    """Random models of every class, from states too small to saturate: every sample of
+    the simulated loop equals the powers of the lifted closed-loop matrix to 1e-10 of the
+    initial state (rounding is about 1e-15 per period)."""
+    seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
+    d = _model(kind, coupling, seed)
+    net = ss.networks.random_tree(4, extra_edges=2, seed=seed)
+    h, K = 0.05, 40
+    sim = ss.simulate(d, net, t_final=K * h, t_eval=np.arange(K + 1) * h, seed=seed,
+                      ic_size=(1e-6, 1e-5), sampling=ss.Sampling(period=h), engine=PYTHON,
+                      progress=False)  # fmt: skip
+    assert sim.success and np.abs(sim.u).max() < 1.0  # never saturated: linear
+    z = np.concatenate([sim.x - sim.xr[:, None, :], sim.controller], axis=2)
+    z = z.reshape(K + 1, -1)
+    M = _lifted(d, net, h)
+    scale = np.abs(z[0]).max()
+    expected = z[0]
+    for k in range(1, K + 1):
+        expected = M @ expected
+        np.testing.assert_allclose(z[k], expected, atol=1e-10 * scale, err_msg=f"sample {k}")
+    assert np.abs(z[-1] - z[0]).max() > 1e-3 * scale  # the loop moved
+
+
+def test_records_between_samples_are_exact():
+    """Between samples each agent is ``exp(A τ)`` from its last sample with its input held,
+    and its controller holds its state."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    h = 0.2
+    t_eval = np.array([0.0, 0.07, 0.2, 0.33, 0.4, 0.41])
+    sim = ss.simulate(d, net, t_final=0.41, t_eval=t_eval, seed=2, progress=False,
+                      sampling=ss.Sampling(period=h), engine=PYTHON)  # fmt: skip
+    A, B = d.agent.A, d.agent.B
+    xt = sim.x - sim.xr[:, None, :]
+    for inside, at_sample in ((1, 0), (3, 2), (5, 4)):
+        P, G = _hold(A, B, t_eval[inside] - t_eval[at_sample])
+        expected = xt[at_sample] @ P.T + sim.sat_u[at_sample] @ G.T
+        np.testing.assert_allclose(xt[inside], expected, atol=1e-12 * np.abs(xt).max())
+        # held; equal up to the rounding of the records' coordinates (ξ = x̂ - L̄ χ and back)
+        np.testing.assert_allclose(sim.controller[inside], sim.controller[at_sample],
+                                   rtol=0, atol=1e-13 * np.abs(sim.controller).max())  # fmt: skip
+    assert not np.allclose(sim.controller[2], sim.controller[1])  # it jumps at a sample
+
+
+@pytest.mark.parametrize("number", [1, 2])
+def test_period_to_zero_converges_to_the_continuous_loop_at_first_order(number):
+    """Halving the period halves the deviation from the continuous loop (a zero-order
+    hold is first order): measured orders 0.98-1.04 on [0, 4] under saturation; the test
+    asks for 0.8-1.2 and a deviation below 3 % of the initial error at h = 0.005."""
+    d = ss.design(ss.example(number).agent)
+    net = ss.networks.paper_network(1)
+    T = 4.0
+    t_eval = np.linspace(0, T, 9)
+    ref = ss.simulate(d, net, t_final=T, seed=3, engine="scipy", method="DOP853", rtol=1e-12,
+                      atol=1e-12, t_eval=t_eval, progress=False, error_estimate=False)  # fmt: skip
+    scale = np.abs(ref.x[0] - ref.xr[0]).max()
+    errors = []
+    for h in (0.02, 0.01, 0.005):
+        sim = ss.simulate(d, net, t_final=T, seed=3, t_eval=t_eval, progress=False,
+                          sampling=ss.Sampling(period=h), engine=PYTHON)  # fmt: skip
+        errors.append(np.abs(sim.x - ref.x).max() / scale)
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders > 0.8) & (orders < 1.2)), orders
+    assert errors[-1] < 0.03
+
+
+def test_sampled_loop_synchronizes_and_a_slow_clock_does_not():
+    """Example 1 on the paper's 3-agent network (compiled): a period of 0.3 reaches the
+    relative error 1e-3; 1.5 diverges (measured: synchronized up to 0.5, bounded without
+    converging at 0.7-1.0, diverged from 1.2)."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    ok = ss.simulate(d, net, t_final=2000, seed=0, sampling=ss.Sampling(period=0.3),
+                     until=1e-3, progress=False)  # fmt: skip
+    assert ok.status == "synchronized" and ok.settings["choice"].startswith("a sampled-data")
+    rel = ok.sync_error()[-1] / ok.sync_error()[0]
+    assert rel == pytest.approx(1e-3, rel=1e-6)  # the event, located exactly
+    bad = ss.simulate(d, net, t_final=2000, seed=0, sampling=ss.Sampling(period=1.5),
+                      until=1e-3, progress=False)  # fmt: skip
+    assert bad.status == "diverged"
+    assert ok.settings["sampling"] == {"period": 0.3, "offsets": 0.0, "jitter": 0.0}
+    assert ok.accuracy == 0.0
+
+
+def test_random_clocks_come_from_the_seed():
+    """Random offsets and jitter are drawn from the run's seed, apart from its initial
+    states; the same seed gives the same run, in Python and compiled alike."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    clocks = ss.Sampling(period=0.1, offsets="random", jitter=0.02)
+    kw = dict(t_final=2.0, t_eval=[0.0, 2.0], progress=False, sampling=clocks)
+    a = ss.simulate(d, net, seed=5, engine=PYTHON, **kw)
+    b = ss.simulate(d, net, seed=5, **kw)
+    c = ss.simulate(d, net, seed=6, engine=PYTHON, **kw)
+    plain = ss.simulate(
+        d, net, seed=5, engine=PYTHON, **(kw | {"sampling": ss.Sampling(period=0.1)})
+    )
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+    assert a.stats["n_steps"] == b.stats["n_steps"] >= 55  # 3 distinct instants per period
+    np.testing.assert_array_equal(a.x[0], plain.x[0])  # same initial states
+    assert not np.allclose(a.x[-1], c.x[-1])
+    assert not np.allclose(a.x[-1], plain.x[-1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"period": 0.0}, "`period` must be a finite number > 0"),
+        ({"period": -0.1}, "`period` must be a finite number > 0"),
+        ({"period": float("nan")}, "`period` must be a finite number > 0"),
+        ({"period": "0.1"}, "`period` must be a positive number"),
+        ({"period": 0.1, "jitter": 0.1}, r"`jitter` must lie in \[0, period\)"),
+        ({"period": 0.1, "jitter": -0.01}, r"`jitter` must lie in \[0, period\)"),
+        ({"period": 0.1, "jitter": float("nan")}, r"`jitter` must lie in \[0, period\)"),
+        ({"period": 0.1, "offsets": 0.1}, r"`offsets` must lie in \[0, period\)"),
+        ({"period": 0.1, "offsets": [0.0, -0.01]}, r"`offsets` must lie in \[0, period\)"),
+        ({"period": 0.1, "offsets": "late"}, "'random' or an array"),
+        ({"period": 0.1, "offsets": [[0.0]]}, "one number or one per agent"),
+    ],
+)
+def test_bad_clocks_are_refused_when_made(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ss.Sampling(**kwargs)
+
+
+def test_bad_sampled_runs_are_refused_before_any_work():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    clocks = ss.Sampling(period=0.1)
+    with pytest.raises(ValueError, match="has 2 entries for a network of 3 agents"):
+        ss.simulate(d, net, seed=0, sampling=ss.Sampling(period=0.1, offsets=[0.0, 0.05]))
+    with pytest.raises(ValueError, match=r"clocks are random .* pass `seed=`"):
+        ss.simulate(d, net, x0=np.ones((3, 2)), xr0=np.zeros(2), controller0=np.zeros((3, 4)),
+                    sampling=ss.Sampling(period=0.1, jitter=0.01))  # fmt: skip
+    with pytest.raises(ValueError, match="`sampling` needs a method that runs sampled-data"):
+        ss.simulate(d, net, seed=0, sampling=clocks, method="MR")
+    with pytest.raises(ValueError, match="`sampling` needs a method that runs sampled-data"):
+        ss.simulate(d, net, seed=0, sampling=clocks, engine="scipy")
+    with pytest.raises(ValueError, match="runs sampled-data controllers: pass sampling="):
+        ss.simulate(d, net, seed=0, method="ZOH")
+    with pytest.raises(TypeError, match=r"`sampling` must be a scalesync\.Sampling"):
+        ss.simulate(d, net, seed=0, sampling=0.1)
+
+
+def test_margin_finds_the_lifted_loops_stability_boundary():
+    """In the linear regime (initial entries 1e-6-1e-5) the sampled loop synchronizes
+    exactly when the lifted matrix's spectral radius is below 1: Example 1 on the paper's
+    3-agent network crosses at h* = 0.52663 (root of ρ(M(h)) = 1). ``margin`` brackets
+    the period to 0.5 % and must land within 1 % of h* (measured: [0.5250, 0.5264), just
+    below h*, where convergence is too slow for the horizon)."""
+    from scipy import optimize
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+
+    def radius(h):
+        return np.abs(np.linalg.eigvals(_lifted(d, net, h))).max() - 1.0
+
+    boundary = optimize.brentq(radius, 0.3, 0.7, xtol=1e-10)
+    m = ss.margin(d, "sampling_period", families=["paper"], sizes=[3], seeds=2,
+                  ic_size=(1e-6, 1e-5), rtol=0.005, progress=False)  # fmt: skip
+    (row,) = m.rows
+    assert row.value < row.failing <= row.value * 1.005 * (1 + 1e-12)
+    assert abs(row.value - boundary) <= 0.01 * boundary
+    assert abs(row.failing - boundary) <= 0.01 * boundary
+    assert row.beyond in ("oscillates", "stalls", "diverged")
+    assert m.families == ["paper"] and "| paper | 3 |" in m.table()
+
+
+def test_margin_refuses_bad_input_before_any_run():
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ValueError, match="unknown parameter 'delay'"):
+        ss.margin(d, "delay")
+    with pytest.raises(ValueError, match="unknown family 'grid'"):
+        ss.margin(d, "sampling_period", families=["grid"])
+    with pytest.raises(ValueError, match="`sizes` must be an integer >= 2"):
+        ss.margin(d, "sampling_period", sizes=[1])
+    with pytest.raises(ValueError, match="`rtol` must be a finite number > 0"):
+        ss.margin(d, "sampling_period", rtol=0.0)
+    with pytest.raises(ValueError, match="must be below `ceiling`"):
+        ss.margin(d, "sampling_period", floor=1.0, ceiling=0.5)
+    with pytest.raises(TypeError, match=r"`design` must be a scalesync\.Design"):
+        ss.margin("design", "sampling_period")
