@@ -1,0 +1,158 @@
+"""Sampled-data controllers: what they cost, and the margins the paper's protocols tolerate.
+
+Usage::
+
+    python benchmarks/deployment.py OUT [cost] [margins1] [margins2]
+
+``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
+entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
+tolerance, then the sampled loop (``Sampling(period=h)``, method ZOH) with ``h`` at half,
+one and two times the continuous run's mean step, all timed in one session with their
+kernels compiled beforehand, without error estimates.
+
+``margins1``, ``margins2``: :func:`scalesync.margin` of the sampling period for Example
+1 (or 2), partial-state, default design, on random trees (one extra edge per agent),
+scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000, three seeds
+each, bisection to 2 %: the table, the time it took, and ``margins{k}.png`` (margin
+against N per family).
+
+Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+FAMILIES = ("random_tree", "scale_free", "path")
+SIZES = (3, 10, 100, 1000)
+
+
+def cost() -> dict:
+    import scalesync as ss
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(100_000, seed=0)
+    T = 30.0
+    kw = dict(t_final=T, seed=0, progress=False, error_estimate=False, t_eval=[0.0, T])
+    small = ss.networks.scale_free(50, seed=0)  # compile outside the timings
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}))
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}),
+                sampling=ss.Sampling(period=0.1))  # fmt: skip
+    began = time.perf_counter()
+    cont = ss.simulate(d, net, **kw)
+    wall = time.perf_counter() - began
+    mean_step = T / cont.stats["n_steps"]
+    out = {"continuous": {"method": cont.settings["method"], "wall": wall,
+                          "steps": cont.stats["n_steps"], "mean_step": mean_step}}  # fmt: skip
+    scale = float(np.linalg.norm(cont.x[0] - cont.xr[0], axis=1).max())
+    for factor in (0.5, 1.0, 2.0):
+        h = factor * mean_step
+        began = time.perf_counter()
+        sim = ss.simulate(d, net, **kw, sampling=ss.Sampling(period=h))
+        wall_s = time.perf_counter() - began
+        dev = float(np.abs(sim.x[-1] - cont.x[-1]).max() / scale)
+        out[f"sampled_{factor:g}"] = {"period": h, "wall": wall_s, "steps": sim.stats["n_steps"],
+                                      "ratio": wall_s / wall, "deviation": dev}  # fmt: skip
+        print(f"period {h:.4g}: {wall_s:.1f} s against {wall:.1f} s ({wall_s / wall:.2f}×)")
+    return out
+
+
+def margins(number: int, folder: Path) -> dict:
+    import scalesync as ss
+
+    d = ss.design(ss.example(number).agent)
+    m = ss.margin(d, "sampling_period", families=FAMILIES, sizes=SIZES, seeds=3, rtol=0.02)
+    ax = m.plot()
+    ax.set_title(f"Example {number}: sampling-period margin (every run synchronizes)")
+    ax.figure.savefig(folder / f"margins{number}.png", dpi=120, bbox_inches="tight")
+    return {
+        "table": m.table(),
+        "wall": m.wall_time,
+        "rows": [
+            {"family": r.family, "n_agents": r.n_agents, "value": r.value,
+             "failing": r.failing, "beyond": r.beyond, "runs": r.runs}  # fmt: skip
+            for r in m.rows
+        ],
+        "flatness": {f: m.flatness(f) for f in m.families},
+    }
+
+
+def _summary(res: dict) -> str:
+    import numba
+    import scipy
+
+    lines = [
+        "# Deployment benchmarks",
+        "",
+        f"Machine: {platform.machine()}, {platform.platform()}; Python "
+        f"{platform.python_version()}, NumPy {np.__version__}, SciPy {scipy.__version__}, "
+        f"Numba {numba.__version__}.",
+        "",
+    ]
+    if "cost" in res:
+        c = res["cost"]
+        cont = c["continuous"]
+        lines += [
+            f"## Cost at N = 10⁵ ({c['date']})",
+            "",
+            f"Continuous ({cont['method']}, default rtol): {cont['wall']:.1f} s, "
+            f"{cont['steps']} steps, mean step {cont['mean_step']:.3g}.",
+            "",
+            "| period | × mean step | time | steps | time / continuous | deviation at t = 30 |",
+            "|---|---|---|---|---|---|",
+        ]
+        for key, v in c.items():
+            if key.startswith("sampled_"):
+                lines.append(
+                    f"| {v['period']:.4g} | {key.split('_')[1]} | {v['wall']:.1f} s | "
+                    f"{v['steps']} | **{v['ratio']:.2f}** | {v['deviation']:.2e} |"
+                )
+        lines.append("")
+    for number in (1, 2):
+        key = f"margins{number}"
+        if key in res:
+            r = res[key]
+            lines += [
+                f"## Sampling-period margins, Example {number} ({r['date']})",
+                "",
+                f"{len(r['rows'])} families × sizes, 3 seeds, bisection to 2 %: "
+                f"**{r['wall'] / 60:.1f} min**. Smallest over largest margin across N: "
+                + ", ".join(f"{f} {v:.2f}" for f, v in r["flatness"].items())
+                + ".",
+                "",
+                r["table"],
+                "",
+                f"![margins]({key}.png)",
+                "",
+            ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> None:
+    out = Path(argv[0])
+    out.mkdir(parents=True, exist_ok=True)
+    which = argv[1:] or ["cost", "margins1", "margins2"]
+    path = out / "results.json"
+    res = json.loads(path.read_text()) if path.exists() else {}
+    for case in which:
+        if case == "cost":
+            value = cost()
+        elif case in ("margins1", "margins2"):
+            value = margins(int(case[-1]), out)
+        else:
+            raise SystemExit(f"unknown case {case!r}: cost, margins1, margins2")
+        value["date"] = time.strftime("%Y-%m-%d")
+        res[case] = value
+        path.write_text(json.dumps(res, indent=2))
+        (out / "summary.md").write_text(_summary(res))
+    print((out / "summary.md").read_text())
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
