@@ -12,9 +12,9 @@ kernels compiled beforehand, without error estimates.
 
 ``margins1``, ``margins2``: :func:`scalesync.margin` of the sampling period for Example
 1 (or 2), partial-state, default design, on random trees (one extra edge per agent),
-scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000, three seeds
-each, bisection to 2 %: the table, the time it took, and ``margins{k}.png`` (margin
-against N per family).
+scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000 (Example 2:
+3, 10, 30 and 100, see ``SIZES_2``), three seeds each, bisection to 2 %: the table, the
+time it took, and ``margins{k}.png`` (margin against N per family).
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -31,6 +31,9 @@ import numpy as np
 
 FAMILIES = ("random_tree", "scale_free", "path")
 SIZES = (3, 10, 100, 1000)
+#: Example 2's fastest mode (about -143) holds its period near 0.01 while its loops settle
+#: in hundreds of time units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents.
+SIZES_2 = (3, 10, 30, 100)
 
 
 def cost() -> dict:
@@ -67,7 +70,8 @@ def margins(number: int, folder: Path) -> dict:
     import scalesync as ss
 
     d = ss.design(ss.example(number).agent)
-    m = ss.margin(d, "sampling_period", families=FAMILIES, sizes=SIZES, seeds=3, rtol=0.02)
+    sizes = SIZES if number == 1 else SIZES_2
+    m = ss.margin(d, "sampling_period", families=FAMILIES, sizes=sizes, seeds=3, rtol=0.02)
     ax = m.plot()
     ax.set_title(f"Example {number}: sampling-period margin (every run synchronizes)")
     ax.figure.savefig(folder / f"margins{number}.png", dpi=120, bbox_inches="tight")
@@ -76,7 +80,8 @@ def margins(number: int, folder: Path) -> dict:
         "wall": m.wall_time,
         "rows": [
             {"family": r.family, "n_agents": r.n_agents, "value": r.value,
-             "failing": r.failing, "beyond": r.beyond, "runs": r.runs}  # fmt: skip
+             "failing": r.failing, "beyond": r.beyond, "runs": r.runs,
+             "max_in_degree": r.max_in_degree}  # fmt: skip
             for r in m.rows
         ],
         "flatness": {f: m.flatness(f) for f in m.families},

@@ -344,7 +344,7 @@ def test_margin_finds_the_lifted_loops_stability_boundary():
     assert abs(row.value - boundary) <= 0.01 * boundary
     assert abs(row.failing - boundary) <= 0.01 * boundary
     assert row.beyond in ("oscillates", "stalls", "diverged")
-    assert m.families == ["paper"] and "| paper | 3 |" in m.table()
+    assert m.families == ["paper"] and "| paper | 3 | 2 |" in m.table()
 
 
 def test_margin_refuses_bad_input_before_any_run():

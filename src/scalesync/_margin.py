@@ -55,6 +55,9 @@ class MarginRow:
         Each seed's horizon (``HORIZON`` times its continuous loop's time to ``LEVEL``).
     runs : int
         Simulations this row took.
+    max_in_degree : float
+        The largest ``ℓ̄_ii`` (weighted in-degree plus ``ι_i``) over the seeds' networks:
+        what sets a sampling-period margin (see docs/deployment.md).
     """
 
     family: str
@@ -64,6 +67,7 @@ class MarginRow:
     beyond: str
     horizons: tuple[float, ...]
     runs: int
+    max_in_degree: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -105,12 +109,13 @@ class Margin:
     def table(self) -> str:
         """The margins as a Markdown table."""
         lines = [
-            f"| family | N | {self.parameter} margin | fails at | past it |",
-            "|---|---|---|---|---|",
+            f"| family | N | max ℓ̄_ii | {self.parameter} margin | fails at | past it |",
+            "|---|---|---|---|---|---|",
         ]
         for r in self.rows:
             lines.append(
-                f"| {r.family} | {r.n_agents} | {r.value:.4g} | {r.failing:.4g} | {r.beyond} |"
+                f"| {r.family} | {r.n_agents} | {r.max_in_degree:g} | {r.value:.4g} | "
+                f"{r.failing:.4g} | {r.beyond} |"
             )
         return "\n".join(lines)
 
@@ -303,7 +308,8 @@ def margin(
             count = [0]
             fails = partial(_failure, design, cases, ic_size=ic_size, count=count)
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
-            row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0])
+            degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
+            row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0], degree)
             rows.append(row)
             if progress:
                 past = beyond or "-"
