@@ -126,7 +126,8 @@ def _summary(res: dict) -> str:
             lines += [
                 f"## Sampling-period margins, Example {number} ({r['date']})",
                 "",
-                f"{len(r['rows'])} families × sizes, 3 seeds, bisection to 2 %: "
+                f"{len({row['family'] for row in r['rows']})} families × "
+                f"{len({row['n_agents'] for row in r['rows']})} sizes, 3 seeds, bisection to 2 %: "
                 f"**{r['wall'] / 60:.1f} min**. Smallest over largest margin across N: "
                 + ", ".join(f"{f} {v:.2f}" for f, v in r["flatness"].items())
                 + ".",

@@ -361,3 +361,119 @@ def test_margin_refuses_bad_input_before_any_run():
         ss.margin(d, "sampling_period", floor=1.0, ceiling=0.5)
     with pytest.raises(TypeError, match=r"`design` must be a scalesync\.Design"):
         ss.margin("design", "sampling_period")
+
+
+def _edge(i, j, N=3):
+    """The adjacency matrix of the single edge j -> i (agent i receives from j)."""
+    A = np.zeros((N, N))
+    A[i, j] = 1.0
+    return A
+
+
+def test_switching_graphs_whose_union_is_rooted_synchronize():
+    """Two graphs that each leave agents unreached (0 -> 1, then 1 -> 2), switched every
+    time unit: their union satisfies Definition 1, and the loop synchronizes (compiled),
+    later than on the paper's network; the report says which graph misses which agents."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    sw = ss.Switching([_edge(1, 0), _edge(2, 1)], dwell=1.0)
+    assert sw.report(net) == {"each": [[2], [1, 2]], "union": []}
+    kw = dict(t_final=400, seed=0, until=1e-3, progress=False, sampling=ss.Sampling(period=0.1))
+    fixed = ss.simulate(d, net, **kw)
+    switched = ss.simulate(d, net, switching=sw, **kw)
+    assert fixed.status == switched.status == "synchronized"
+    assert switched.t[-1] > fixed.t[-1]  # measured 205 against 103
+    assert switched.settings["switching"]["each"] == [[2], [1, 2]]
+    assert switched.settings["switching"]["dwell"] == 1.0
+
+
+def test_a_schedule_that_never_reaches_an_agent_does_not_synchronize_and_says_why():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    sw = ss.Switching([_edge(1, 0), _edge(0, 1)], times=[1.0])
+    sim = ss.simulate(d, net, t_final=100, seed=0, until=1e-3, progress=False,
+                      sampling=ss.Sampling(period=0.1), switching=sw, engine=PYTHON)  # fmt: skip
+    assert sim.status == "finished"
+    assert "agent(s) 2 are never reached from the root set" in sim.message
+    assert sim.sync_error(relative=True)[-1] > 1e-2
+
+
+def test_link_failures_slow_synchronization_and_come_from_the_seed():
+    """Each link is down at a sample with probability p: at p = 0 the run is the plain
+    one, bit for bit; at p = 0.3 it still synchronizes, later (measured 125 against 103),
+    and the same seed gives the same run."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    kw = dict(t_final=400, seed=0, until=1e-3, progress=False, sampling=ss.Sampling(period=0.1))
+    plain = ss.simulate(d, net, **kw)
+    none = ss.simulate(d, net, switching=ss.Switching(link_failure=0.0), **kw)
+    lossy = ss.simulate(d, net, switching=ss.Switching(link_failure=0.3), **kw)
+    again = ss.simulate(d, net, switching=ss.Switching(link_failure=0.3), **kw)
+    np.testing.assert_array_equal(plain.x, none.x)
+    assert lossy.status == "synchronized" and lossy.t[-1] > plain.t[-1]
+    np.testing.assert_array_equal(lossy.x, again.x)
+
+
+def test_measurement_noise_gives_a_band_proportional_to_its_intensity():
+    """Past the transient the loop is linear, so the band the error settles in scales
+    with the noise: doubling the standard deviation doubles the band's level and mean
+    (the same seed draws the same normal numbers; the transient's remainder is far
+    below them by t = 225). The band-based settling time is finite and near 120."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    kw = dict(t_final=300, seed=0, progress=False, sampling=ss.Sampling(period=0.1))
+    bands = [ss.simulate(d, net, noise=ss.Noise(measurement=s), **kw).noise_band()
+             for s in (1e-4, 2e-4)]  # fmt: skip
+    assert bands[1].level == pytest.approx(2 * bands[0].level, rel=1e-3)
+    assert bands[1].mean == pytest.approx(2 * bands[0].mean, rel=1e-3)
+    assert 0 < bands[0].p95 <= bands[0].level and bands[0].std > 0
+    assert 50 < bands[0].entered < 200
+    quiet = ss.simulate(d, net, **kw).noise_band()
+    assert quiet.level < 1e-3 * bands[0].level  # without noise the error keeps falling
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: ss.Noise(measurement=-1e-3), "must be a finite number >= 0"),
+        (lambda: ss.Noise(measurement=float("nan")), "must be a finite number >= 0"),
+        (lambda: ss.Switching(link_failure=1.0), r"probability in \[0, 1\)"),
+        (lambda: ss.Switching(link_failure=-0.1), r"probability in \[0, 1\)"),
+        (lambda: ss.Switching([_edge(1, 0), _edge(1, 0, N=4)], dwell=1.0), "differ in size"),
+        (lambda: ss.Switching([_edge(1, 0), _edge(2, 1)]), "either `dwell`"),
+        (lambda: ss.Switching([_edge(1, 0), _edge(2, 1)], dwell=0.0), "`dwell` must be"),
+        (lambda: ss.Switching([_edge(1, 0), _edge(2, 1)], times=[2.0, 3.0]), "len\\(networks\\)"),
+        (
+            lambda: ss.Switching([_edge(1, 0), _edge(2, 1), _edge(2, 0)], times=[2.0, 1.0]),
+            "positive and increasing",
+        ),
+        (lambda: ss.Switching([-_edge(1, 0)], dwell=1.0), "negative, NaN or infinite"),
+        (
+            lambda: ss.Switching(
+                [
+                    ss.networks.paper_network(1),
+                    ss.Network.from_edges(3, [(1, 0), (1, 2)], roots=[1]),
+                ],
+                dwell=1.0,
+            ),
+            "different root sets",
+        ),
+    ],
+)
+def test_bad_noise_and_schedules_are_refused_when_made(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_noise_and_switching_need_sampling_and_the_same_agents():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    with pytest.raises(ValueError, match="`noise` acts at the agents' samples"):
+        ss.simulate(d, net, seed=0, noise=ss.Noise(measurement=1e-3))
+    with pytest.raises(ValueError, match="`switching` acts at the agents' samples"):
+        ss.simulate(d, net, seed=0, switching=ss.Switching(link_failure=0.1))
+    with pytest.raises(ValueError, match="must be the same agents"):
+        ss.simulate(d, net, seed=0, sampling=ss.Sampling(period=0.1),
+                    switching=ss.Switching([_edge(1, 0, N=4)], dwell=1.0))  # fmt: skip
+    with pytest.raises(TypeError, match=r"`noise` must be a scalesync\.Noise"):
+        ss.simulate(d, net, seed=0, sampling=ss.Sampling(period=0.1), noise=1e-3)

@@ -21,7 +21,8 @@ Simulation
     :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`; the engines'
     contract and registry in :mod:`scalesync.engines`
 Deployment
-    :class:`Sampling` (``simulate(sampling=...)``), :class:`DiscreteController`
+    :class:`Sampling`, :class:`Noise`, :class:`Switching` (``simulate(sampling=...,
+    noise=..., switching=...)``), :class:`Band`, :class:`DiscreteController`
     (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`
 The paper
     :func:`example`, :class:`PaperExample`
@@ -58,11 +59,14 @@ from ._network import Network
 from ._saturation import saturate
 from ._simulate import (
     ENGINES,
+    Band,
     Batch,
     ClosedLoop,
+    Noise,
     Sampling,
     Simulation,
     StiffnessWarning,
+    Switching,
     simulate,
     simulate_batch,
 )
@@ -76,6 +80,7 @@ __all__ = [
     "PROTOCOLS",
     "Agent",
     "AssumptionError",
+    "Band",
     "Batch",
     "Check",
     "ClassificationReport",
@@ -91,12 +96,14 @@ __all__ = [
     "MemoryLimitError",
     "Network",
     "NetworkError",
+    "Noise",
     "PaperExample",
     "ProtocolSpec",
     "Sampling",
     "ScalesyncError",
     "Simulation",
     "StiffnessWarning",
+    "Switching",
     "Tolerances",
     "Tuning",
     "classify",

@@ -17,7 +17,32 @@ from .._validation import as_positive_float
 from ._files import load_simulation, save_simulation, simulation_to_csv
 from ._options import check_level
 
-__all__ = ["Simulation"]
+__all__ = ["Band", "Simulation"]
+
+
+@dataclass(frozen=True)
+class Band:
+    """The band a noisy run's relative synchronization error enters and stays in.
+
+    Attributes
+    ----------
+    level : float
+        The band: the largest relative error over the last ``tail`` of the run.
+    entered : float
+        When the error entered the band for good (``settling_time(level)``).
+    mean, std, p95 : float
+        Statistics of the relative error over the tail.
+    tail : float
+        The fraction of the recorded run the statistics cover.
+    """
+
+    level: float
+    entered: float
+    mean: float
+    std: float
+    p95: float
+    tail: float
+
 
 Array = NDArray[np.float64]
 
@@ -133,6 +158,33 @@ class Simulation:
             return float(t2)
         s = (math.log(e1) - math.log(tol)) / (math.log(e1) - math.log(e2))
         return float(t1 + s * (t2 - t1))
+
+    def noise_band(self, *, tail: float = 0.25) -> Band:
+        """The band the relative synchronization error enters and stays in (for runs with
+        noise, where it no longer goes to 0): its level is the largest error over the last
+        ``tail`` of the recorded run, and ``entered`` the time from which the error stays
+        in it, the band-based settling time.
+
+        Parameters
+        ----------
+        tail : float in (0, 1), default 0.25
+            The fraction of the run (by time) taken as the stationary part; the run should
+            be long enough for it to be.
+        """
+        tail = check_level(tail, "tail")
+        err = self.sync_error(relative=True)
+        end = float(self.t[-1])
+        last = err[self.t >= (1.0 - tail) * end]
+        level = float(last.max())
+        entered = self.settling_time(level) if level < 1.0 else 0.0
+        return Band(
+            level=level,
+            entered=entered,
+            mean=float(last.mean()),
+            std=float(last.std()),
+            p95=float(np.percentile(last, 95)),
+            tail=tail,
+        )
 
     def saturated_fraction(self) -> float:
         """Fraction of the recorded time during which some input is saturated."""

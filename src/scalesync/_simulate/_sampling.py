@@ -7,13 +7,17 @@ turns it, for one network and seed, into the per-agent offsets and jitter seeds 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 
+from .._network import Network
 from .._validation import as_positive_float
+from ._noise import Noise
+from ._switching import Switching
 
 __all__ = ["ResolvedSampling", "Sampling", "check_sampling"]
 
@@ -26,18 +30,26 @@ CLOCK_STREAM = 1
 
 @dataclass(frozen=True, eq=False)
 class ResolvedSampling:
-    """The clocks of one run: ``period``, each agent's ``offsets`` in ``[0, period)``,
-    ``jitter`` and each agent's jitter seed (an integer in ``[1, 2^31 - 2]``)."""
+    """What the agents of one sampled run do: ``period``, each agent's ``offsets`` in
+    ``[0, period)``, ``jitter``, each agent's seeds for its jitter, noise and links
+    (``(N, 3)`` integers in ``[1, 2^31 - 2]``), the measurement ``noise``, the
+    ``link_failure`` probability, and the schedule: its ``graphs`` (adjacency matrices),
+    the time each piece ``starts`` and its ``cycle`` (0: not periodic)."""
 
     period: float
     offsets: Array
     jitter: float
     seeds: Array
+    noise: float = 0.0
+    link_failure: float = 0.0
+    graphs: tuple[Any, ...] = ()
+    starts: Array = field(default_factory=lambda: np.zeros(1))
+    cycle: float = 0.0
 
-    @property
-    def common(self) -> bool:
-        """Whether every agent samples at the same instants."""
-        return self.jitter == 0.0 and bool(np.all(self.offsets == self.offsets[0]))
+    def permuted(self, perm: NDArray[np.int64]) -> ResolvedSampling:
+        """The same, with the agents renumbered: new agent ``k`` is old agent ``perm[k]``."""
+        graphs = tuple(sparse.csr_array(sparse.csr_array(g)[perm][:, perm]) for g in self.graphs)
+        return replace(self, offsets=self.offsets[perm], seeds=self.seeds[perm], graphs=graphs)
 
 
 @dataclass(frozen=True)
@@ -138,33 +150,49 @@ class Sampling:
         """Whether the clocks need random numbers (random offsets or jitter)."""
         return isinstance(self.offsets, str) or self.jitter > 0.0
 
-    def resolve(self, n_agents: int, seed: Any) -> ResolvedSampling:
-        """The clocks of ``n_agents`` agents, drawn from ``seed`` where they are random."""
+    def resolve(
+        self, network: Network, seed: Any, *, noise: Noise | None = None,
+        switching: Switching | None = None,
+    ) -> ResolvedSampling:  # fmt: skip
+        """The clocks of the agents of ``network`` (with ``noise`` and ``switching``),
+        drawn from ``seed`` where they are random."""
+        n_agents = network.n_agents
+        level = 0.0 if noise is None else noise.measurement
+        failing = 0.0 if switching is None else switching.link_failure
+        if switching is None:
+            graphs, starts, cycle = (network.adjacency,), np.zeros(1), 0.0
+        else:
+            graphs, starts, cycle = switching.schedule(network)
         offsets = self.offsets
         if isinstance(offsets, np.ndarray) and offsets.size != n_agents:
             raise ValueError(
                 f"`sampling.offsets` has {offsets.size} entries for a network of {n_agents} "
                 "agents: give one offset per agent (or one number)"
             )
-        if self.random and seed is None:
+        random = self.random or level > 0 or failing > 0
+        if random and seed is None:
             raise ValueError(
-                "the sampling clocks are random (offsets='random' or jitter > 0): pass `seed=`"
+                "the sampling clocks are random (offsets='random' or jitter > 0), or the "
+                "noise or the link failures are: pass `seed=`"
             )
-        if self.random:
+        if random:
             base = (
                 seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
             )
             child = np.random.SeedSequence(base.entropy, spawn_key=(*base.spawn_key, CLOCK_STREAM))
             rng = np.random.default_rng(child)
-            seeds = rng.integers(1, 2**31 - 1, size=n_agents).astype(np.float64)
+            seeds = rng.integers(1, 2**31 - 1, size=(n_agents, 3)).astype(np.float64)
         else:
-            rng, seeds = None, np.ones(n_agents)
+            rng, seeds = None, np.ones((n_agents, 3))
         if isinstance(offsets, str):
             assert rng is not None
             values = rng.uniform(0.0, self.period, size=n_agents)
         else:
             values = np.broadcast_to(np.asarray(offsets, dtype=np.float64), (n_agents,)).copy()
-        return ResolvedSampling(self.period, values, self.jitter, seeds)
+        return ResolvedSampling(
+            self.period, values, self.jitter, seeds, noise=level, link_failure=failing,
+            graphs=tuple(graphs), starts=np.asarray(starts, dtype=np.float64), cycle=cycle,
+        )  # fmt: skip
 
     def settings(self) -> dict[str, Any]:
         """What a result records about the clocks."""

@@ -26,6 +26,7 @@ from ._engines._base import Engine, Start
 from ._engines._registry import ENGINES
 from ._initial import draw_entries
 from ._model import ClosedLoop
+from ._noise import Noise, check_noise
 from ._options import (
     LARGEST_STATE,
     RunOptions,
@@ -42,6 +43,7 @@ from ._options import (
 from ._outcome import Outcome, Status
 from ._result import Simulation
 from ._sampling import Sampling, check_sampling
+from ._switching import Switching, check_switching
 
 __all__ = ["RECORD_BYTES", "simulate"]
 
@@ -128,6 +130,8 @@ def simulate(
     progress: bool = True,
     error_estimate: bool = True,
     sampling: Sampling | None = None,
+    noise: Noise | None = None,
+    switching: Switching | None = None,
 ) -> Simulation:
     """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
 
@@ -213,6 +217,15 @@ def simulate(
         (method ``"ZOH"``); the recorded controller states hold between samples. Random
         clocks (``offsets="random"``, jitter) are drawn from ``seed``, apart from the
         initial states. See docs/deployment.md.
+    noise : Noise, optional
+        Gaussian measurement noise on each sample of each agent's ``ζ̄`` (needs
+        ``sampling``), drawn from ``seed``; ``sim.noise_band()`` measures the band the
+        error enters and stays in.
+    switching : Switching, optional
+        The graphs the agents read over time (periodic or at given times) and random link
+        failures at each sample (needs ``sampling``); ``network`` supplies the agents and
+        the root set. ``sim.settings["switching"]`` says which graphs satisfy Definition 1
+        and whether their union does.
 
     Returns
     -------
@@ -258,6 +271,13 @@ def simulate(
     if not isinstance(error_estimate, bool | np.bool_):
         raise TypeError(f"`error_estimate` must be True or False; got {error_estimate!r}")
     sampling = check_sampling(sampling)
+    noise = check_noise(noise)
+    switching = check_switching(switching)
+    if sampling is None and (noise is not None or switching is not None):
+        what = "`noise`" if noise is not None else "`switching`"
+        raise ValueError(
+            f"{what} acts at the agents' samples: pass sampling=ss.Sampling(period=...) too"
+        )
     engine_name, method, sampled_why = sampled_method(engine_name, method, sampling)
     loop = ClosedLoop(design, network, saturation=saturation_levels(saturation, design.agent.m))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
@@ -268,7 +288,11 @@ def simulate(
         n_edges=network.n_edges,
         what=f"simulating {N} agents",
     )
-    clocks = None if sampling is None else sampling.resolve(N, seed)
+    clocks = (
+        None
+        if sampling is None
+        else sampling.resolve(network, seed, noise=noise, switching=switching)
+    )
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
     engine_name, method, why, default_rtol = choose(
@@ -319,6 +343,10 @@ def simulate(
     extra: dict[str, Any] = {}
     if sampling is not None:
         chosen["sampling"] = sampling.settings()
+        if noise is not None:
+            chosen["noise"] = noise.settings()
+        if switching is not None:
+            chosen["switching"] = switching.settings() | switching.report(network)
         if error_estimate:  # exact: a discrete map and matrix exponentials
             extra["accuracy"], extra["estimate_time"] = 0.0, 0.0
     elif error_estimate:
@@ -367,8 +395,17 @@ def _result(
         "choice": chosen["why"],
         "engine_options": chosen["options"],
     }
-    if "sampling" in chosen:
-        settings["sampling"] = chosen["sampling"]
+    for key in ("sampling", "noise", "switching"):
+        if key in chosen:
+            settings[key] = chosen[key]
+    unreached = chosen.get("switching", {}).get("union", [])
+    if unreached and status is not Status.DIVERGED:
+        shown = ", ".join(str(k) for k in unreached[:10])
+        message += (
+            f"; agent(s) {shown}{' ...' if len(unreached) > 10 else ''} are never reached from "
+            "the root set by the schedule's networks (nor by their union), so they cannot "
+            "synchronize"
+        )
     return Simulation(
         t=out.t,
         x=x,

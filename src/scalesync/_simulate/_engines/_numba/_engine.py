@@ -11,7 +11,7 @@ import itertools
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -362,7 +362,7 @@ def _permuted(sampling: Any, perm: NDArray[np.int64] | None) -> Any:
     """The clocks of a sampled-data run in the kernel's numbering."""
     if sampling is None or perm is None:
         return sampling
-    return replace(sampling, offsets=sampling.offsets[perm], seeds=sampling.seeds[perm])
+    return sampling.permuted(perm)
 
 
 def _unpermute(rows: Array, perm: NDArray[np.int64], axis: int = 0) -> Array:

@@ -62,7 +62,7 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_sampled",)):
         lev = np.asarray(setup.levels, dtype=np.float64)
         S0 = np.clip(xc0 @ ctrl[0].F_c.T, -lev, lev)
         G0 = xc0 @ ctrl[0].H_c.T + S0 @ ctrl[0].E_c.T
-        rng = np.asarray(sampling.seeds, dtype=np.float64)
+        rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
         state = (two(chi + eps), two(xc0), two(xc0), two(S0), two(G0),
                  two(np.zeros(N)), two(np.zeros(N)), two(rng))  # fmt: skip
         maps = (phi, gam, aug, np.empty((n, n)), np.empty((n, m)), *scratch)
@@ -74,7 +74,17 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_sampled",)):
         prm = np.array([h, float(sampling.jitter), float(setup.partial)])
         clock = np.array([0.0, 0.0, -1.0])
         scr = (np.empty((N, p)), np.empty(N), np.empty(p), np.empty(g), np.empty((N, n)))
-        work = (state, maps, gains, net, prm, clock, scr)
+        graphs = [sparse.csr_array(a) for a in sampling.graphs]
+        for a in graphs:
+            a.sort_indices()
+        ptr = np.ascontiguousarray(np.stack([a.indptr.astype(np.int64) for a in graphs]))
+        base = np.cumsum([0] + [a.nnz for a in graphs])[:-1].astype(np.int64)
+        ptr += base[:, None]
+        reads = (ptr, np.concatenate([a.indices for a in graphs]).astype(np.int64),
+                 np.concatenate([a.data for a in graphs]).astype(np.float64),
+                 np.asarray(sampling.starts, dtype=np.float64),
+                 np.array([sampling.cycle, sampling.link_failure, sampling.noise]))  # fmt: skip
+        work = (state, maps, gains, net, prm, clock, scr, reads)
         module.first_samples(work)
         return work, float(setup.t_final)
 
@@ -157,12 +167,43 @@ def zoh_into(aug, tau, phi, gam, E, T1, T2):
 
 
 @njit(cache=True)
+def uniform(rng, i, k):
+    """The next number of agent i's stream k (0: jitter, 1: noise, 2: links), uniform
+    on (0, 1)."""
+    rng[i, k] = (rng[i, k] * MULTIPLIER) % MODULUS
+    return rng[i, k] / MODULUS
+
+
+@njit(cache=True)
 def draw(rng, i, jitter):
     """The next jitter of agent i, uniform on [0, jitter)."""
     if jitter <= 0.0:
         return 0.0
-    rng[i] = (rng[i] * MULTIPLIER) % MODULUS
-    return jitter * (rng[i] - 1.0) / (MODULUS - 1.0)
+    return jitter * uniform(rng, i, 0)
+
+
+@njit(cache=True)
+def normal(rng, i):
+    """A standard normal number from agent i's noise stream (Box-Muller)."""
+    u1 = uniform(rng, i, 1)
+    u2 = uniform(rng, i, 1)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
+def active_graph(starts, cycle, t):
+    """The schedule's graph at time t (pieces from ``starts``, cycling when cycle > 0)."""
+    tau = t
+    if cycle > 0.0:
+        tau = t - cycle * math.floor(t / cycle)
+        if cycle - tau <= 1e-12 * max(1.0, abs(t)):
+            tau = 0.0
+    k = 0
+    slack = 1e-12 * max(1.0, abs(t))
+    for q in range(starts.size):
+        if starts[q] <= tau + slack:
+            k = q
+    return k
 
 
 @njit(cache=True)
@@ -170,7 +211,9 @@ def sample(work, d, t):
     """Every agent whose sample falls at t (in buffer d) publishes, then reads and updates."""
     X, Cx, Q, S, G, tn, kc, rng = work[0]
     Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
-    indptr, indices, data, iota, offs = work[3]
+    iota, offs = work[3][3], work[3][4]
+    ptr, indices, data, starts, rd = work[7]
+    failing, sigma = rd[1], rd[2]
     period, jitter = work[4][0], work[4][1]
     Y, due, zb, zh = work[6][0], work[6][1], work[6][2], work[6][3]
     N = X.shape[1]
@@ -204,20 +247,27 @@ def sample(work, d, t):
             for q in range(n):
                 v += Cout[r, q] * X[d, i, q]
             Y[i, r] = v
+    graph = active_graph(starts, rd[0], t)
     for i in range(N):
         if due[i] == 0.0:
             continue
+        # zeta_bar = iota y_i + sum_j a_ij (y_i - y_j), zeta_hat = sum_j a_ij (xi_i - xi_j)
         for r in range(p):
-            zb[r] = 0.0
+            zb[r] = iota[i] * Y[i, r]
         for r in range(g):
-            zh[r] = -iota[i] * G[d, i, r]
-        for e in range(indptr[i], indptr[i + 1]):
+            zh[r] = 0.0
+        for e in range(ptr[graph, i], ptr[graph, i + 1]):
+            if failing > 0.0 and uniform(rng[d], i, 2) < failing:
+                continue  # the link is down at this sample
             j = indices[e]
             w = data[e]
             for r in range(p):
-                zb[r] += w * Y[j, r]
+                zb[r] += w * (Y[i, r] - Y[j, r])
             for r in range(g):
-                zh[r] += w * G[d, j, r]
+                zh[r] += w * (G[d, i, r] - G[d, j, r])
+        if sigma > 0.0:
+            for r in range(p):
+                zb[r] += sigma * normal(rng[d], i)
         k = 1 if iota[i] > 0.0 else 0
         for r in range(nc):
             v = 0.0
@@ -305,7 +355,8 @@ def attempt(work, st, ctl, h, PR):
             G[d, i, q] = G[c, i, q]
         tn[d, i] = tn[c, i]
         kc[d, i] = kc[c, i]
-        rng[d, i] = rng[c, i]
+        for q in range(rng.shape[2]):
+            rng[d, i, q] = rng[c, i, q]
     sample(work, d, work[5][0] + h)
     big = 0.0
     for i in range(N):

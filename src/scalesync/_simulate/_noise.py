@@ -1,0 +1,75 @@
+"""``Noise``: what the sampled agents read is noisy.
+
+Measurement noise enters where a digital controller reads its sensors: at its samples.
+Each sample of each agent's ``ζ̄`` (its relative output measurement) gets independent
+Gaussian noise, drawn from the run's seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Noise", "check_noise"]
+
+
+def _intensity(value: Any, name: str) -> float:
+    if isinstance(value, str | bool | np.bool_):
+        raise ValueError(f"`{name}` must be a number >= 0 (a standard deviation); got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"`{name}` must be a number >= 0 (a standard deviation); got {value!r}"
+        ) from exc
+    if not (np.isfinite(out) and out >= 0.0):
+        raise ValueError(
+            f"`{name}` must be a finite number >= 0 (a standard deviation); got {value!r}"
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Additive measurement noise on what each agent reads at its samples.
+
+    Parameters
+    ----------
+    measurement : float
+        Standard deviation of the Gaussian noise added to every component of every
+        sample of ``ζ̄_i`` (an agent's relative output measurement), independently; in the
+        units of ``y``.
+
+    Notes
+    -----
+    Noise needs ``sampling=``: it enters at the samples. With noise the synchronization
+    error no longer goes to 0; it enters a band and stays there. ``sim.noise_band()``
+    measures that band and when the error entered it.
+
+    Examples
+    --------
+    >>> import scalesync as ss
+    >>> ss.Noise(measurement=1e-3)
+    Noise(measurement=0.001)
+    """
+
+    measurement: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "measurement", _intensity(self.measurement, "measurement"))
+
+    def settings(self) -> dict[str, Any]:
+        """What a result records about the noise."""
+        return {"measurement": self.measurement}
+
+
+def check_noise(noise: Any) -> Noise | None:
+    """``noise``: None or a :class:`Noise`."""
+    if noise is None or isinstance(noise, Noise):
+        return noise
+    raise TypeError(
+        f"`noise` must be a scalesync.Noise; got {type(noise).__name__}: pass "
+        "noise=ss.Noise(measurement=...)"
+    )
