@@ -4,7 +4,11 @@ Each agent samples every ``period`` from its own offset (plus a random jitter wh
 at a sample it publishes its message ``ξ[k]`` and applies ``σ(u[k])`` to its agent until
 the next one, then reads ``ζ̄[k]`` and ``ζ̂[k]`` and updates its controller by the exact
 discretization (:class:`scalesync.DiscreteController`). Agents sampling at the same instant
-all publish before any of them reads. Between samples every agent is linear with a held
+all publish before any of them reads. What an agent reads comes from the schedule's graph
+active at its sample (:class:`scalesync.Switching`), without the links that are down at
+that sample, and with its measurement noise (:class:`scalesync.Noise`); each agent draws
+its jitter, noise and link failures from its own three streams of Park-Miller's
+generator, seeded by the host. Between samples every agent is linear with a held
 input, so its state is advanced exactly, ``x̃(t + τ) = exp(A τ) x̃(t) + ∫_0^τ exp(A s) ds
 B σ``: one small matrix exponential per distinct interval, nothing integrated.
 
