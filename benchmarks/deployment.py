@@ -79,9 +79,15 @@ def margins(number: int, folder: Path) -> dict:
         "table": m.table(),
         "wall": m.wall_time,
         "rows": [
-            {"family": r.family, "n_agents": r.n_agents, "value": r.value,
-             "failing": r.failing, "beyond": r.beyond, "runs": r.runs,
-             "max_in_degree": r.max_in_degree}  # fmt: skip
+            {
+                "family": r.family,
+                "n_agents": r.n_agents,
+                "value": r.value,
+                "failing": r.failing,
+                "beyond": r.beyond,
+                "runs": r.runs,
+                "max_in_degree": r.max_in_degree,
+            }
             for r in m.rows
         ],
         "flatness": {f: m.flatness(f) for f in m.families},
