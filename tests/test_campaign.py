@@ -21,6 +21,7 @@ from scalesync._cli import main
 from scalesync._toml import ScenarioError
 from scalesync.campaigns import (
     BUILTIN,
+    campaign_for,
     load_campaign,
     open_campaign,
     report,
@@ -388,3 +389,48 @@ def test_campaign_of_an_existing_design_round_trips():
     assert task.family_params == {"n_roots": 2}
     record = run_task(task)
     assert record["status"] == "synchronized", record["message"]
+
+
+SAMPLED = (
+    SMALL.replace("rho = [1.0]", "rho = [1.0]\nsampling_period = [0.2, 0.9]")
+    .replace('families = ["paper", "random_tree"]', 'families = ["paper"]')
+    .replace("ic_magnitudes = [1, 10]", "ic_magnitudes = [1]")
+)
+
+
+def test_sampling_periods_are_an_axis_with_matched_draws():
+    """Each period is a run of its own, keyed by ``h``, on the same network and initial
+    states as the other periods; the file round-trips through ``campaign_for``."""
+    spec = parse_campaign(SAMPLED, "sampled.toml")
+    tasks = spec.tasks()
+    assert spec.sampling_periods == (0.2, 0.9) and len(tasks) == 2 * 2
+    by_h = {}
+    for t in tasks:
+        by_h.setdefault(t.sampling_period, []).append(t)
+    assert sorted(by_h) == [0.2, 0.9]
+    assert "/h=0.2/" in by_h[0.2][0].key
+    assert [t.spawn_key for t in by_h[0.2]] == [t.spawn_key for t in by_h[0.9]]
+    plain = parse_campaign(SMALL, "small.toml").tasks()
+    assert all(t.sampling_period is None and "/h=" not in t.key for t in plain)
+    import scalesync as ss
+
+    again = campaign_for(ss.design(ss.example(1).agent), name="x", seed=1,
+                         families={"paper": {}}, sizes=(3,), seeds=1, ic_magnitudes=(1.0,),
+                         sampling_periods=(0.1, 0.3))  # fmt: skip
+    assert again.sampling_periods == (0.1, 0.3) and len(again.tasks()) == 2
+    for bad, match in (("[0.2, -0.1]", "entries must be > 0"), ('["fast"]', "must be floats")):
+        with pytest.raises(ScenarioError, match=match):
+            parse_campaign(SAMPLED.replace("[0.2, 0.9]", bad), "sampled.toml")
+
+
+def test_a_sampled_campaign_reports_its_margin(tmp_path):
+    """Example 1 on the paper's 3-agent network converges at h = 0.2 and not at 0.9
+    (measured margin 0.53): the report's margin table and figure say 0.2 / 0.9."""
+    c = sweep(_write(tmp_path, SAMPLED), out=tmp_path / "r", progress=False)
+    recs = c.records()
+    assert {r["sampling_period"] for r in recs} == {0.2, 0.9}
+    assert all(r["converged"] == (r["sampling_period"] == 0.2) for r in recs)
+    page = report(c).read_text()
+    assert "Sampling-period margins" in page
+    assert "<td>paper</td><td>3</td><td>0.2</td><td>0.9</td>" in page
+    assert (c.folder / "report" / "sampling_margin_vs_n.png").stat().st_size > 1000

@@ -100,6 +100,8 @@ def spec_to_toml(spec: CampaignSpec) -> str:
         f"ic_magnitudes = {_toml_value(list(spec.ic_magnitudes))}",
         f"rho = {_toml_value(list(spec.rhos))}",
     ]
+    if spec.sampling_periods:
+        lines.append(f"sampling_period = {_toml_value(list(spec.sampling_periods))}")
     for family, params in spec.families.items():
         if params:
             lines += ["", f"[families.{family}]"]

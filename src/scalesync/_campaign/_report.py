@@ -3,7 +3,8 @@
 Figures (PNG): settling time against N per family (median and range of the converged
 runs, with the median network floor ``ln(1/tol)/min Re λ(L̄)`` and the median input floor
 of :func:`scalesync.input_floor`), the success rate per
-family and initial-condition magnitude, and the distribution of settling times. The HTML
+family and initial-condition magnitude, the distribution of settling times and, for a
+campaign with sampling periods, the sampling-period margin against N per family. The HTML
 page embeds them (base64), so it is one self-contained file that opens in any browser.
 """
 
@@ -129,6 +130,42 @@ def _fig_distribution(records: list[dict[str, Any]], path: Path) -> Path:
     return _save(fig, path)
 
 
+def sampling_margins(records: list[dict[str, Any]]) -> list[tuple[str, int, float, float]]:
+    """Per family and size, on the campaign's grid of sampling periods: the largest period
+    up to which every run converged (nan: not even the smallest), and the smallest at which
+    some run did not (inf: none did not). Continuous runs are left out."""
+    cells: dict[tuple[str, int], dict[float, list[bool]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        if r.get("sampling_period") is not None:
+            h = float(r["sampling_period"])
+            cells[(r["family"], int(r["n_agents"]))][h].append(bool(r["converged"]))
+    out = []
+    for (family, N), by_h in sorted(cells.items()):
+        margin, failing = math.nan, math.inf
+        for h in sorted(by_h):
+            if not all(by_h[h]):
+                failing = h
+                break
+            margin = h
+        out.append((family, N, margin, failing))
+    return out
+
+
+def _fig_margins(margins: list[tuple[str, int, float, float]], path: Path) -> Path:
+    """The sampling-period margin against N per family: a scale-free margin is flat."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for family in sorted({m[0] for m in margins}):
+        rows = [m for m in margins if m[0] == family]
+        ax.plot([m[1] for m in rows], [m[2] for m in rows], "o-", label=family)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("agents N")
+    ax.set_ylabel("sampling-period margin (grid)")
+    ax.legend()
+    return _save(fig, path)
+
+
 def _save(fig: Any, path: Path) -> Path:
     plt = _pyplot()
     fig.tight_layout()
@@ -178,8 +215,13 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-#: The report's figures, in the order they appear.
-_FIGURES = ("settling_time_vs_n.png", "success_rate.png", "settling_time_distribution.png")
+#: The report's figures, in the order they appear (the last only with sampling periods).
+_FIGURES = (
+    "settling_time_vs_n.png",
+    "success_rate.png",
+    "settling_time_distribution.png",
+    "sampling_margin_vs_n.png",
+)
 
 
 def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) -> Path:
@@ -213,6 +255,20 @@ def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) ->
             _fig_distribution(records, folder / _FIGURES[2]),
         ),
     ]
+    margins = sampling_margins(records)
+    margin_html = ""
+    if margins:
+        figures.append(
+            (
+                "Sampling-period margin against N: the largest period of the sweep up to which "
+                "every run converged",
+                _fig_margins(margins, folder / _FIGURES[3]),
+            )
+        )
+        rows = [[f, str(N), f"{m:g}", f"{x:g}"] for f, N, m, x in margins]
+        margin_html = "<h2>Sampling-period margins</h2>" + _table(
+            ["family", "N", "margin (every run converged)", "first period with a failure"], rows
+        )
     failed = [r for r in records if not r["converged"]]
     images = "".join(
         f'<figure><img alt="{html.escape(title)}" src="data:image/png;base64,'
@@ -237,6 +293,7 @@ Tolerance {camp.spec.simulation["tol"]:g} on the relative synchronization error;
 entries ±U(M/10, M) for magnitude M; ρ ∈ {{{", ".join(f"{r:g}" for r in camp.spec.rhos)}}}.</p>
 <h2>Per family</h2>
 {_table(_FAMILY_HEADER, _family_rows(records))}
+{margin_html}
 <h2>Figures</h2>
 {images}
 <h2>Runs that did not converge ({len(failed)})</h2>

@@ -35,6 +35,7 @@ RECORD_FIELDS: tuple[str, ...] = (
     "n_edges",
     "ic_magnitude",
     "rho",
+    "sampling_period",
     "rep",
     "status",
     "converged",
@@ -85,6 +86,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
         "n_agents": task.n_agents,
         "ic_magnitude": task.ic_magnitude,
         "rho": task.rho,
+        "sampling_period": task.sampling_period,
         "rep": task.rep,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
@@ -115,7 +117,7 @@ def _worker_memory_limit() -> float | None:
 
 def _run_into(task: RunTask, record: dict[str, Any]) -> None:
     """Build, simulate and measure one run; fill ``record``. Raises on any problem."""
-    from .._simulate import simulate
+    from .._simulate import Sampling, simulate
     from ._families import FAMILIES
 
     sim_opts = dict(task.simulation)
@@ -135,6 +137,7 @@ def _run_into(task: RunTask, record: dict[str, Any]) -> None:
         seed=ic_seed,
         ic_size=(M / 10.0, M),
         progress=False,
+        sampling=None if task.sampling_period is None else Sampling(period=task.sampling_period),
         **sim_opts,
     )
     rel = sim.sync_error(relative=True)

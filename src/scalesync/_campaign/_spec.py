@@ -19,6 +19,7 @@
     seeds = 3               # repetitions of each (family, size, magnitude, ρ)
     ic_magnitudes = [1, 10, 100]   # magnitude M: entries ±U(M/10, M)
     rho = [0.1, 1.0, 10.0]
+    sampling_period = [0.1, 0.3]   # optional: sampled-data controllers at each period
 
     [families.random_tree]  # optional parameters of each family
     extra_edges_per_agent = 1.0
@@ -32,7 +33,8 @@
 
 A run's seeds derive from the campaign seed and its key without ρ, so runs that differ only
 in ρ — and the same run of two campaigns with the same seed, e.g. two designs — see the
-same network and initial conditions. A run's key is ``family/N=../ic=../rho=../rep=..``;
+same network and initial conditions (and so do runs that differ only in the sampling
+period). A run's key is ``family/N=../ic=../rho=..(/h=..)/rep=..``;
 together with a hash of everything that
 determines its result (model, design options, family parameters, simulation settings and
 the campaign seed) it identifies the run in the store, so rerunning a campaign skips what is
@@ -42,6 +44,7 @@ stored and a changed setting reruns exactly the runs it affects.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from dataclasses import dataclass, field
 from importlib import resources
@@ -63,7 +66,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "campaign": ("name", "seed", "trajectories"),
     "agent": AGENT_KEYS,
     "design": DESIGN_KEYS,
-    "sweep": ("families", "sizes", "seeds", "ic_magnitudes", "rho"),
+    "sweep": ("families", "sizes", "seeds", "ic_magnitudes", "rho", "sampling_period"),
     "families": ("*",),
     "simulation": (
         "t_final",
@@ -113,6 +116,7 @@ class RunTask:
     seed_entropy: int
     spawn_key: tuple[int, ...]
     trajectory_dir: str | None = None
+    sampling_period: float | None = None  # None: continuous-time controllers
 
     def seeds(self) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
         """Independent seeds for the network and the initial conditions of this run."""
@@ -153,6 +157,7 @@ class CampaignSpec:
     trajectories: bool = False
     source_text: str = field(default="", repr=False)
     source_path: str = ""
+    sampling_periods: tuple[float, ...] = ()  # empty: continuous-time controllers only
 
     def tasks(self, *, trajectory_dir: str | None = None) -> list[RunTask]:
         """Every run of the campaign, in a fixed order."""
@@ -160,36 +165,39 @@ class CampaignSpec:
         for family, params in self.families.items():
             for N in self.sizes:
                 for M in self.ic_magnitudes:
-                    for rho in self.rhos:
-                        for rep in range(self.seeds):
-                            draw = f"{family}/N={N}/ic={M:g}/rep={rep}"
-                            key = f"{family}/N={N}/ic={M:g}/rho={rho:g}/rep={rep}"
-                            config = {
-                                "agent": self.agent,
-                                "design": self.design,
-                                "family_params": params,
-                                "simulation": self.simulation,
-                                "seed": self.seed,
-                            }
-                            blob = json.dumps(_canonical(config), sort_keys=True).encode()
-                            out.append(
-                                RunTask(
-                                    key=key,
-                                    config_hash=hashlib.sha256(blob).hexdigest()[:16],
-                                    family=family,
-                                    family_params=dict(params),
-                                    n_agents=N,
-                                    ic_magnitude=float(M),
-                                    rho=float(rho),
-                                    rep=rep,
-                                    agent=self.agent,
-                                    design=self.design,
-                                    simulation=self.simulation,
-                                    seed_entropy=self.seed,
-                                    spawn_key=_spawn_key(draw),
-                                    trajectory_dir=trajectory_dir if self.trajectories else None,
-                                )
+                    for rho, h, rep in itertools.product(
+                        self.rhos, self.sampling_periods or (None,), range(self.seeds)
+                    ):
+                        draw = f"{family}/N={N}/ic={M:g}/rep={rep}"
+                        clock = "" if h is None else f"/h={h:g}"
+                        key = f"{family}/N={N}/ic={M:g}/rho={rho:g}{clock}/rep={rep}"
+                        config = {
+                            "agent": self.agent,
+                            "design": self.design,
+                            "family_params": params,
+                            "simulation": self.simulation,
+                            "seed": self.seed,
+                        }
+                        blob = json.dumps(_canonical(config), sort_keys=True).encode()
+                        out.append(
+                            RunTask(
+                                key=key,
+                                config_hash=hashlib.sha256(blob).hexdigest()[:16],
+                                family=family,
+                                family_params=dict(params),
+                                n_agents=N,
+                                ic_magnitude=float(M),
+                                rho=float(rho),
+                                rep=rep,
+                                agent=self.agent,
+                                design=self.design,
+                                simulation=self.simulation,
+                                seed_entropy=self.seed,
+                                spawn_key=_spawn_key(draw),
+                                trajectory_dir=trajectory_dir if self.trajectories else None,
+                                sampling_period=h,
                             )
+                        )
         return out
 
 
@@ -288,12 +296,18 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
             "sweep", "ic_magnitudes", f"entries beyond {LARGEST_STATE:g} overflow float64"
         )
     rhos = _positive_list(src, data, "rho", float)
-    runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos)
+    periods = (
+        _positive_list(src, data, "sampling_period", float)
+        if "sampling_period" in data["sweep"]
+        else ()
+    )
+    runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos) * max(1, len(periods))
     if runs > MAX_RUNS:
         raise src.error(
             "sweep",
             None,
-            f"the campaign defines {runs} runs (families × sizes × seeds × magnitudes × ρ); "
+            f"the campaign defines {runs} runs (families × sizes × seeds × magnitudes × ρ "
+            "× sampling periods); "
             f"at most {MAX_RUNS} per campaign: split it into several",
         )
     sim = dict(_SIM_DEFAULTS)
@@ -316,6 +330,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         trajectories=trajectories,
         source_text=text,
         source_path=str(p),
+        sampling_periods=periods,
     )
 
 
@@ -348,6 +363,7 @@ def campaign_for(
     seeds: int,
     ic_magnitudes: tuple[float, ...],
     simulation: dict[str, Any] | None = None,
+    sampling_periods: tuple[float, ...] = (),
 ) -> CampaignSpec:
     """A campaign of one existing :class:`~scalesync.Design` (its gains, c, ρ) from Python."""
     g = design.gains.as_dict()
@@ -368,6 +384,7 @@ def campaign_for(
         ic_magnitudes=tuple(float(m) for m in ic_magnitudes),
         rhos=(float(design.rho),),
         simulation=sim,
+        sampling_periods=tuple(float(h) for h in sampling_periods),
     )
     text = spec_to_toml(spec)
     return parse_campaign(text, f"{name}.toml")

@@ -30,6 +30,7 @@ _TYPES = {
     "njev": "INTEGER",
     "ic_magnitude": "REAL",
     "rho": "REAL",
+    "sampling_period": "REAL",
     "final_error": "REAL",
     "peak_error": "REAL",
     "settling_time": "REAL",
