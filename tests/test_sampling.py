@@ -361,6 +361,23 @@ def test_margin_refuses_bad_input_before_any_run():
         ss.margin(d, "sampling_period", floor=1.0, ceiling=0.5)
     with pytest.raises(TypeError, match=r"`design` must be a scalesync\.Design"):
         ss.margin("design", "sampling_period")
+    with pytest.raises(ValueError, match="'link_failure' acts at the agents' samples"):
+        ss.margin(d, "link_failure")
+    with pytest.raises(ValueError, match="a probability for 'link_failure': below 1"):
+        ss.margin(d, "link_failure", sampling=ss.Sampling(period=0.3), ceiling=1.5)
+
+
+def test_link_failure_margin_brackets_the_probability():
+    """Example 1 on the paper's 3-agent network, clocks of period 0.3: every run
+    synchronizes at the margin's probability and one does not at ``failing`` (measured
+    0.64 and 0.67), which lies within 10 % above it."""
+    d = ss.design(ss.example(1).agent)
+    clocks = ss.Sampling(period=0.3)
+    m = ss.margin(d, "link_failure", families=["paper"], sizes=[3], seeds=1, rtol=0.1,
+                  sampling=clocks, progress=False)  # fmt: skip
+    (row,) = m.rows
+    assert 0.0 < row.value < row.failing <= min(0.99, row.value * 1.1 * (1 + 1e-12))
+    assert m.parameter == "link_failure"
 
 
 def _edge(i, j, N=3):

@@ -26,6 +26,12 @@ __all__ = ["PARAMETERS", "Margin", "MarginRow", "margin"]
 #: The parameters :func:`margin` searches, with what each means.
 PARAMETERS: dict[str, str] = {
     "sampling_period": "the period of every agent's digital clock (zero-order hold)",
+    "link_failure": "the probability that a link is down at a sample (with `sampling`)",
+}
+#: Each parameter's search limits (floor, ceiling) when not given.
+_LIMITS: dict[str, tuple[float, float]] = {
+    "sampling_period": (1e-4, 100.0),
+    "link_failure": (1e-3, 0.99),
 }
 #: A run synchronizes when its relative error reaches this within its horizon.
 LEVEL = 1e-3
@@ -189,17 +195,28 @@ def _search(
 
 
 def _failure(
-    design: Design, cases: list[Any], value: float, *, ic_size: Sequence[float], count: list[int]
+    design: Design,
+    cases: list[Any],
+    value: float,
+    *,
+    parameter: str,
+    sampling: Any,
+    ic_size: Sequence[float],
+    count: list[int],
 ) -> str:
-    """``""`` when every case synchronizes with the sampling period ``value``, else what
-    the first one that did not did instead; ``count[0]`` counts the runs."""
-    from ._simulate import Sampling, simulate
+    """``""`` when every case synchronizes with ``parameter`` at ``value``, else what the
+    first one that did not did instead; ``count[0]`` counts the runs."""
+    from ._simulate import Sampling, Switching, simulate
 
+    if parameter == "sampling_period":
+        clocks, switching = Sampling(period=value), None
+    else:
+        clocks, switching = sampling, Switching(link_failure=value)
     for net, run_seed, horizon in cases:
         count[0] += 1
         sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
-                       ic_size=ic_size, sampling=Sampling(period=value), progress=False,
-                       error_estimate=False)  # fmt: skip
+                       ic_size=ic_size, progress=False, error_estimate=False,
+                       sampling=clocks, switching=switching)  # fmt: skip
         what = _outcome(sim)
         if what:
             return what
@@ -216,8 +233,9 @@ def margin(
     seed: int = 0,
     rtol: float = 0.02,
     start: float | None = None,
-    floor: float = 1e-4,
-    ceiling: float = 100.0,
+    floor: float | None = None,
+    ceiling: float | None = None,
+    sampling: Any = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     family_params: dict[str, dict[str, Any]] | None = None,
     progress: bool = True,
@@ -232,8 +250,9 @@ def margin(
     Parameters
     ----------
     design : Design
-    parameter : {"sampling_period"}
-        What to search (see :data:`PARAMETERS`).
+    parameter : {"sampling_period", "link_failure"}
+        What to search (see :data:`PARAMETERS`). ``"link_failure"``: the probability that
+        each link is down at each sample, with the clocks of ``sampling``.
     families : sequence of str
         Network families (:data:`scalesync.campaigns.FAMILIES`).
     sizes : sequence of int
@@ -245,11 +264,14 @@ def margin(
     rtol : float, default 0.02
         Relative width of the final bracket.
     start : float, optional
-        Where the bracketing starts (default: the linear-regime loop's fastest time
-        scale, ``1 / max(1, max |λ(A + B·feedback)|)``).
-    floor, ceiling : float
-        Limits of the search: a margin below ``floor`` is reported as ``nan``, one above
-        ``ceiling`` as ``ceiling`` with ``failing = inf``.
+        Where the bracketing starts (default for the period: the linear-regime loop's
+        fastest time scale, ``1 / max(1, max |λ(A + B·feedback)|)``; for link failures 0.1).
+    floor, ceiling : float, optional
+        Limits of the search (defaults: ``1e-4`` and ``100`` for the period, ``1e-3`` and
+        ``0.99`` for link failures): a margin below ``floor`` is reported as ``nan``, one
+        at ``ceiling`` as ``ceiling`` with ``failing = inf``.
+    sampling : Sampling, optional
+        The clocks of a ``"link_failure"`` search (required there).
     ic_size : (float, float)
         Size range of the drawn initial entries (as :func:`scalesync.simulate`'s).
     family_params : dict, optional
@@ -283,12 +305,26 @@ def margin(
         raise ValueError("`sizes` is empty: give at least one number of agents")
     seeds = as_count(seeds, "seeds")
     rtol = as_positive_float(rtol, "rtol")
-    floor = as_positive_float(floor, "floor")
-    ceiling = as_positive_float(ceiling, "ceiling")
+    floor = as_positive_float(_LIMITS[parameter][0] if floor is None else floor, "floor")
+    ceiling = as_positive_float(_LIMITS[parameter][1] if ceiling is None else ceiling, "ceiling")
+    if parameter == "link_failure":
+        from ._simulate import Sampling
+
+        if not isinstance(sampling, Sampling):
+            raise ValueError(
+                "parameter 'link_failure' acts at the agents' samples: pass "
+                "sampling=ss.Sampling(period=...)"
+            )
+        if ceiling >= 1.0:
+            raise ValueError(
+                f"`ceiling` is a probability for 'link_failure': below 1; got {ceiling}"
+            )
     if floor >= ceiling:
         raise ValueError(f"`floor` ({floor:g}) must be below `ceiling` ({ceiling:g})")
     params = dict(family_params or {})
-    if start is None:
+    if start is None and parameter == "link_failure":
+        start = 0.1
+    elif start is None:
         fastest = float(np.abs(design.linear_loop_eigenvalues).max())
         start = 1.0 / max(1.0, fastest)
     start = min(max(as_positive_float(start, "start"), floor), ceiling)
@@ -306,7 +342,8 @@ def margin(
                                 ic_size=ic_size, progress=False, error_estimate=False)  # fmt: skip
                 cases.append((net, run_seed, HORIZON * float(cont.t[-1])))
             count = [0]
-            fails = partial(_failure, design, cases, ic_size=ic_size, count=count)
+            fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
+                            ic_size=ic_size, count=count)  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
             row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0], degree)
