@@ -494,3 +494,28 @@ def test_noise_and_switching_need_sampling_and_the_same_agents():
                     switching=ss.Switching([_edge(1, 0, N=4)], dwell=1.0))  # fmt: skip
     with pytest.raises(TypeError, match=r"`noise` must be a scalesync\.Noise"):
         ss.simulate(d, net, seed=0, sampling=ss.Sampling(period=0.1), noise=1e-3)
+
+
+def test_simulate_batch_runs_sampled_networks_as_simulate_does():
+    """Each network of a sampled batch equals its own ``simulate(sampling=...)`` run with
+    the seed ``simulate_batch`` gives it: errors at the records, events and final states
+    (compiled, random clocks included)."""
+    d = ss.design(ss.example(1).agent)
+    nets = [ss.networks.random_tree(N, extra_edges=2, seed=N) for N in (4, 6, 9)]
+    clocks = ss.Sampling(period=0.2, offsets="random", jitter=0.02)
+    grid = np.linspace(0.0, 60.0, 7)
+    batch = ss.simulate_batch(d, nets, t_final=60.0, seed=4, t_eval=grid, until=1e-2,
+                              sampling=clocks)  # fmt: skip
+    assert batch.settings["method"] == "ZOH"
+    children = np.random.SeedSequence(4).spawn(3)
+    for b, net in enumerate(nets):
+        one = ss.simulate(d, net, t_final=60.0, seed=children[b], t_eval=grid, until=1e-2,
+                          sampling=clocks, progress=False)  # fmt: skip
+        rel = one.sync_error(relative=True)
+        on_grid = np.isin(one.t, grid)
+        np.testing.assert_allclose(batch.sync_error[b, : on_grid.sum()], rel[on_grid],
+                                   rtol=1e-12, atol=1e-15)  # fmt: skip
+        assert batch.statuses[b] == one.status
+        np.testing.assert_allclose(batch.x_final[b], one.x[-1], rtol=1e-10, atol=1e-10)
+        if one.status == "synchronized":
+            assert batch.t_event[b] == pytest.approx(one.t[-1], rel=1e-12)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,7 @@ from .._saturation import saturation_levels
 from .._validation import as_positive_float
 from ._coords import from_error, to_error
 from ._initial import draw_entries
+from ._model import ClosedLoop
 from ._options import (
     RunOptions,
     check_ic_size,
@@ -30,8 +31,52 @@ from ._options import (
     check_until,
     require_run_memory,
 )
+from ._sampling import Sampling, check_sampling
 
 __all__ = ["Batch", "simulate_batch"]
+
+
+def _sampled_batch(
+    design: Design,
+    level: Array,
+    nets: list[Network],
+    laps: list[Any],
+    W0: Array,
+    gstart: NDArray[np.int64],
+    scales: list[float],
+    options: RunOptions,
+    sampling: Sampling,
+    seeds: list[Any],
+) -> tuple[Array, Array, list[Any], Array, Array, NDArray[np.int64]]:
+    """Each network through the compiled sampled loop (one call each), in the shape of
+    :meth:`NumbaEngine.run_batch`'s results."""
+    from ._engines._numba._engine import NumbaEngine
+
+    engine = NumbaEngine()
+    grid = options.t_eval
+    assert grid is not None
+    B = len(nets)
+    final = np.empty_like(W0)
+    error = np.full((B, grid.size), np.nan)
+    codes, t_end, t_event = [], np.zeros(B), np.full(B, np.nan)
+    steps = np.zeros(B, dtype=np.int64)
+    for b, net in enumerate(nets):
+        loop = ClosedLoop(design, net, saturation=level)
+        clocks = sampling.resolve(net, seeds[b])
+        out = engine.integrate_rows(
+            loop, laps[b], W0[gstart[b] : gstart[b + 1]], scale=scales[b],
+            options=replace(options, sampling=clocks), record_states=False,
+        )  # fmt: skip
+        keep = np.isin(out.t, grid)
+        error[b, np.searchsorted(grid, out.t[keep])] = out.error[keep]
+        final[gstart[b] : gstart[b + 1]] = out.final
+        codes.append(out.status)
+        t_end[b] = out.t_end
+        if out.t_event is not None:
+            t_event[b] = out.t_event
+        steps[b] = out.n_steps
+    return final, error, codes, t_end, t_event, steps
+
 
 Array = NDArray[np.float64]
 
@@ -133,6 +178,7 @@ def simulate_batch(
     t_eval: Array | None = None,
     max_points: int = 201,
     saturation: float | Array = 1.0,
+    sampling: Sampling | None = None,
 ) -> Batch:
     """Simulate ``design`` on many independent networks at once (the compiled engine).
 
@@ -158,6 +204,11 @@ def simulate_batch(
     t_eval : array_like, optional
         Record times shared by all networks; default ``min(max_points, 201)`` points
         evenly spaced on ``[0, t_final]``.
+    sampling : Sampling, optional
+        Sampled-data controllers (method ``"ZOH"``, exact, as
+        ``simulate(sampling=...)``): each network runs on its own through the compiled
+        sampled loop, one call each (its random clocks drawn as ``simulate`` draws them
+        from the network's seed).
 
     Returns
     -------
@@ -189,6 +240,9 @@ def simulate_batch(
     max_points = check_max_points(max_points)
     ic_size = check_ic_size(ic_size)
     seed = check_seed(seed)
+    sampling = check_sampling(sampling)
+    if sampling is not None and sampling.random and seed is None:
+        raise ValueError("the sampling clocks are random: pass `seed=`")
     level = saturation_levels(saturation, design.agent.m)
     n = design.agent.n
     partial = design.coupling == "partial"
@@ -201,14 +255,16 @@ def simulate_batch(
         n_edges=sum(net.n_edges for net in nets),
         what=f"a batch of {B} networks",
     )
-    if initial is None:
-        if seed is None:
-            raise ValueError("pass `seed=` (an int) or `initial=` (one triple per network)")
+    children: list[Any] = []
+    if seed is not None:
         children = (
             seed.spawn(B)
             if isinstance(seed, np.random.SeedSequence)
             else np.random.SeedSequence(seed).spawn(B)
         )
+    if initial is None:
+        if seed is None:
+            raise ValueError("pass `seed=` (an int) or `initial=` (one triple per network)")
         initial = []
         for net, child in zip(nets, children, strict=True):
             rng = np.random.default_rng(child)
@@ -256,11 +312,22 @@ def simulate_batch(
     from ._engines._numba._engine import NumbaEngine  # imports Numba: only when it runs
 
     options = RunOptions(
-        t_final=t_final, method="RK45", rtol=rtol, atol=atol, t_eval=grid, until=until
+        t_final=t_final,
+        method="RK45" if sampling is None else "ZOH",
+        rtol=rtol,
+        atol=atol,
+        t_eval=grid,
+        until=until,
     )
-    final, error, codes, t_end, t_event, steps = NumbaEngine().run_batch(
-        design, level, Lbar, W0, gstart=gstart, scales=np.asarray(scales), options=options
-    )
+    if sampling is None:
+        final, error, codes, t_end, t_event, steps = NumbaEngine().run_batch(
+            design, level, Lbar, W0, gstart=gstart, scales=np.asarray(scales), options=options
+        )
+    else:
+        clock_seeds = children if sampling.random else [None] * B
+        final, error, codes, t_end, t_event, steps = _sampled_batch(
+            design, level, nets, laps, W0, gstart, scales, options, sampling, clock_seeds
+        )
     wall = time.perf_counter() - start
     statuses = np.array([c.label for c in codes])
     x_final, xr_final = [], []
@@ -286,7 +353,7 @@ def simulate_batch(
     settings: dict[str, Any] = {
         "engine": "numba",
         "t_final": t_final,
-        "method": "RK45",
+        "method": options.method,
         "rtol": rtol,
         "atol": atol,
         "until": until,
@@ -294,6 +361,8 @@ def simulate_batch(
         "ic_size": [float(v) for v in ic_size],
         "saturation": level.tolist(),
     }
+    if sampling is not None:
+        settings["sampling"] = sampling.settings()
     return Batch(
         t=grid,
         sync_error=error,
