@@ -21,8 +21,9 @@ Simulation
     :class:`ClosedLoop`, :data:`ENGINES`, :class:`StiffnessWarning`; the engines'
     contract and registry in :mod:`scalesync.engines`
 Deployment
-    :class:`Sampling`, :class:`Noise`, :class:`Switching` (``simulate(sampling=...,
-    noise=..., switching=...)``), :class:`Band`, :class:`DiscreteController`
+    :class:`Sampling`, :class:`Noise`, :class:`Switching`, :class:`Delay`
+    (``simulate(sampling=..., noise=..., switching=..., delay=...)``), :class:`Band`,
+    :class:`DiscreteController`
     (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`
 The paper
     :func:`example`, :class:`PaperExample`
@@ -62,6 +63,7 @@ from ._simulate import (
     Band,
     Batch,
     ClosedLoop,
+    Delay,
     Noise,
     Sampling,
     Simulation,
@@ -86,6 +88,7 @@ __all__ = [
     "ClassificationReport",
     "ClosedLoop",
     "Controller",
+    "Delay",
     "Design",
     "DimensionError",
     "DiscreteController",

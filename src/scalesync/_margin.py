@@ -27,11 +27,15 @@ __all__ = ["PARAMETERS", "Margin", "MarginRow", "margin"]
 PARAMETERS: dict[str, str] = {
     "sampling_period": "the period of every agent's digital clock (zero-order hold)",
     "link_failure": "the probability that a link is down at a sample (with `sampling`)",
+    "input_delay": "every agent's input delay (continuous-time controllers)",
+    "communication_delay": "every link's delay (continuous-time controllers)",
 }
 #: Each parameter's search limits (floor, ceiling) when not given.
 _LIMITS: dict[str, tuple[float, float]] = {
     "sampling_period": (1e-4, 100.0),
     "link_failure": (1e-3, 0.99),
+    "input_delay": (1e-4, 100.0),
+    "communication_delay": (1e-4, 100.0),
 }
 #: A run synchronizes when its relative error reaches this within its horizon.
 LEVEL = 1e-3
@@ -206,17 +210,22 @@ def _failure(
 ) -> str:
     """``""`` when every case synchronizes with ``parameter`` at ``value``, else what the
     first one that did not did instead; ``count[0]`` counts the runs."""
-    from ._simulate import Sampling, Switching, simulate
+    from ._simulate import Delay, Sampling, Switching, simulate
 
+    clocks, switching, delay = None, None, None
     if parameter == "sampling_period":
-        clocks, switching = Sampling(period=value), None
-    else:
+        clocks = Sampling(period=value)
+    elif parameter == "link_failure":
         clocks, switching = sampling, Switching(link_failure=value)
+    elif parameter == "input_delay":
+        delay = Delay(input=value)
+    else:
+        delay = Delay(communication=value)
     for net, run_seed, horizon in cases:
         count[0] += 1
         sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
                        ic_size=ic_size, progress=False, error_estimate=False,
-                       sampling=clocks, switching=switching)  # fmt: skip
+                       sampling=clocks, switching=switching, delay=delay)  # fmt: skip
         what = _outcome(sim)
         if what:
             return what
@@ -236,6 +245,7 @@ def margin(
     floor: float | None = None,
     ceiling: float | None = None,
     sampling: Any = None,
+    horizon: float = HORIZON,
     ic_size: Sequence[float] = (1.0, 10.0),
     family_params: dict[str, dict[str, Any]] | None = None,
     progress: bool = True,
@@ -244,15 +254,17 @@ def margin(
 
     For each family and size, ``seeds`` networks and initial states are drawn; each run
     synchronizes when its relative error reaches 1e-3 within ten times the time its
-    continuous loop takes to. The value is bracketed (from ``start``, doubling or halving)
+    continuous loop takes to (``horizon``). The value is bracketed (from ``start``,
+    doubling or halving)
     and bisected geometrically until the bracket's ratio is below ``1 + rtol``.
 
     Parameters
     ----------
     design : Design
-    parameter : {"sampling_period", "link_failure"}
+    parameter : {"sampling_period", "link_failure", "input_delay", "communication_delay"}
         What to search (see :data:`PARAMETERS`). ``"link_failure"``: the probability that
-        each link is down at each sample, with the clocks of ``sampling``.
+        each link is down at each sample, with the clocks of ``sampling``; the delays:
+        the same delay on every agent's input, or on every link.
     families : sequence of str
         Network families (:data:`scalesync.campaigns.FAMILIES`).
     sizes : sequence of int
@@ -272,6 +284,9 @@ def margin(
         at ``ceiling`` as ``ceiling`` with ``failing = inf``.
     sampling : Sampling, optional
         The clocks of a ``"link_failure"`` search (required there).
+    horizon : float, default 10
+        A run synchronizes when it reaches 1e-3 within this many times the time its
+        continuous loop takes to (near a margin convergence slows down).
     ic_size : (float, float)
         Size range of the drawn initial entries (as :func:`scalesync.simulate`'s).
     family_params : dict, optional
@@ -304,6 +319,7 @@ def margin(
     if not sizes_:
         raise ValueError("`sizes` is empty: give at least one number of agents")
     seeds = as_count(seeds, "seeds")
+    horizon = as_positive_float(horizon, "horizon")
     rtol = as_positive_float(rtol, "rtol")
     floor = as_positive_float(_LIMITS[parameter][0] if floor is None else floor, "floor")
     ceiling = as_positive_float(_LIMITS[parameter][1] if ceiling is None else ceiling, "ceiling")
@@ -340,7 +356,7 @@ def margin(
                 run_seed = int(ic_seed.generate_state(1)[0])
                 cont = simulate(design, net, t_final=1e6, seed=run_seed, until=LEVEL,
                                 ic_size=ic_size, progress=False, error_estimate=False)  # fmt: skip
-                cases.append((net, run_seed, HORIZON * float(cont.t[-1])))
+                cases.append((net, run_seed, horizon * float(cont.t[-1])))
             count = [0]
             fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
                             ic_size=ic_size, count=count)  # fmt: skip
@@ -360,7 +376,7 @@ def margin(
             "seed": seed,
             "rtol": rtol,
             "level": LEVEL,
-            "horizon": HORIZON,
+            "horizon": horizon,
             "ic_size": list(ic_size),
             "start": start,
         },

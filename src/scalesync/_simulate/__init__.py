@@ -2,6 +2,7 @@
 
 from ._batch import Batch, simulate_batch
 from ._choose import StiffnessWarning
+from ._delay import Delay
 from ._engines._registry import ENGINES
 from ._model import ClosedLoop
 from ._noise import Noise
@@ -15,6 +16,7 @@ __all__ = [
     "Band",
     "Batch",
     "ClosedLoop",
+    "Delay",
     "Noise",
     "Sampling",
     "Simulation",

@@ -11,9 +11,8 @@ from typing import Any
 from .._validation import as_count
 from ._engines._base import Engine
 from ._engines._registry import ENGINES, method_names
-from ._sampling import Sampling
 
-__all__ = ["check_method", "check_threads", "resolve_engine", "sampled_method"]
+__all__ = ["check_method", "check_threads", "resolve_engine", "special_method"]
 
 
 def resolve_engine(engine: Any) -> tuple[str, Engine | None]:
@@ -67,31 +66,53 @@ def check_method(engine: str, method: Any) -> None:
     )
 
 
-def sampled_method(engine: str, method: str, sampling: Sampling | None) -> tuple[str, str, str]:
-    """The engine and method of a sampled-data run (from the registry's ``sampling``
-    capability), and why; a continuous run's are returned as they are, with no reason."""
-    capable = [
-        (e, m) for e, info in ENGINES.items() for m, i in info.methods.items() if i.sampling
-    ]
-    if sampling is None:
-        owners = [engine] if engine != "auto" else list(ENGINES)
-        if any(
-            ENGINES[e].methods[method].sampling for e in owners if method in ENGINES[e].methods
-        ):
-            raise ValueError(
-                f"method {method!r} runs sampled-data controllers: pass "
-                "sampling=ss.Sampling(period=...), or another method for continuous ones"
-            )
-        return engine, method, ""
-    fits = [(e, m) for e, m in capable if engine in ("auto", e) and method in ("auto", m)]
-    if not fits:
-        names = ", ".join(f"engine={e!r}, method={m!r}" for e, m in capable)
+#: The loops that need a method of their own: the keyword that asks for one, the
+#: registry's capability, what it is and why such a method is chosen.
+_SPECIAL = {
+    "sampling": ("sampling", "sampled-data loops", "sampling=ss.Sampling(period=...)",
+                 "a sampled-data loop: the exact zero-order-hold method"),
+    "delay": ("delay", "loops with delays", "delay=ss.Delay(...)",
+              "a loop with delays: the method of steps on a history buffer"),
+}  # fmt: skip
+
+
+def special_method(
+    engine: str, method: str, *, sampling: Any = None, delay: Any = None
+) -> tuple[str, str, str]:
+    """The engine and method of a sampled-data or delayed run (from the registry's
+    capabilities), and why; any other run's are returned as they are, with no reason.
+
+    A method with one of these capabilities runs only such loops, and such a loop needs
+    one of them.
+    """
+    given = {"sampling": sampling is not None, "delay": delay is not None}
+    if all(given.values()):
         raise ValueError(
-            f"engine={engine!r}, method={method!r} runs continuous-time controllers only; "
-            f"`sampling` needs a method that runs sampled-data loops: {names} (or 'auto')"
+            "`sampling` and `delay` together are not simulated yet: a sampled loop's delays "
+            "would be its clocks' (pass one of them)"
         )
-    e, m = fits[0]
-    return e, m, "a sampled-data loop: the exact zero-order-hold method"
+    owners = [engine] if engine != "auto" else list(ENGINES)
+    for key, (flag, what, fix, why) in _SPECIAL.items():
+        capable = [
+            (e, m)
+            for e, info in ENGINES.items()
+            for m, i in info.methods.items()
+            if getattr(i, flag)
+        ]
+        if not given[key]:
+            if any(getattr(ENGINES[e].methods[method], flag) for e in owners
+                   if method in ENGINES[e].methods):  # fmt: skip
+                raise ValueError(f"method {method!r} runs {what}: pass {fix}, or another method")
+            continue
+        fits = [(e, m) for e, m in capable if engine in ("auto", e) and method in ("auto", m)]
+        if not fits:
+            names = ", ".join(f"engine={e!r}, method={m!r}" for e, m in capable)
+            raise ValueError(
+                f"engine={engine!r}, method={method!r} does not run {what}; `{key}` needs a "
+                f"method that does: {names} (or 'auto')"
+            )
+        return fits[0][0], fits[0][1], why
+    return engine, method, ""
 
 
 def check_threads(value: Any) -> int:

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._memory import require_memory
 from .._validation import as_count, as_positive_float
+from ._delay import ResolvedDelay
 from ._sampling import ResolvedSampling
 
 __all__ = [
@@ -63,6 +64,9 @@ class RunOptions:
     sampling : ResolvedSampling or None
         The agents' clocks of a sampled-data run (methods with the ``sampling``
         capability); None: continuous-time controllers.
+    delay : ResolvedDelay or None
+        The input and communication delays of a delayed run (methods with the ``delay``
+        capability); None: no delays.
     """
 
     t_final: float
@@ -77,6 +81,7 @@ class RunOptions:
     threads: int = 1
     progress: bool = False
     sampling: ResolvedSampling | None = None
+    delay: ResolvedDelay | None = None
 
 
 def check_level(level: Any, name: str) -> float:

@@ -20,8 +20,9 @@ from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_count, as_positive_float
 from ._accuracy import estimate_error
-from ._choices import check_method, check_threads, resolve_engine, sampled_method
+from ._choices import check_method, check_threads, resolve_engine, special_method
 from ._choose import choose, warn_if_stiff
+from ._delay import Delay, check_delay
 from ._engines._base import Engine, Start
 from ._engines._registry import ENGINES
 from ._initial import draw_entries
@@ -132,6 +133,7 @@ def simulate(
     sampling: Sampling | None = None,
     noise: Noise | None = None,
     switching: Switching | None = None,
+    delay: Delay | None = None,
 ) -> Simulation:
     """Simulate ``design`` on ``network``: N agents, their protocols and the exosystem.
 
@@ -226,6 +228,11 @@ def simulate(
         failures at each sample (needs ``sampling``); ``network`` supplies the agents and
         the root set. ``sim.settings["switching"]`` says which graphs satisfy Definition 1
         and whether their union does.
+    delay : Delay, optional
+        Constant input and communication delays, uniform, per agent or per edge (method
+        ``"DDE"``: Dormand-Prince by the method of steps on a history buffer, steps at most
+        the smallest delay); before ``t = 0`` every state holds its initial value. See
+        docs/deployment.md.
 
     Returns
     -------
@@ -278,7 +285,10 @@ def simulate(
         raise ValueError(
             f"{what} acts at the agents' samples: pass sampling=ss.Sampling(period=...) too"
         )
-    engine_name, method, sampled_why = sampled_method(engine_name, method, sampling)
+    delay = check_delay(delay)
+    engine_name, method, sampled_why = special_method(
+        engine_name, method, sampling=sampling, delay=delay
+    )
     loop = ClosedLoop(design, network, saturation=saturation_levels(saturation, design.agent.m))
     N, n, nc = loop.n_agents, loop.n, loop.n_controller
     require_run_memory(
@@ -293,6 +303,7 @@ def simulate(
         if sampling is None
         else sampling.resolve(network, seed, noise=noise, switching=switching)
     )
+    delays = None if delay is None else delay.resolve(network)
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
     requested = method
     engine_name, method, why, default_rtol = choose(
@@ -310,7 +321,7 @@ def simulate(
         )
     if sampled_why:
         why = sampled_why
-    if requested == "auto" and sampling is None:
+    if requested == "auto" and not sampled_why:
         warn_if_stiff(loop, engine_name, method)
     if rtol is None:
         rtol = default_rtol
@@ -333,6 +344,7 @@ def simulate(
         threads=threads,
         progress=progress,
         sampling=clocks,
+        delay=delays,
     )
     runner = instance if instance is not None else ENGINES[engine_name].engine()
     runner.require()
@@ -341,6 +353,8 @@ def simulate(
     wall = time.perf_counter() - began
     chosen = {"engine": engine_name, "why": why, "options": runner.options()}
     extra: dict[str, Any] = {}
+    if delay is not None:
+        chosen["delay"] = delay.settings()
     if sampling is not None:
         chosen["sampling"] = sampling.settings()
         if noise is not None:
@@ -395,7 +409,7 @@ def _result(
         "choice": chosen["why"],
         "engine_options": chosen["options"],
     }
-    for key in ("sampling", "noise", "switching"):
+    for key in ("sampling", "noise", "switching", "delay"):
         if key in chosen:
             settings[key] = chosen[key]
     unreached = chosen.get("switching", {}).get("union", [])

@@ -41,6 +41,8 @@ class MethodInfo:
         Uses the Jacobian (for stiff loops).
     sampling : bool
         Runs sampled-data loops (``simulate(sampling=...)``), and only those.
+    delay : bool
+        Runs loops with delays (``simulate(delay=...)``), and only those.
     summary : str
     target : str
         The import path (``"module:Class"``) of a compiled method's host side (see
@@ -57,6 +59,7 @@ class MethodInfo:
     gpu: bool = False
     implicit: bool = False
     sampling: bool = False
+    delay: bool = False
     target: str = ""
 
     def compiled(self) -> Any:
@@ -114,6 +117,10 @@ _ENGINES = [
                        "holds, exactly: each agent's exact discretization at its samples, "
                        "matrix exponentials between them", sampling=True,
                        target=f"{_N}._sampled:Sampled"),
+            MethodInfo("DDE", "numba", 1e-10, "input and communication delays: Dormand-Prince "
+                       "by the method of steps on a history buffer (cubic Hermite), steps at "
+                       "most the smallest delay", delay=True,
+                       target=f"{_N}._delayed:Delayed"),
         ],
     ),
     _engine(

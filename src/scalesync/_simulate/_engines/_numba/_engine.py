@@ -204,6 +204,7 @@ class NumbaEngine(Engine):
             ],
             design=design,
             sampling=_permuted(o.sampling, perm),
+            delay=_permuted(o.delay, perm),
         )
         work, h0 = method.work(setup, mod, PR, o.rtol, o.atol)
         adaptive = o.t_eval is None
@@ -236,11 +237,14 @@ class NumbaEngine(Engine):
         wall = code == _WALL_TIME
         status = Status.BUDGET if wall else Status.from_code(code)
         t_end = float(st[T])
+        why = method.failure(work)
         if status is not Status.SYNCHRONIZED:
             final = method.rows(work, st)
         message = status_message(status, t=t_end, t_final=o.t_final, bound=bound,
                                  max_steps=o.max_steps,
                                  max_wall_time=o.max_wall_time if wall else None)  # fmt: skip
+        if why is not None:
+            status, message = Status.FAILED, f"{why} (at t = {t_end:.6g})"
         got = int(rec_next[0])
         t_rec, err_rec = rec_t[:got].copy(), rec_err[:got].copy()
         states = rec_states[:got] if record_states else None
@@ -359,7 +363,8 @@ class NumbaEngine(Engine):
 
 
 def _permuted(sampling: Any, perm: NDArray[np.int64] | None) -> Any:
-    """The clocks of a sampled-data run in the kernel's numbering."""
+    """The clocks of a sampled-data run, or the delays of a delayed one, in the kernel's
+    numbering."""
     if sampling is None or perm is None:
         return sampling
     return sampling.permuted(perm)

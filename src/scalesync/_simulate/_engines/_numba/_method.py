@@ -77,6 +77,7 @@ class Setup:
     iota: Array | None = None  # root indicator per row (N,)
     design: Any = None  # the Design
     sampling: Any = None  # the run's resolved sampling (a sampled-data run), else None
+    delay: Any = None  # the run's resolved delays (a delayed run), else None
 
 
 class CompiledMethod(ABC):
@@ -126,6 +127,11 @@ class CompiledMethod(ABC):
     @abstractmethod
     def rows(self, work: Any, st: Array) -> Array:
         """The full rows at the current point (a new array)."""
+
+    def failure(self, work: Any) -> str | None:
+        """Why the method stopped the run itself, when it did (the run then ends as
+        ``failed`` with this message); None otherwise."""
+        return None
 
     def kinks(self, st: Array) -> int | None:
         """The saturation's switches the run located and stepped to (None: it does not

@@ -33,11 +33,12 @@ from scipy import sparse
 from ...._design._discrete import discretize
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
+from ._natural import to_rows
 
 __all__ = ["Sampled"]
 
 
-class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_sampled",)):
+class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_sampled")):
     """The sampled-data loop with zero-order holds, exactly."""
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
@@ -375,23 +376,6 @@ def attempt(work, st, ctl, h, PR):
 def accept(work, st, ctl, h, PR):
     """Nothing to add: the step was exact."""
     return 0.0
-
-
-@njit(cache=True)
-def to_rows(X, xc, partial, indptr, indices, data, out):
-    """Rows [χ, ε(, ξ)] from x̃ and x_c, with ξ = x̂ - L̄ χ."""
-    N, n = X.shape
-    off = xc.shape[1] - n
-    for i in range(N):
-        for q in range(n):
-            out[i, q] = xc[i, off + q]
-            out[i, n + q] = X[i, q] - xc[i, off + q]
-        if partial:
-            for q in range(n):
-                v = xc[i, q]
-                for e in range(indptr[i], indptr[i + 1]):
-                    v -= data[e] * xc[indices[e], off + q]
-                out[i, 2 * n + q] = v
 
 
 @njit(cache=True)

@@ -1,0 +1,448 @@
+"""``"DDE"``: input and communication delays, by the method of steps on a history buffer.
+
+Dormand-Prince 5(4) on each agent's ``[x̃, x_c]`` (``x̃ = x - x_r``), with SciPy's step-size
+control. A delayed value is read from the history of accepted points, each kept with its
+derivative, by cubic Hermite interpolation (the same interpolant gives records inside a
+step); before ``t = 0`` the history is the initial state. Every step is at most the
+smallest delay, so that a delayed time always lies in the past (the method of steps), and
+steps land on the points where the constant history's derivative jumps propagate
+(``k d`` for each delay ``d``, ``k <= 5``).
+
+The right-hand side reads, for agent ``i`` at time ``t``,
+
+    x̃_i' = A x̃_i + B σ(F_c x_c,i(t - τ_i)),
+    x_c,i' = A_c x_c,i + B_c σ(F_c x_c,i) + C_c ζ̄_i + D_c ζ̂_i,
+    ζ̄_i = ι_i C x̃_i + Σ_j a_ij C (x̃_i - x̃_j)(t - τ_ij),
+    ζ̂_i = Σ_j a_ij (ξ_i - ξ_j)(t - τ_ij),   ξ = H_c x_c + E_c σ(F_c x_c),
+
+with the matrices of :meth:`scalesync.Design.controller` (root agents' own). States are
+turned into the engine's error-coordinate rows for records. Everything after the
+``kernel`` line is kernel code (see :mod:`._cache`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+from scipy import integrate, sparse
+
+from ._loop import ATOL, CUR, RTOL
+from ._method import CompiledMethod, Setup
+from ._natural import to_rows
+
+__all__ = ["Delayed"]
+
+#: The history buffer holds at most this many bytes (its entries: the accepted points
+#: within the largest delay, each with its derivative).
+HISTORY_BYTES = 512 * 2**20
+
+
+class Delayed(CompiledMethod, name="DDE", generated=(), kernels=("_natural", "_delayed")):
+    """Delays by the method of steps: Dormand-Prince on a history buffer."""
+
+    def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
+        delay, design = setup.delay, setup.design
+        assert delay is not None and design is not None and setup.iota is not None
+        n, m = setup.n, setup.m
+        N = setup.rows.shape[0]
+        csr = setup.csr
+        Lbar = sparse.csr_array((csr.data, csr.indices, csr.indptr), shape=(N, N))
+        chi, eps = setup.rows[:, :n], setup.rows[:, n : 2 * n]
+        xc0 = chi if not setup.partial else np.hstack([setup.rows[:, 2 * n :] + Lbar @ chi, chi])
+        z0 = np.ascontiguousarray(np.hstack([chi + eps, xc0]))
+        S = z0.shape[1]
+        ctrl = [design.controller(root=r) for r in (False, True)]
+        stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
+                 for k in ("A_c", "B_c", "C_c", "D_c")]  # fmt: skip
+        c0 = ctrl[0]
+        mats = (design.agent.A.copy(), design.agent.B.copy(), design.agent.C.copy(), *stack,
+                c0.F_c.copy(), c0.H_c.copy(), c0.E_c.copy(),
+                np.asarray(setup.levels, dtype=np.float64))  # fmt: skip
+        adj = sparse.csr_array(delay.adjacency)
+        iota = np.asarray(setup.iota, dtype=np.float64)
+        net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
+               adj.data.astype(np.float64), np.ascontiguousarray(delay.communication),
+               np.ascontiguousarray(delay.input), iota)  # fmt: skip
+        entries = int(max(16, min(65536, HISTORY_BYTES // (16 * N * S))))
+        hist = (np.zeros(entries), np.zeros((entries, N, S)), np.zeros((entries, N, S)),
+                np.zeros(3, dtype=np.int64))  # fmt: skip
+        Z = np.zeros((2, N, S))
+        Z[0] = z0
+        K = np.zeros((7, N, S))
+        g, p = c0.H_c.shape[0], design.agent.C.shape[0]
+        scr = (np.zeros((N, S)), np.zeros(S), np.zeros(S), np.zeros(S), np.zeros(m),
+               np.zeros(p), np.zeros(g), np.zeros(g), np.zeros(g))  # fmt: skip
+        rk = integrate.RK45
+        tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
+        base = (csr.indptr, csr.indices, csr.data)
+        brk = delay.breaks(setup.t_final)
+        # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed
+        clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
+                          delay.largest, 0.0])  # fmt: skip
+        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, z0)
+        module.dde_start(work)
+        f0 = np.sqrt(np.mean(K[0] ** 2))
+        y0 = np.sqrt(np.mean(z0**2))
+        h0 = 0.01 * max(y0, 1e-6) / f0 if f0 > 0 else 1e-3
+        return work, float(min(h0, delay.smallest, setup.t_final))
+
+    def rows(self, work: Any, st: Any) -> Any:
+        Z, base, clock = work[0], work[6], work[8]
+        z = Z[int(st[CUR])]
+        N = z.shape[0]
+        n = work[3][0].shape[0]
+        out = np.empty((N, 3 * n if clock[5] else 2 * n))
+        x, xc = z[:, :n], z[:, n:]
+        chi = xc[:, -n:]
+        out[:, :n], out[:, n : 2 * n] = chi, x - chi
+        if clock[5]:
+            Lbar = sparse.csr_array((base[2], base[1], base[0]), shape=(N, N))
+            out[:, 2 * n :] = xc[:, :n] - Lbar @ chi
+        return out
+
+    def failure(self, work: Any) -> str | None:
+        hist = work[2]
+        if work[8][7]:
+            return (
+                f"the delay history needs more than its {hist[0].size} entries (steps within "
+                "the largest delay): use a larger rtol, or shorter delays"
+            )
+        return None
+
+    def nfev(self, st: Any, n_steps: int, n_rejected: int) -> int:
+        return 1 + 6 * (n_steps + n_rejected)
+
+
+# --- kernel ---
+
+LANDS_ON_RECORDS = False
+
+
+@njit(cache=True)
+def hermite(hist, s, i, z0, out):
+    """Agent i's state at time s: the initial state before 0, else the cubic Hermite
+    interpolant of the history's entries around s (the newest one past them)."""
+    Ht, Hy, Hf, info = hist
+    S = out.size
+    count = info[1]
+    if s <= 0.0 or count == 0:
+        for q in range(S):
+            out[q] = z0[i, q]
+        return
+    L = Ht.size
+    head = info[0]  # the newest entry
+    oldest = (head - count + 1) % L
+    if s >= Ht[head] or s <= Ht[oldest]:  # the newest point, or a lost entry (flagged)
+        at = head if s >= Ht[head] else oldest
+        for q in range(S):
+            out[q] = Hy[at, i, q]
+        return
+    lo, hi = 0, count - 1  # positions from the oldest: Ht[pos lo] <= s < Ht[pos hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if Ht[(oldest + mid) % L] <= s:
+            lo = mid
+        else:
+            hi = mid
+    a = (oldest + lo) % L
+    b = (oldest + hi) % L
+    h = Ht[b] - Ht[a]
+    x = (s - Ht[a]) / h
+    x2 = x * x
+    x3 = x2 * x
+    h00 = 2.0 * x3 - 3.0 * x2 + 1.0
+    h10 = x3 - 2.0 * x2 + x
+    h01 = -2.0 * x3 + 3.0 * x2
+    h11 = x3 - x2
+    for q in range(S):
+        out[q] = (
+            h00 * Hy[a, i, q] + h10 * h * Hf[a, i, q] + h01 * Hy[b, i, q] + h11 * h * Hf[b, i, q]
+        )
+
+
+@njit(cache=True)
+def sat_input(Fc, lev, xc, off, out):
+    """out = σ(F_c x_c), x_c read from xc[off:]."""
+    for r in range(out.size):
+        u = 0.0
+        for q in range(Fc.shape[1]):
+            u += Fc[r, q] * xc[off + q]
+        out[r] = min(max(u, -lev[r]), lev[r])
+
+
+@njit(cache=True)
+def message_into(Hc, Ec, Fc, lev, z, n, s, out):
+    """out = ξ = H_c x_c + E_c σ(F_c x_c) of the state z = [x̃, x_c] (s: scratch σ)."""
+    sat_input(Fc, lev, z, n, s)
+    for r in range(out.size):
+        v = 0.0
+        for q in range(Hc.shape[1]):
+            v += Hc[r, q] * z[n + q]
+        for q in range(s.size):
+            v += Ec[r, q] * s[q]
+        out[r] = v
+
+
+@njit(cache=True)
+def rhs(work, t, Y, D):
+    """D = f(t, Y) for every agent, the delayed values from the history."""
+    hist = work[2]
+    A, B, Cout, Ac, Bc, Cc, Dc, Fc, Hc, Ec, lev = work[3]
+    indptr, indices, data, tau_e, tau_in, iota = work[4]
+    z0 = work[10]
+    _, zi, zj, zd, s, zb, zh, xi_i, xi_j = work[9]
+    N, S = Y.shape
+    n = A.shape[0]
+    p = Cout.shape[0]
+    g = Hc.shape[0]
+    for i in range(N):
+        k = 1 if iota[i] > 0.0 else 0
+        # the agent: x̃' = A x̃ + B σ(u(t - τ_i))
+        if tau_in[i] > 0.0:
+            hermite(hist, t - tau_in[i], i, z0, zd)
+            sat_input(Fc, lev, zd, n, s)
+        else:
+            sat_input(Fc, lev, Y[i], n, s)
+        for r in range(n):
+            v = 0.0
+            for q in range(n):
+                v += A[r, q] * Y[i, q]
+            for q in range(s.size):
+                v += B[r, q] * s[q]
+            D[i, r] = v
+        # what it reads: ζ̄ = ι C x̃_i + Σ a C (x̃_i - x̃_j)(t - τ), ζ̂ = Σ a (ξ_i - ξ_j)(t - τ)
+        for r in range(p):
+            v = 0.0
+            for q in range(n):
+                v += Cout[r, q] * Y[i, q]
+            zb[r] = iota[i] * v
+        for r in range(g):
+            zh[r] = 0.0
+        last = -1.0
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            w = data[e]
+            tau = tau_e[e]
+            if tau > 0.0:
+                if tau != last:  # the agent's own delayed state, once per delay
+                    hermite(hist, t - tau, i, z0, zi)
+                    message_into(Hc, Ec, Fc, lev, zi, n, s, xi_i)
+                    last = tau
+                hermite(hist, t - tau, j, z0, zj)
+            else:
+                if last != 0.0:
+                    for q in range(S):
+                        zi[q] = Y[i, q]
+                    message_into(Hc, Ec, Fc, lev, zi, n, s, xi_i)
+                    last = 0.0
+                for q in range(S):
+                    zj[q] = Y[j, q]
+            message_into(Hc, Ec, Fc, lev, zj, n, s, xi_j)
+            for r in range(p):
+                v = 0.0
+                for q in range(n):
+                    v += Cout[r, q] * (zi[q] - zj[q])
+                zb[r] += w * v
+            for r in range(g):
+                zh[r] += w * (xi_i[r] - xi_j[r])
+        # the protocol: x_c' = A_c x_c + B_c σ(F_c x_c) + C_c ζ̄ + D_c ζ̂
+        sat_input(Fc, lev, Y[i], n, s)
+        for r in range(S - n):
+            v = 0.0
+            for q in range(S - n):
+                v += Ac[k, r, q] * Y[i, n + q]
+            for q in range(s.size):
+                v += Bc[k, r, q] * s[q]
+            for q in range(p):
+                v += Cc[k, r, q] * zb[q]
+            for q in range(g):
+                v += Dc[k, r, q] * zh[q]
+            D[i, n + r] = v
+
+
+@njit(cache=True)
+def push(hist, t, Y, F):
+    """Keep the point (t, Y, F) as the history's newest entry; flag a lost needed one."""
+    Ht, Hy, Hf, info = hist
+    L = Ht.size
+    head = (info[0] + 1) % L if info[1] > 0 else 0
+    if info[1] == L:
+        info[2] = 1  # the oldest entry is dropped: history incomplete from here
+    info[0] = head
+    info[1] = min(info[1] + 1, L)
+    Ht[head] = t
+    for i in range(Y.shape[0]):
+        for q in range(Y.shape[1]):
+            Hy[head, i, q] = Y[i, q]
+            Hf[head, i, q] = F[i, q]
+
+
+@njit(cache=True)
+def needed(hist, t, largest):
+    """Entries the history must keep at time t: those within the largest delay, and one
+    before."""
+    Ht, _, _, info = hist
+    L = Ht.size
+    count = info[1]
+    keep = 0
+    for pos in range(count):
+        idx = (info[0] - pos) % L
+        keep += 1
+        if Ht[idx] <= t - largest:
+            break
+    return keep
+
+
+@njit(cache=True)
+def dde_start(work):
+    """f at t = 0 (the constant history), the first history entry."""
+    Z, K, hist = work[0], work[1], work[2]
+    rhs(work, 0.0, Z[0], K[0])
+    push(hist, 0.0, Z[0], K[0])
+
+
+@njit(cache=True)
+def fit(work, t, h):
+    """At most the smallest delay (the delayed times then lie in the past), and landing on
+    the next point where a derivative jump of the history arrives."""
+    clock, brk = work[8], work[7]
+    clock[0] = t
+    if clock[1] < h:
+        h = clock[1]
+    k = int(clock[2])
+    slack = 1e-12 * max(1.0, abs(t))
+    while k < brk.size and brk[k] <= t + slack:
+        k += 1
+    clock[2] = k
+    if k < brk.size and brk[k] - t < h:
+        h = brk[k] - t
+    return h
+
+
+@njit(cache=True)
+def attempt(work, st, ctl, h, PR):
+    """One Dormand-Prince step: the stages, the candidate and its error norm."""
+    Z, K = work[0], work[1]
+    tabA, tabB, tabC, tabE = work[5]
+    clock = work[8]
+    Y = work[9][0]
+    if clock[7] != 0.0:  # the history lost an entry it needs: stop (see Delayed.failure)
+        return np.inf, 0.0
+    c = int(st[CUR])
+    d = 1 - c
+    W = Z[c]
+    t = clock[0]
+    N, S = W.shape
+    for s in range(1, 6):
+        for i in range(N):
+            for q in range(S):
+                acc = 0.0
+                for j in range(s):
+                    acc += tabA[s, j] * K[j, i, q]
+                Y[i, q] = W[i, q] + h * acc
+        rhs(work, t + tabC[s] * h, Y, K[s])
+    for i in range(N):
+        for q in range(S):
+            acc = 0.0
+            for j in range(6):
+                acc += tabB[j] * K[j, i, q]
+            Z[d, i, q] = W[i, q] + h * acc
+    rhs(work, t + h, Z[d], K[6])
+    rtol, atol = ctl[RTOL], ctl[ATOL]
+    errsq = 0.0
+    big = 0.0
+    for i in range(N):
+        for q in range(S):
+            e = 0.0
+            for j in range(7):
+                e += tabE[j] * K[j, i, q]
+            wn = abs(Z[d, i, q])
+            if not (wn <= big):
+                big = wn
+            r = h * e / (atol + rtol * max(abs(W[i, q]), wn))
+            errsq += r * r
+    if not (big < 1e300):
+        return np.inf, big
+    return math.sqrt(errsq / (N * S)), big
+
+
+@njit(cache=True)
+def accept(work, st, ctl, h, PR):
+    """Keep the new point in the history; flag a history too short for the delays."""
+    Z, K, hist = work[0], work[1], work[2]
+    clock = work[8]
+    t_new = clock[0] + h
+    if needed(hist, t_new, clock[6]) >= hist[0].size:
+        clock[7] = 1.0
+    push(hist, t_new, Z[1 - int(st[CUR])], K[6])
+    return 0.0
+
+
+@njit(cache=True)
+def rows_at(work, st, x, h, out, PR):
+    """Rows at fraction x of the step, from the Hermite interpolant (x == 1: the point)."""
+    Z, K = work[0], work[1]
+    indptr, indices, data = work[6]
+    partial = work[8][5] != 0.0
+    c = int(st[CUR])
+    d = 1 - c
+    n = work[3][0].shape[0]
+    N, S = Z.shape[1], Z.shape[2]
+    buf = work[9][0]
+    if x >= 1.0:
+        for i in range(N):
+            for q in range(S):
+                buf[i, q] = Z[d, i, q]
+    else:
+        x2 = x * x
+        x3 = x2 * x
+        h00 = 2.0 * x3 - 3.0 * x2 + 1.0
+        h10 = x3 - 2.0 * x2 + x
+        h01 = -2.0 * x3 + 3.0 * x2
+        h11 = x3 - x2
+        for i in range(N):
+            for q in range(S):
+                buf[i, q] = (h00 * Z[c, i, q] + h10 * h * K[0, i, q] + h01 * Z[d, i, q]
+                             + h11 * h * K[6, i, q])  # fmt: skip
+    to_rows(buf[:, :n], buf[:, n:], partial, indptr, indices, data, out)
+
+
+@njit(cache=True)
+def new_error(work, st):
+    """max_i ||x̃_i|| at the step's end."""
+    Z = work[0]
+    d = 1 - int(st[CUR])
+    n = work[3][0].shape[0]
+    worst = 0.0
+    for i in range(Z.shape[1]):
+        acc = 0.0
+        for q in range(n):
+            acc += Z[d, i, q] * Z[d, i, q]
+        worst = max(worst, acc)
+    return math.sqrt(worst)
+
+
+@njit(cache=True)
+def commit(work, st):
+    """The new point becomes the current one; its derivative the next first stage."""
+    K = work[1]
+    st[CUR] = 1 - int(st[CUR])
+    for i in range(K.shape[1]):
+        for q in range(K.shape[2]):
+            K[0, i, q] = K[6, i, q]
+
+
+@njit(cache=True, inline="always")
+def grow(err, rejected):
+    """SciPy's factor after an accepted step (at most 1 after a rejection)."""
+    f = 10.0 if err == 0.0 else min(10.0, 0.9 * err**-0.2)
+    return min(1.0, f) if rejected else f
+
+
+@njit(cache=True, inline="always")
+def shrink(err):
+    """SciPy's factor after a rejected step."""
+    return max(0.2, 0.9 * err**-0.2)

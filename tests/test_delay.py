@@ -1,0 +1,222 @@
+"""Input and communication delays (``simulate(delay=...)``, method ``"DDE"``).
+
+The method steps with Dormand-Prince on a history buffer (the method of steps). The tests
+check it against an independent method-of-steps reference built from the exported
+controllers (SciPy's DOP853 on each interval of the smallest delay, the delayed values
+from the previous intervals' dense output), against the continuous loop as the delays
+vanish, the margin against a closed-form stability boundary, and every bad input.
+
+The kernel code runs as Python (``NumbaEngine(jit=False)``, the same code) except where a
+test says it is compiled.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+import scalesync as ss
+from conftest import random_model
+from scalesync.engines import NumbaEngine
+
+PYTHON = NumbaEngine(jit=False)
+
+
+def _reference(design, net, z0, t_final, tau_in, tau_edge):
+    """Method of steps: DOP853 at 1e-12 on [k δ, (k + 1) δ], δ the smallest delay, every
+    delayed value from the dense output of the intervals before (the initial state before
+    0). Natural coordinates (x - x_r, x_c) per agent, wired from Controller objects."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    N, n = net.n_agents, design.agent.n
+    adj = net.adjacency.toarray()
+    ctrl = [design.controller(root=bool(net.iota[i])) for i in range(N)]
+    S = z0.shape[1]
+    pieces = []
+
+    def past(s):
+        if s <= 0:
+            return z0
+        for a, b, sol in pieces:
+            if a - 1e-12 <= s <= b + 1e-12:  # rounding at the ends
+                return sol(s).reshape(N, S)
+        raise AssertionError(f"no history at {s}")
+
+    def f(t, flat):
+        z = flat.reshape(N, S)
+        out = np.empty_like(z)
+        for i in range(N):
+            delayed = past(t - tau_in[i]) if tau_in[i] > 0 else z
+            out[i, :n] = A @ z[i, :n] + B @ ss.saturate(ctrl[i].input(delayed[i, n:]))
+            zeta_bar = net.iota[i] * C @ z[i, :n]
+            zeta_hat = np.zeros(ctrl[i].D_c.shape[1])
+            for j in range(N):
+                if adj[i, j]:
+                    then = past(t - tau_edge[i, j]) if tau_edge[i, j] > 0 else z
+                    zeta_bar = zeta_bar + adj[i, j] * C @ (then[i, :n] - then[j, :n])
+                    zeta_hat = zeta_hat + adj[i, j] * (
+                        ctrl[i].message(then[i, n:]) - ctrl[j].message(then[j, n:])
+                    )
+            out[i, n:] = ctrl[i].derivative(z[i, n:], zeta_bar, zeta_hat)
+        return out.ravel()
+
+    delta = min(v for v in [*tau_in, *tau_edge[adj > 0]] if v > 0)
+    t, y = 0.0, z0.ravel()
+    while t < t_final - 1e-12:
+        end = min(t + delta, t_final)
+        sol = integrate.solve_ivp(f, (t, end), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                                  dense_output=True)  # fmt: skip
+        assert sol.success
+        pieces.append((t, end, sol.sol))
+        t, y = end, sol.y[:, -1]
+    return y.reshape(N, S)
+
+
+def _start(design, net, seed, size=(0.5, 2.0)):
+    rng = np.random.default_rng(seed)
+    N, n, nc = net.n_agents, design.agent.n, design.controller().n_c
+    sign = rng.choice([-1.0, 1.0], size=(N, n + nc))
+    z0 = sign * rng.uniform(*size, size=(N, n + nc))
+    xr0 = rng.uniform(-1, 1, n)
+    return z0, xr0
+
+
+CASES = [
+    ("example1", "partial", "uniform"),
+    ("example1", "partial", "per edge"),
+    ("neutrally_stable", "full", "uniform"),
+    ("double_integrator", "partial", "per edge"),
+    ("mixed", "full", "uniform"),
+]
+
+
+@pytest.mark.parametrize(("model", "coupling", "layout"), CASES)
+def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
+    """Every class (random models, and Example 1), uniform and per-edge delays, under
+    saturation: the final states equal the method-of-steps reference to 1e-6 of the
+    initial error at the default tolerance (rtol 1e-10; measured 1.8e-9 to 4.2e-7, the
+    largest with per-edge delays on the double integrator, where the steps pass over the
+    saturation's kinks)."""
+    if model == "example1":
+        design = ss.design(ss.example(1).agent)
+    else:
+        A, B, C = random_model(model, 2, cond=10.0)
+        design = ss.design(ss.Agent(A, B, None if coupling == "full" else C),
+                           coupling=coupling, kind=model)  # fmt: skip
+    net = ss.networks.paper_network(1)
+    N = net.n_agents
+    adj = net.adjacency.toarray()
+    if layout == "uniform":
+        tau_in, tau_edge = np.full(N, 0.1), np.where(adj > 0, 0.15, 0.0)
+        delay = ss.Delay(input=0.1, communication=0.15)
+    else:
+        tau_in = np.array([0.05, 0.1, 0.2])
+        tau_edge = np.where(adj > 0, 0.1 + 0.05 * np.arange(N)[:, None], 0.0)
+        from scipy import sparse
+
+        delay = ss.Delay(input=tau_in, communication=sparse.csr_array(tau_edge))
+    z0, xr0 = _start(design, net, seed=1, size=(2.0, 8.0) if model == "mixed" else (0.5, 2.0))
+    n = design.agent.n
+    T = 4.0
+    sim = ss.simulate(design, net, t_final=T, x0=z0[:, :n] + xr0, xr0=xr0,
+                      controller0=z0[:, n:], t_eval=np.linspace(0.0, T, 41), delay=delay,
+                      engine=PYTHON, progress=False, error_estimate=False)  # fmt: skip
+    assert sim.success and sim.settings["method"] == "DDE"
+    ref = _reference(design, net, z0, T, tau_in, tau_edge)
+    scale = np.abs(z0[:, :n]).max()
+    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
+    assert np.abs(sim.u).max() > 1.0  # saturated
+    np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
+
+
+def test_no_delay_is_the_continuous_loop_and_small_delays_converge_to_it():
+    """Zero delays give the continuous loop (to 1e-9 of the initial error; measured 8e-14),
+    and the deviation from it falls in proportion to the delays (measured ratios 1.94 and
+    1.97 per halving; asked: 1.6-2.5)."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    T = 20.0
+    kw = dict(t_final=T, seed=0, t_eval=[0.0, T], progress=False, error_estimate=False,
+              ic_size=(0.1, 1.0))  # fmt: skip
+    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, atol=1e-12, **kw)
+    scale = np.abs(ref.x[0] - ref.xr[0]).max()
+    none = ss.simulate(d, net, delay=ss.Delay(), engine=PYTHON, **kw)
+    assert np.abs(none.x - ref.x).max() < 1e-9 * scale
+    dev = []
+    for tau in (0.08, 0.04, 0.02):
+        sim = ss.simulate(d, net, delay=ss.Delay(input=tau, communication=tau), engine=PYTHON,
+                          **kw)  # fmt: skip
+        dev.append(np.abs(sim.x[-1] - ref.x[-1]).max() / scale)
+    ratios = np.array(dev[:-1]) / np.array(dev[1:])
+    assert np.all((ratios > 1.6) & (ratios < 2.5)), ratios
+
+
+def test_margin_finds_the_closed_form_delay_boundary():
+    """A single integrator (x' = σ(u), Protocol 1, ρ = c = 1) on a 2-agent path, whose
+    Laplacian has the eigenvalue 1 only: in the linear regime each mode obeys
+    s² + 2s + e^{-sτ} = 0, which is stable exactly for τ < τ* = atan2(2ω, ω²)/ω with
+    ω² = √5 - 2, τ* = 2.7425. ``margin`` (compiled; horizons of 1000 times the continuous
+    loop's settling, since convergence slows to nothing at τ*) brackets the input delay
+    within 1 % of it (measured [2.7306, 2.7380))."""
+    w = np.sqrt(np.sqrt(5.0) - 2.0)
+    boundary = np.arctan2(2 * w, w * w) / w
+    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
+    m = ss.margin(d, "input_delay", families=["path"], sizes=[2], seeds=1,
+                  ic_size=(1e-6, 1e-5), rtol=0.005, horizon=1000, progress=False)  # fmt: skip
+    (row,) = m.rows
+    assert row.value < boundary * 1.01 and row.failing > boundary * 0.99
+    assert abs(row.value - boundary) <= 0.01 * boundary
+
+
+def test_a_history_too_short_for_the_delay_fails_clearly():
+    """Steps far below the delay would need more history than the buffer holds: the run
+    stops as failed and says what to do, rather than reading a lost past."""
+    from scalesync._simulate._engines._numba import _delayed
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    old = _delayed.HISTORY_BYTES
+    try:
+        _delayed.HISTORY_BYTES = 16 * 3 * 6 * 16  # 16 entries
+        sim = ss.simulate(d, net, t_final=20.0, seed=0, delay=ss.Delay(input=5.0),
+                          engine=PYTHON, progress=False, error_estimate=False)  # fmt: skip
+    finally:
+        _delayed.HISTORY_BYTES = old
+    assert sim.status == "failed"
+    assert "delay history needs more than its 16 entries" in sim.message
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"input": -0.1}, "must be finite and >= 0"),
+        ({"communication": float("nan")}, "must be finite and >= 0"),
+        ({"input": "0.1"}, "must be a delay >= 0"),
+        ({"input": [[0.1]]}, "one delay or one per agent"),
+    ],
+)
+def test_bad_delays_are_refused_when_made(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ss.Delay(**kwargs)
+
+
+def test_bad_delayed_runs_are_refused_before_any_work():
+    from scipy import sparse
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    with pytest.raises(ValueError, match=r"`delay\.input` has 2 entries for 3 agents"):
+        ss.simulate(d, net, seed=0, delay=ss.Delay(input=[0.1, 0.2]))
+    with pytest.raises(ValueError, match="one number, one per receiving agent"):
+        ss.simulate(d, net, seed=0, delay=ss.Delay(communication=[0.1, 0.2]))
+    off = sparse.csr_array(np.array([[0, 0.1, 0], [0, 0, 0], [0, 0, 0]]))  # no link 1 -> 0
+    with pytest.raises(ValueError, match="an entry where the network has no link"):
+        ss.simulate(d, net, seed=0, delay=ss.Delay(communication=off))
+    with pytest.raises(ValueError, match="`sampling` and `delay` together"):
+        ss.simulate(d, net, seed=0, delay=ss.Delay(input=0.1), sampling=ss.Sampling(period=0.1))
+    with pytest.raises(ValueError, match="method 'DDE' runs loops with delays"):
+        ss.simulate(d, net, seed=0, method="DDE")
+    with pytest.raises(ValueError, match="does not run loops with delays"):
+        ss.simulate(d, net, seed=0, delay=ss.Delay(input=0.1), method="MR")
+    with pytest.raises(TypeError, match=r"`delay` must be a scalesync\.Delay"):
+        ss.simulate(d, net, seed=0, delay=0.1)
