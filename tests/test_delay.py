@@ -220,3 +220,27 @@ def test_bad_delayed_runs_are_refused_before_any_work():
         ss.simulate(d, net, seed=0, delay=ss.Delay(input=0.1), method="MR")
     with pytest.raises(TypeError, match=r"`delay` must be a scalesync\.Delay"):
         ss.simulate(d, net, seed=0, delay=0.1)
+
+
+def test_simulate_batch_runs_delayed_networks_as_simulate_does():
+    """Each network of a delayed batch equals its own ``simulate(delay=...)`` run with the
+    seed ``simulate_batch`` gives it, at the same tolerances (compiled; the single
+    integrator of the margin test, so the kernel is shared)."""
+    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
+    nets = [ss.networks.random_tree(N, extra_edges=2, seed=N) for N in (4, 7)]
+    delay = ss.Delay(input=0.3, communication=0.2)
+    grid = np.linspace(0.0, 30.0, 7)
+    batch = ss.simulate_batch(d, nets, t_final=30.0, seed=2, t_eval=grid, until=1e-3,
+                              delay=delay, atol=1e-12)  # fmt: skip
+    assert batch.settings["method"] == "DDE" and batch.settings["rtol"] == 1e-10
+    children = np.random.SeedSequence(2).spawn(2)
+    for b, net in enumerate(nets):
+        one = ss.simulate(d, net, t_final=30.0, seed=children[b], t_eval=grid, until=1e-3,
+                          delay=delay, atol=1e-12, progress=False,
+                          error_estimate=False)  # fmt: skip
+        on_grid = np.isin(one.t, grid)
+        np.testing.assert_allclose(batch.sync_error[b, : on_grid.sum()],
+                                   one.sync_error(relative=True)[on_grid], rtol=1e-12,
+                                   atol=1e-15)  # fmt: skip
+        assert batch.statuses[b] == one.status
+        np.testing.assert_allclose(batch.x_final[b], one.x[-1], rtol=1e-10, atol=1e-12)

@@ -17,6 +17,7 @@ from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_positive_float
 from ._coords import from_error, to_error
+from ._delay import Delay, check_delay
 from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._options import (
@@ -36,7 +37,7 @@ from ._sampling import Sampling, check_sampling
 __all__ = ["Batch", "simulate_batch"]
 
 
-def _sampled_batch(
+def _one_by_one(
     design: Design,
     level: Array,
     nets: list[Network],
@@ -45,11 +46,12 @@ def _sampled_batch(
     gstart: NDArray[np.int64],
     scales: list[float],
     options: RunOptions,
-    sampling: Sampling,
+    sampling: Sampling | None,
+    delay: Delay | None,
     seeds: list[Any],
 ) -> tuple[Array, Array, list[Any], Array, Array, NDArray[np.int64]]:
-    """Each network through the compiled sampled loop (one call each), in the shape of
-    :meth:`NumbaEngine.run_batch`'s results."""
+    """Each network through the compiled sampled or delayed loop (one call each), in the
+    shape of :meth:`NumbaEngine.run_batch`'s results."""
     from ._engines._numba._engine import NumbaEngine
 
     engine = NumbaEngine()
@@ -62,10 +64,11 @@ def _sampled_batch(
     steps = np.zeros(B, dtype=np.int64)
     for b, net in enumerate(nets):
         loop = ClosedLoop(design, net, saturation=level)
-        clocks = sampling.resolve(net, seeds[b])
+        clocks = None if sampling is None else sampling.resolve(net, seeds[b])
+        delays = None if delay is None else delay.resolve(net)
         out = engine.integrate_rows(
             loop, laps[b], W0[gstart[b] : gstart[b + 1]], scale=scales[b],
-            options=replace(options, sampling=clocks), record_states=False,
+            options=replace(options, sampling=clocks, delay=delays), record_states=False,
         )  # fmt: skip
         keep = np.isin(out.t, grid)
         error[b, np.searchsorted(grid, out.t[keep])] = out.error[keep]
@@ -173,12 +176,13 @@ def simulate_batch(
     initial: Sequence[tuple[Array, Array, Array]] | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     until: float | None = None,
-    rtol: float = 1e-8,
+    rtol: float | None = None,
     atol: float | None = None,
     t_eval: Array | None = None,
     max_points: int = 201,
     saturation: float | Array = 1.0,
     sampling: Sampling | None = None,
+    delay: Delay | None = None,
 ) -> Batch:
     """Simulate ``design`` on many independent networks at once (the compiled engine).
 
@@ -199,8 +203,8 @@ def simulate_batch(
     initial : sequence of (x0, xr0, controller0), optional
         Explicit initial conditions, one triple per network (instead of ``seed``).
     ic_size, until, rtol, atol, saturation
-        As in :func:`scalesync.simulate` (``atol`` defaults from the largest initial
-        entry of all networks).
+        As in :func:`scalesync.simulate` (``rtol`` defaults to 1e-8, 1e-10 with delays;
+        ``atol`` defaults from the largest initial entry of all networks).
     t_eval : array_like, optional
         Record times shared by all networks; default ``min(max_points, 201)`` points
         evenly spaced on ``[0, t_final]``.
@@ -209,6 +213,9 @@ def simulate_batch(
         ``simulate(sampling=...)``): each network runs on its own through the compiled
         sampled loop, one call each (its random clocks drawn as ``simulate`` draws them
         from the network's seed).
+    delay : Delay, optional
+        Input and communication delays (method ``"DDE"``, as ``simulate(delay=...)``),
+        each network on its own in the same way.
 
     Returns
     -------
@@ -234,13 +241,16 @@ def simulate_batch(
                 f"`networks[{k}]` must be a scalesync.Network; got {type(net).__name__}"
             )
     t_final = as_positive_float(t_final, "t_final")
-    rtol = check_rtol(rtol) or 1e-8
+    rtol = check_rtol(rtol) or (1e-10 if delay is not None else 1e-8)
     until = check_until(until)
     t_eval_ = check_t_eval(t_eval, t_final)
     max_points = check_max_points(max_points)
     ic_size = check_ic_size(ic_size)
     seed = check_seed(seed)
     sampling = check_sampling(sampling)
+    delay = check_delay(delay)
+    if sampling is not None and delay is not None:
+        raise ValueError("`sampling` and `delay` together are not simulated yet: pass one")
     if sampling is not None and sampling.random and seed is None:
         raise ValueError("the sampling clocks are random: pass `seed=`")
     level = saturation_levels(saturation, design.agent.m)
@@ -313,20 +323,20 @@ def simulate_batch(
 
     options = RunOptions(
         t_final=t_final,
-        method="RK45" if sampling is None else "ZOH",
+        method="ZOH" if sampling is not None else "DDE" if delay is not None else "RK45",
         rtol=rtol,
         atol=atol,
         t_eval=grid,
         until=until,
     )
-    if sampling is None:
+    if sampling is None and delay is None:
         final, error, codes, t_end, t_event, steps = NumbaEngine().run_batch(
             design, level, Lbar, W0, gstart=gstart, scales=np.asarray(scales), options=options
         )
     else:
-        clock_seeds = children if sampling.random else [None] * B
-        final, error, codes, t_end, t_event, steps = _sampled_batch(
-            design, level, nets, laps, W0, gstart, scales, options, sampling, clock_seeds
+        clock_seeds = children if sampling is not None and sampling.random else [None] * B
+        final, error, codes, t_end, t_event, steps = _one_by_one(
+            design, level, nets, laps, W0, gstart, scales, options, sampling, delay, clock_seeds
         )
     wall = time.perf_counter() - start
     statuses = np.array([c.label for c in codes])
@@ -363,6 +373,8 @@ def simulate_batch(
     }
     if sampling is not None:
         settings["sampling"] = sampling.settings()
+    if delay is not None:
+        settings["delay"] = delay.settings()
     return Batch(
         t=grid,
         sync_error=error,
