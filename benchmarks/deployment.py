@@ -2,7 +2,8 @@
 
 Usage::
 
-    python benchmarks/deployment.py OUT [cost] [margins1] [margins2]
+    python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
+                                        [delays1] [delays2]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -15,6 +16,13 @@ kernels compiled beforehand, without error estimates.
 scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000 (Example 2:
 3, 10, 30 and 100, see ``SIZES_2``), three seeds each, bisection to 2 %: the table, the
 time it took, and ``margins{k}.png`` (margin against N per family).
+
+``delaycost``: the same N = 10⁵ loop with input and communication delays ``τ`` (method
+DDE) at its default rtol 1e-10 and at the continuous run's 1e-8, against the continuous
+run in the same session.
+
+``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
+(or 2), the same families, N = 3, 10 and 100, three seeds, bisection to 2 %.
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -64,6 +72,49 @@ def cost() -> dict:
                                       "ratio": wall_s / wall, "deviation": dev}  # fmt: skip
         print(f"period {h:.4g}: {wall_s:.1f} s against {wall:.1f} s ({wall_s / wall:.2f}×)")
     return out
+
+
+def delay_cost() -> dict:
+    import scalesync as ss
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(100_000, seed=0)
+    T = 30.0
+    kw = dict(t_final=T, seed=0, progress=False, error_estimate=False, t_eval=[0.0, T])
+    small = ss.networks.scale_free(50, seed=0)  # compile outside the timings
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}))
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}),
+                delay=ss.Delay(input=0.05))  # fmt: skip
+    began = time.perf_counter()
+    cont = ss.simulate(d, net, **kw)
+    wall = time.perf_counter() - began
+    out = {"continuous": {"method": cont.settings["method"], "wall": wall,
+                          "steps": cont.stats["n_steps"]}}  # fmt: skip
+    for tau in (0.05, 0.2):
+        for rtol in (None, 1e-8):
+            began = time.perf_counter()
+            sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
+                              rtol=rtol)  # fmt: skip
+            wall_d = time.perf_counter() - began
+            key = f"tau={tau:g}/rtol={sim.settings['rtol']:g}"
+            out[key] = {"wall": wall_d, "steps": sim.stats["n_steps"], "ratio": wall_d / wall,
+                        "status": sim.status}  # fmt: skip
+            print(f"{key}: {wall_d:.1f} s against {wall:.1f} s ({wall_d / wall:.2f}×)")
+    return out
+
+
+def delay_margins(number: int) -> dict:
+    import scalesync as ss
+
+    d = ss.design(ss.example(number).agent)
+    res = {}
+    for parameter in ("input_delay", "communication_delay"):
+        m = ss.margin(d, parameter, families=FAMILIES, sizes=(3, 10, 100), seeds=3, rtol=0.02)
+        res[parameter] = {"table": m.table(), "wall": m.wall_time,
+                          "rows": [{"family": r.family, "n_agents": r.n_agents,
+                                    "value": r.value, "failing": r.failing,
+                                    "beyond": r.beyond} for r in m.rows]}  # fmt: skip
+    return res
 
 
 def margins(number: int, folder: Path) -> dict:
@@ -125,6 +176,31 @@ def _summary(res: dict) -> str:
                     f"{v['steps']} | **{v['ratio']:.2f}** | {v['deviation']:.2e} |"
                 )
         lines.append("")
+    if "delaycost" in res:
+        c = res["delaycost"]
+        cont = c["continuous"]
+        lines += [
+            f"## Delays at N = 10⁵ ({c['date']})",
+            "",
+            f"Continuous ({cont['method']}, default rtol): {cont['wall']:.1f} s, "
+            f"{cont['steps']} steps. With input and communication delays τ (DDE):",
+            "",
+            "| case | time | steps | time / continuous | status |",
+            "|---|---|---|---|---|",
+        ]
+        for key, v in c.items():
+            if key.startswith("tau="):
+                lines.append(f"| {key} | {v['wall']:.1f} s | {v['steps']} | "
+                             f"**{v['ratio']:.2f}** | {v['status']} |")  # fmt: skip
+        lines.append("")
+    for number in (1, 2):
+        key = f"delays{number}"
+        if key in res:
+            for parameter, r in res[key].items():
+                if parameter == "date":
+                    continue
+                lines += [f"## {parameter} margins, Example {number} ({res[key]['date']})", "",
+                          f"{r['wall'] / 60:.1f} min.", "", r["table"], ""]  # fmt: skip
     for number in (1, 2):
         key = f"margins{number}"
         if key in res:
@@ -149,7 +225,7 @@ def _summary(res: dict) -> str:
 def main(argv: list[str]) -> None:
     out = Path(argv[0])
     out.mkdir(parents=True, exist_ok=True)
-    which = argv[1:] or ["cost", "margins1", "margins2"]
+    which = argv[1:] or ["cost", "margins1", "margins2", "delaycost", "delays1", "delays2"]
     path = out / "results.json"
     res = json.loads(path.read_text()) if path.exists() else {}
     for case in which:
@@ -157,8 +233,14 @@ def main(argv: list[str]) -> None:
             value = cost()
         elif case in ("margins1", "margins2"):
             value = margins(int(case[-1]), out)
+        elif case == "delaycost":
+            value = delay_cost()
+        elif case in ("delays1", "delays2"):
+            value = delay_margins(int(case[-1]))
         else:
-            raise SystemExit(f"unknown case {case!r}: cost, margins1, margins2")
+            raise SystemExit(
+                f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2"
+            )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value
         path.write_text(json.dumps(res, indent=2))

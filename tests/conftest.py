@@ -149,7 +149,7 @@ def saturated_case(d: ss.Design, number: int) -> tuple[ss.Network, dict, ss.Simu
     if number not in _SATURATED:
         net = ss.networks.random_tree(12, extra_edges=6, seed=number)
         kw = dict(t_final=40.0, seed=number, ic_size=(5.0, 20.0), t_eval=SATURATED_T,
-                  progress=False)  # fmt: skip
+                  progress=False, error_estimate=False)  # fmt: skip
         ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-12, **kw)
         assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
         _SATURATED[number] = (net, kw, ref)

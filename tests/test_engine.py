@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from functools import partial
 
 import numpy as np
 import pytest
@@ -14,6 +15,10 @@ from conftest import ALL_PROTOCOLS, SATURATED_T, rel_dev, saturated_case
 from scalesync._simulate._choose import network_rate, stiffness_rate
 from scalesync._simulate._coords import from_error, to_error
 from scalesync._simulate._engines._numba import _engine
+
+#: These tests check trajectories, choices and kernels, not the error estimate (that is
+#: test_accuracy's): without it each run costs about 0.6 of itself less.
+simulate = partial(ss.simulate, error_estimate=False)
 
 
 @pytest.mark.parametrize(("number", "kind", "coupling"), ALL_PROTOCOLS)
@@ -30,9 +35,9 @@ def test_compiled_engine_matches_the_reference_under_saturation(designs, number,
     converge, not just agree."""
     d = designs[number]
     net, kw, ref = saturated_case(d, number)
-    fast = ss.simulate(d, net, engine="numba", rtol=1e-11, **kw)
-    whole = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-11, **kw)
-    default = ss.simulate(d, net, **kw)
+    fast = simulate(d, net, engine="numba", rtol=1e-11, **kw)
+    whole = simulate(d, net, engine="numba", method="RK45", rtol=1e-11, **kw)
+    default = simulate(d, net, **kw)
     assert fast.settings["engine"] == default.settings["engine"] == "numba"
     assert fast.settings["method"] == default.settings["method"] == "MR"
     assert rel_dev(fast, ref) < 5e-5
@@ -52,7 +57,7 @@ def test_linear_regime_matches_the_matrix_exponential(designs, number, kind, cou
     rng = np.random.default_rng(number)
     N, n, nc = net.n_agents, d.agent.n, loop.n_controller
     x0, xr0, c0 = (1e-4 * rng.standard_normal(s) for s in ((N, n), (n,), (N, nc)))
-    sim = ss.simulate(
+    sim = simulate(
         d, net, x0=x0, xr0=xr0, controller0=c0, t_final=10.0, t_eval=[0.0, 5.0, 10.0],
         engine="numba", rtol=1e-11, atol=1e-16, progress=False,
     )  # fmt: skip
@@ -88,9 +93,9 @@ def test_settling_time_and_event_agree_with_the_reference():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(2)
     kw = dict(t_final=2000.0, seed=4, until=1e-3, progress=False)
-    ref = ss.simulate(d, net, engine="scipy", rtol=1e-10, **kw)
+    ref = simulate(d, net, engine="scipy", rtol=1e-10, **kw)
     for method in ("MR", "RK45", "RKC"):
-        fast = ss.simulate(d, net, engine="numba", method=method, rtol=1e-10, **kw)
+        fast = simulate(d, net, engine="numba", method=method, rtol=1e-10, **kw)
         assert ref.status == fast.status == "synchronized", method
         assert fast.t[-1] == pytest.approx(ref.t[-1], rel=1e-6), method
         assert fast.sync_error(relative=True)[-1] == pytest.approx(1e-3, rel=1e-6), method
@@ -103,12 +108,12 @@ def test_settling_time_and_event_agree_with_the_reference():
 def test_step_budget_in_the_compiled_engine():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(2)
-    sim = ss.simulate(d, net, t_final=500.0, seed=1, engine="numba", max_steps=20, progress=False)
+    sim = simulate(d, net, t_final=500.0, seed=1, engine="numba", max_steps=20, progress=False)
     assert sim.status == "budget" and not sim.success
     assert "step budget of 20" in sim.message
     assert sim.stats["n_steps"] == 20 and sim.t[-1] < 500.0
     with pytest.raises(ValueError, match="`max_steps` must be"):
-        ss.simulate(d, net, t_final=5.0, seed=1, engine="numba", max_steps=0, progress=False)
+        simulate(d, net, t_final=5.0, seed=1, engine="numba", max_steps=0, progress=False)
 
 
 def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
@@ -116,7 +121,7 @@ def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
     net = ss.networks.scale_free(400, m=2, seed=7)
     kw = dict(t_final=20.0, seed=1, t_eval=[0.0, 10.0, 20.0], rtol=1e-11, progress=False,
               error_estimate=False)  # fmt: skip
-    plain = ss.simulate(d, net, engine="numba", **kw)
+    plain = simulate(d, net, engine="numba", **kw)
     monkeypatch.setattr(_engine, "REORDER_MIN", 10)
     seen = []
     original = _engine.locality_order
@@ -127,8 +132,8 @@ def test_locality_renumbering_changes_nothing_but_rounding(monkeypatch):
         return perm
 
     monkeypatch.setattr(_engine, "locality_order", spy)
-    renumbered = ss.simulate(d, net, engine="numba", **kw)
-    again = ss.simulate(d, net, engine="numba", **kw)
+    renumbered = simulate(d, net, engine="numba", **kw)
+    again = simulate(d, net, engine="numba", **kw)
     assert len(seen) == 2 and not np.array_equal(seen[0], np.arange(400))
     # the order is a function of the graph: the same input gives the same bits
     np.testing.assert_array_equal(seen[0], seen[1])
@@ -147,9 +152,9 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
     net = ss.networks.scale_free(3000, m=2, hubs="receive", seed=1)
     assert net.in_degree.max() > 100  # stiff: explicit steps of about 3 / (2·in-degree)
     kw = dict(t_final=10.0, seed=2, t_eval=[0.0, 5.0, 10.0], progress=False)
-    ref = ss.simulate(d, net, engine="numba", method="RK45", rtol=1e-10, **kw)
-    rkc = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-6, **kw)
-    tight = ss.simulate(d, net, engine="numba", method="RKC", rtol=1e-8, **kw)
+    ref = simulate(d, net, engine="numba", method="RK45", rtol=1e-10, **kw)
+    rkc = simulate(d, net, engine="numba", method="RKC", rtol=1e-6, **kw)
+    tight = simulate(d, net, engine="numba", method="RKC", rtol=1e-8, **kw)
     assert rkc.success and rkc.settings["method"] == "RKC"
     assert rel_dev(rkc, ref) < 1e-3
     assert rel_dev(tight, ref) < rel_dev(rkc, ref) / 4
@@ -158,19 +163,19 @@ def test_runge_kutta_chebyshev_on_a_stiff_network():
     # with a warning
     big = ss.networks.star(1500, direction="both")
     with pytest.warns(ss.StiffnessWarning, match="Runge-Kutta-Chebyshev"):
-        auto = ss.simulate(d, big, t_final=1.0, seed=2, progress=False)
+        auto = simulate(d, big, t_final=1.0, seed=2, progress=False)
     assert auto.settings["engine"] == "numba" and auto.settings["method"] == "RKC"
 
 
 def _chosen(d, net, **kw):
-    sim = ss.simulate(d, net, t_final=1.0, seed=0, progress=False, **kw)
+    sim = simulate(d, net, t_final=1.0, seed=0, progress=False, **kw)
     return sim.settings["engine"], sim.settings["method"]
 
 
 def test_engine_selection():
     d = ss.design(ss.example(1).agent)
     small = ss.networks.paper_network(2)
-    ss.simulate(d, small, t_final=1.0, seed=0, engine="numba", method="MR", progress=False)
+    simulate(d, small, t_final=1.0, seed=0, engine="numba", method="MR", progress=False)
     assert _chosen(d, small) == ("numba", "MR")  # its kernel is cached now
     assert _chosen(d, small, method="RK45") == ("numba", "RK45")
     assert _chosen(d, small, method="BDF") == ("scipy", "BDF")
@@ -201,13 +206,13 @@ def test_tiny_loop_without_a_cached_kernel_runs_on_scipy(tmp_path, monkeypatch):
     d = ss.design(ss.Agent(A, B, np.array([[1.0, 1.0, 0.0], [0.0, 0.3, 1.0]])))
     net = ss.networks.paper_network(1)
     kw = dict(t_final=40.0, seed=3, t_eval=SATURATED_T, progress=False)
-    first = ss.simulate(d, net, **kw)
+    first = simulate(d, net, **kw)
     assert (first.settings["engine"], first.settings["method"]) == ("scipy", "DOP853")
     assert first.settings["rtol"] == 1e-8 and "not cached" in first.settings["choice"]
     assert not list(tmp_path.glob("kernels/*.py"))  # nothing was compiled
-    compiled = ss.simulate(d, net, engine="numba", **kw)
+    compiled = simulate(d, net, engine="numba", **kw)
     assert (compiled.settings["engine"], compiled.settings["method"]) == ("numba", "MR")
-    again = ss.simulate(d, net, **kw)
+    again = simulate(d, net, **kw)
     assert again.settings["engine"] == "numba" and again.settings["method"] == "MR"
     assert rel_dev(first, compiled) < 5e6 * 1e-8
 
@@ -223,9 +228,9 @@ def test_stiff_agent_loop_stays_multirate_and_agrees():
     kw = dict(t_final=40.0, seed=4, t_eval=SATURATED_T, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ss.StiffnessWarning)
-        auto = ss.simulate(loop.design, loop.network, engine="numba", **kw)
+        auto = simulate(loop.design, loop.network, engine="numba", **kw)
     assert auto.settings["method"] == "MR"
-    ref = ss.simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
+    ref = simulate(loop.design, loop.network, engine="scipy", method="DOP853", rtol=1e-11,
                       **kw)  # fmt: skip
     assert rel_dev(auto, ref) < 1e-4  # measured 8.7e-8 (the default rtol 1e-8)
 
@@ -243,7 +248,7 @@ def test_bad_engine_input(kwargs, match):
     """Each error names the argument and the fix."""
     d = ss.design(ss.example(1).agent)
     with pytest.raises(ValueError, match=match):
-        ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
+        simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
 
 
 @pytest.mark.skipif(numba_config.NUMBA_NUM_THREADS < 2, reason="Numba sees one core")
@@ -254,9 +259,9 @@ def test_threads_agree_with_one_thread(method, hubs, rtol):
     d = ss.design(ss.example(1).agent, coupling="partial")
     net = ss.networks.scale_free(2000, m=2, hubs=hubs, seed=4)
     kw = dict(t_final=10.0, seed=1, t_eval=[0.0, 5.0, 10.0], progress=False, engine="numba")
-    ref = ss.simulate(d, net, method="RK45" if method == "RKC" else "MR", rtol=1e-11, **kw)
-    one = ss.simulate(d, net, method=method, rtol=rtol, **kw)
-    two = ss.simulate(d, net, method=method, rtol=rtol, threads=2, **kw)
+    ref = simulate(d, net, method="RK45" if method == "RKC" else "MR", rtol=1e-11, **kw)
+    one = simulate(d, net, method=method, rtol=rtol, **kw)
+    two = simulate(d, net, method=method, rtol=rtol, threads=2, **kw)
     assert two.success and two.settings["threads"] == 2 and one.settings["threads"] == 1
     assert two.settings["method"] == method
     # the same accuracy; the error norm is summed in another order, so not bit for bit:
@@ -284,7 +289,7 @@ def test_bad_threads(kwargs, match):
         pytest.skip("Numba sees one core")
     d = ss.design(ss.example(1).agent)
     with pytest.raises(ValueError, match=match):
-        ss.simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
+        simulate(d, ss.networks.paper_network(1), seed=0, progress=False, **kwargs)
 
 
 def _kernel_texts(folder):
@@ -296,8 +301,8 @@ def test_literal_kernel_is_generated_with_constants_and_cached(tmp_path, monkeyp
     d = ss.design(ss.example(1).agent, coupling_gain=1.25)
     literal = ss.engines.NumbaEngine(values="literal")
     kw = dict(t_final=1.0, seed=0, progress=False, saturation=0.75, method="RK45")
-    ss.simulate(d, ss.networks.paper_network(1), engine=literal, **kw)
-    ss.simulate(d, ss.networks.paper_network(2), engine=literal, **kw)
+    simulate(d, ss.networks.paper_network(1), engine=literal, **kw)
+    simulate(d, ss.networks.paper_network(2), engine=literal, **kw)
     texts = _kernel_texts(tmp_path)
     assert len(texts) == 1  # one kernel for one system and method, whatever the network
     (text,) = texts.values()
@@ -306,7 +311,7 @@ def test_literal_kernel_is_generated_with_constants_and_cached(tmp_path, monkeyp
     assert "PR[" not in text
     # only what the method needs: Dormand-Prince, not the multirate or Chebyshev code
     assert "def stage6(" in text and "def rkc_stage(" not in text and "def chi_f(" not in text
-    ss.simulate(d, ss.networks.paper_network(1), engine=literal, **(kw | {"saturation": 0.5}))
+    simulate(d, ss.networks.paper_network(1), engine=literal, **(kw | {"saturation": 0.5}))
     assert len(_kernel_texts(tmp_path)) == 2
     with pytest.raises(ValueError, match="`values` must be one of"):
         ss.engines.NumbaEngine(values="constant")
@@ -321,8 +326,8 @@ def test_runtime_kernel_serves_every_gain_of_one_pattern(tmp_path, monkeypatch):
     d1 = ss.design(agent, coupling_gain=1.25)
     d2 = ss.design(agent, coupling_gain=3.0, observer_decay=2.0)
     kw = dict(t_final=1.0, seed=0, progress=False, engine="numba", method="MR")
-    ss.simulate(d1, ss.networks.paper_network(1), saturation=0.75, **kw)
-    ss.simulate(d2, ss.networks.paper_network(1), saturation=0.5, **kw)
+    simulate(d1, ss.networks.paper_network(1), saturation=0.75, **kw)
+    simulate(d2, ss.networks.paper_network(1), saturation=0.5, **kw)
     texts = _kernel_texts(tmp_path)
     assert len(texts) == 1  # one compilation for both designs
     (text,) = texts.values()
@@ -337,8 +342,8 @@ def test_runtime_and_literal_kernels_agree(method):
     net = ss.networks.scale_free(30, m=2, seed=3)
     kw = dict(t_final=20.0, seed=5, ic_size=(1.0, 20.0), rtol=1e-8, method=method,
               progress=False)  # fmt: skip
-    a = ss.simulate(d, net, engine=ss.engines.NumbaEngine(values="literal"), **kw)
-    b = ss.simulate(d, net, engine="numba", **kw)
+    a = simulate(d, net, engine=ss.engines.NumbaEngine(values="literal"), **kw)
+    b = simulate(d, net, engine="numba", **kw)
     # the same arithmetic, with the numbers folded in or loaded: equal to rounding (they
     # were bit for bit equal here). Two compiled code paths may still order an operation
     # differently, which can move one accept/reject decision: steps within 2 %, final
@@ -357,7 +362,7 @@ def test_batch_members_match_single_runs():
     kids = np.random.SeedSequence(11).spawn(6)
     times = batch.settling_times(1e-3)
     for k, net in enumerate(nets):
-        ref = ss.simulate(d, net, t_final=300.0, seed=kids[k], until=1e-3, engine="scipy",
+        ref = simulate(d, net, t_final=300.0, seed=kids[k], until=1e-3, engine="scipy",
                           rtol=1e-10, progress=False)  # fmt: skip
         np.testing.assert_array_equal(batch.x0[k], ref.x[0])
         assert times[k] == pytest.approx(ref.settling_time(), rel=1e-5)
@@ -376,7 +381,7 @@ def test_batch_with_explicit_initial_conditions():
     runs. Both batch members see the same network and states, so they agree exactly."""
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(1)
-    single = ss.simulate(d, net, t_final=30.0, seed=5, progress=False, rtol=1e-10)
+    single = simulate(d, net, t_final=30.0, seed=5, progress=False, rtol=1e-10)
     init = [(single.x[0], single.xr[0], single.controller[0])] * 2
     batch = ss.simulate_batch(d, [net, net], t_final=30.0, initial=init, rtol=1e-10)
     E0 = np.linalg.norm(single.x[0] - single.xr[0], axis=1).max()
@@ -441,7 +446,7 @@ def test_one_divergence_rule_for_every_engine(monkeypatch, engine, method):
 
     monkeypatch.setattr(_outcome, "DIVERGENCE", 1e-3)
     d = ss.design(ss.example(1).agent)
-    sim = ss.simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
+    sim = simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
                       method=method, progress=False)  # fmt: skip
     assert sim.status == "diverged" and not sim.success
     assert "the state became NaN, infinite or larger than" in sim.message
@@ -458,7 +463,7 @@ def test_thread_count_is_restored_even_when_a_run_is_interrupted(monkeypatch):
     net = ss.networks.paper_network(2)
     kw = dict(t_final=20.0, seed=0, engine="numba", method="RK45", threads=2)
     numba.set_num_threads(1)
-    ss.simulate(d, net, progress=False, **kw)
+    simulate(d, net, progress=False, **kw)
     assert numba.get_num_threads() == 1
 
     class Interrupting:
@@ -471,7 +476,7 @@ def test_thread_count_is_restored_even_when_a_run_is_interrupted(monkeypatch):
 
     monkeypatch.setattr(_engine, "time_bar", lambda total: Interrupting())
     with pytest.raises(KeyboardInterrupt):
-        ss.simulate(d, net, progress=True, **kw)
+        simulate(d, net, progress=True, **kw)
     assert numba.get_num_threads() == 1
 
 
@@ -491,8 +496,8 @@ def test_kernel_code_runs_as_python_with_the_same_arithmetic(method):
     )
     for extra in runs:
         kw = dict(seed=2, method=method, progress=False, **extra)
-        slow = ss.simulate(d, net, engine=python, **kw)
-        fast = ss.simulate(d, net, engine="numba", **kw)
+        slow = simulate(d, net, engine=python, **kw)
+        fast = simulate(d, net, engine="numba", **kw)
         assert slow.status == fast.status and slow.stats["n_steps"] == fast.stats["n_steps"]
         np.testing.assert_array_equal(slow.t.size, fast.t.size)
         np.testing.assert_allclose(slow.t, fast.t, rtol=0, atol=1e-12)
@@ -530,7 +535,7 @@ class _Impostor(ss.engines.Engine):  # an engine of its own that calls itself 's
 def test_bad_engine_objects(engine, error, match):
     d = ss.design(ss.example(1).agent)
     with pytest.raises(error, match=match):
-        ss.simulate(d, ss.networks.paper_network(1), seed=0, engine=engine, progress=False)
+        simulate(d, ss.networks.paper_network(1), seed=0, engine=engine, progress=False)
 
 
 def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monkeypatch):
@@ -540,9 +545,9 @@ def test_engine_options_are_recorded_and_threads_steer_the_choice(tmp_path, monk
     net = ss.networks.paper_network(1)
     engine = ss.engines.NumbaEngine(values="literal")
     assert repr(engine) == "NumbaEngine(values='literal', jit=True)"
-    sim = ss.simulate(d, net, t_final=1.0, seed=0, engine=engine, progress=False)
+    sim = simulate(d, net, t_final=1.0, seed=0, engine=engine, progress=False)
     assert sim.settings["engine_options"] == {"values": "literal", "jit": True}
-    plain = ss.simulate(d, net, t_final=1.0, seed=0, engine="scipy", progress=False)
+    plain = simulate(d, net, t_final=1.0, seed=0, engine="scipy", progress=False)
     assert plain.settings["engine_options"] == {"kinks": "auto"}
     from scalesync._simulate._choose import choose
 
@@ -566,7 +571,7 @@ def test_records_are_the_t_eval_times_when_the_run_finishes(engine, method):
     if engine == "jax":
         pytest.importorskip("jax")
     d = ss.design(ss.example(1).agent)
-    sim = ss.simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
+    sim = simulate(d, ss.networks.paper_network(1), t_final=5.0, seed=1, engine=engine,
                       method=method, t_eval=[0.0, 1.0, 2.0], progress=False)  # fmt: skip
     assert sim.status == "finished"
     np.testing.assert_array_equal(sim.t, [0.0, 1.0, 2.0])
@@ -581,7 +586,7 @@ def test_the_first_of_several_crossings_in_one_step_is_the_event():
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(1)
     kw = dict(t_final=400.0, seed=2, until=0.01, progress=False)
-    ref = ss.simulate(d, net, engine="scipy", method="DOP853", rtol=1e-10, **kw)
-    mr = ss.simulate(d, net, engine="numba", method="MR", **kw)
+    ref = simulate(d, net, engine="scipy", method="DOP853", rtol=1e-10, **kw)
+    mr = simulate(d, net, engine="numba", method="MR", **kw)
     assert ref.status == mr.status == "synchronized"
     assert mr.t[-1] == pytest.approx(ref.t[-1], rel=1e-4)

@@ -54,7 +54,7 @@ def test_random_models_synchronize(kind, coupling, seed):
     net = ss.networks.random_tree(6, extra_edges=3, seed=seed % 1000)
     sim = ss.simulate(
         d, net, t_final=3000.0, until=1e-3, seed=seed, ic_size=(0.1, 0.5),
-        engine="scipy", method="auto", progress=False,
+        engine="scipy", method="auto", progress=False, error_estimate=False,
     )  # fmt: skip
     assert sim.status == "synchronized", (sim.message, d.summary())
     assert sim.sync_error(relative=True)[-1] <= 1e-3 * (1 + 1e-6)

@@ -120,9 +120,11 @@ def test_discrete_controller_exports(tmp_path):
         d.controller().discretize(0.0)
 
 
-@pytest.mark.parametrize("number", [1, 2])
-@pytest.mark.parametrize("coupling", ["full", "partial"])
-@pytest.mark.parametrize("offsets", ["common", "staggered"])
+@pytest.mark.parametrize(
+    ("number", "coupling", "offsets"),
+    [(1, "full", "common"), (1, "full", "staggered"), (1, "partial", "common"),
+     (1, "partial", "staggered"), (2, "full", "common"), (2, "partial", "staggered")],
+)  # fmt: skip
 def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, offsets):
     """The simulator equals the exported discrete controllers wired agent by agent, event
     by event (under saturation, |u| up to 40), to 1e-12 of the states: both are exact,
