@@ -86,6 +86,14 @@ def random_model(kind: str, seed: int, *, cond: float = 30.0):
 
 
 #: The smallest real campaign: the paper's Example 1 gains on one 4-agent random tree.
+def random_design(kind: str, coupling: str, seed: int, *, cond: float = 10.0) -> ss.Design:
+    """The designed protocol of a random model of ``kind`` (hidden with condition ``cond``),
+    full-state (``C = I``) or partial-state coupling."""
+    A, B, C = random_model(kind, seed, cond=cond)
+    agent = ss.Agent(A, B, None if coupling == "full" else C)
+    return ss.design(agent, coupling=coupling, kind=kind)
+
+
 TINY_CAMPAIGN = """\
 [campaign]
 name = "tiny"

@@ -17,7 +17,7 @@ import pytest
 from scipy import integrate
 
 import scalesync as ss
-from conftest import random_model
+from conftest import random_design
 from scalesync.engines import NumbaEngine
 
 PYTHON = NumbaEngine(jit=False)
@@ -99,9 +99,7 @@ def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
     if model == "example1":
         design = ss.design(ss.example(1).agent)
     else:
-        A, B, C = random_model(model, 2, cond=10.0)
-        design = ss.design(ss.Agent(A, B, None if coupling == "full" else C),
-                           coupling=coupling, kind=model)  # fmt: skip
+        design = random_design(model, coupling, 2)
     net = ss.networks.paper_network(1)
     N = net.n_agents
     adj = net.adjacency.toarray()

@@ -14,17 +14,11 @@ import pytest
 from scipy import linalg
 
 import scalesync as ss
-from conftest import random_model
+from conftest import random_design
 from scalesync.engines import NumbaEngine, ScipyEngine
 
 KINDS = ["neutrally_stable", "double_integrator", "mixed"]
 PYTHON = NumbaEngine(jit=False)
-
-
-def _model(kind: str, coupling: str, seed: int) -> ss.Design:
-    A, B, C = random_model(kind, seed, cond=10.0)
-    agent = ss.Agent(A, B, None if coupling == "full" else C)
-    return ss.design(agent, coupling=coupling, kind=kind)
 
 
 def _network(n_agents: int, seed: int, *, undirected: bool) -> ss.Network:
@@ -49,7 +43,7 @@ def test_linear_regime_is_the_matrix_exponential(kind, coupling, undirected):
     1e-10: the network rows are exact to rounding and interpolated to rtol, each agent's
     ``χ`` integrated to a hundredth of it (measured at most 1.4e-9)."""
     seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
-    d = _model(kind, coupling, seed)
+    d = random_design(kind, coupling, seed)
     net = _network(4, seed, undirected=undirected)
     t_eval = np.linspace(0.0, 3.0, 7)
     sim = ss.simulate(d, net, t_final=3.0, t_eval=t_eval, seed=seed, ic_size=(1e-6, 1e-5),
@@ -79,7 +73,7 @@ def test_saturated_regime_meets_the_default_accuracy(kind, coupling, undirected)
     locating the same switches; the error estimate bounds the error within a factor of 10
     (above the reference's 1e-8 floor; see test_accuracy)."""
     seed = {"neutrally_stable": 11, "double_integrator": 13, "mixed": 17}[kind]
-    d = _model(kind, coupling, seed)
+    d = random_design(kind, coupling, seed)
     net = _network(4, seed, undirected=undirected)
     kw = dict(t_final=8.0, seed=seed, ic_size=(1.0, 10.0), t_eval=[0.0, 8.0], progress=False)
     ref = ss.simulate(d, net, engine=ScipyEngine(kinks=True), method="DOP853", rtol=1e-12,

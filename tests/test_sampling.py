@@ -19,17 +19,11 @@ import pytest
 from scipy import linalg
 
 import scalesync as ss
-from conftest import random_model
+from conftest import random_design
 from scalesync.engines import NumbaEngine
 
 KINDS = ["neutrally_stable", "double_integrator", "mixed"]
 PYTHON = NumbaEngine(jit=False)
-
-
-def _model(kind: str, coupling: str, seed: int) -> ss.Design:
-    A, B, C = random_model(kind, seed, cond=10.0)
-    agent = ss.Agent(A, B, None if coupling == "full" else C)
-    return ss.design(agent, coupling=coupling, kind=kind)
 
 
 def _hold(A, B, tau):
@@ -80,7 +74,7 @@ def test_discretization_obeys_its_defining_identities(kind, coupling):
     """``A_d = exp(A_c h)`` and ``Γ = ∫_0^h exp(A_c s) ds`` satisfy ``A_c Γ = A_d - I``
     (exactly, singular ``A_c`` included), the semigroup law at ``2h`` and ``Γ ≈ h`` as
     ``h → 0`` (to its first-order term); root controllers differ."""
-    d = _model(kind, coupling, seed=4)
+    d = random_design(kind, coupling, seed=4)
     for root in (False, True):
         ctrl = d.controller(root=root)
         h = 0.07
@@ -185,7 +179,7 @@ def test_linear_regime_is_the_lifted_discrete_loop(kind, coupling):
     the simulated loop equals the powers of the lifted closed-loop matrix to 1e-10 of the
     initial state (rounding is about 1e-15 per period)."""
     seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
-    d = _model(kind, coupling, seed)
+    d = random_design(kind, coupling, seed)
     net = ss.networks.random_tree(4, extra_edges=2, seed=seed)
     h, K = 0.05, 40
     sim = ss.simulate(d, net, t_final=K * h, t_eval=np.arange(K + 1) * h, seed=seed,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,3 +71,17 @@ def as_count(value: Any, name: str, minimum: int = 1) -> int:
         what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"`{name}` must be {what}; got {value!r}")
     return int(value)
+
+
+T = TypeVar("T")
+
+
+def check_option(value: Any, kind: type[T], name: str, example: str) -> T | None:
+    """``value``: None or an instance of the option class ``kind``, else a TypeError that
+    names ``name`` and shows ``example`` (how to make one)."""
+    if value is None or isinstance(value, kind):
+        return value
+    raise TypeError(
+        f"`{name}` must be a scalesync.{kind.__name__}; got {type(value).__name__}: pass "
+        f"{name}={example}"
+    )

@@ -15,22 +15,17 @@ runs, agent by agent.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._linalg import zoh
-from .._saturation import saturate
 from .._validation import as_positive_float
 from ._checks import Matrix
+from ._controller import Controller, ControllerForm
 from ._protocol import ProtocolSpec
-
-if TYPE_CHECKING:
-    from ._controller import Controller
 
 __all__ = ["DiscreteController", "discretize"]
 
@@ -38,7 +33,7 @@ _MATRICES = ("A_d", "B_d", "C_d", "D_d", "F_c", "H_c", "E_c")
 
 
 @dataclass(frozen=True)
-class DiscreteController:
+class DiscreteController(ControllerForm):
     """One agent's protocol on a digital clock of period :attr:`period` (see the module).
 
     Attributes
@@ -72,38 +67,13 @@ class DiscreteController:
     exchanged: tuple[str, ...]
     saturation: float = 1.0
 
-    def __post_init__(self) -> None:
-        for name in _MATRICES:
-            arr = np.array(getattr(self, name), dtype=np.float64)
-            arr.flags.writeable = False
-            object.__setattr__(self, name, arr)
-
-    @property
-    def n_c(self) -> int:
-        """Dimension of the controller state ``x_c``."""
-        return int(self.A_d.shape[0])
-
-    def input(self, x_c: ArrayLike) -> NDArray[np.float64]:
-        """The control input ``u[k] = F_c x_c[k]`` (before saturation)."""
-        return self.F_c @ np.asarray(x_c, dtype=np.float64)
-
-    def message(self, x_c: ArrayLike) -> NDArray[np.float64]:
-        """What the agent sends at its sample: ``ξ[k] = H_c x_c[k] + E_c σ(u[k])``."""
-        x_c = np.asarray(x_c, dtype=np.float64)
-        return self.H_c @ x_c + self.E_c @ saturate(self.input(x_c), self.saturation)
+    _matrices: ClassVar[tuple[str, ...]] = _MATRICES
 
     def step(
         self, x_c: ArrayLike, zeta_bar: ArrayLike, zeta_hat: ArrayLike
     ) -> NDArray[np.float64]:
         """``x_c[k+1]`` from ``x_c[k]`` and the ``ζ̄[k]``, ``ζ̂[k]`` read at the sample."""
-        x_c = np.asarray(x_c, dtype=np.float64)
-        sat_u = saturate(self.input(x_c), self.saturation)
-        return (
-            self.A_d @ x_c
-            + self.B_d @ sat_u
-            + self.C_d @ np.asarray(zeta_bar, dtype=np.float64)
-            + self.D_d @ np.asarray(zeta_hat, dtype=np.float64)
-        )
+        return self._affine(x_c, zeta_bar, zeta_hat)
 
     def to_control(self, *, name: str | None = None) -> Any:
         """The linear part as a discrete-time ``control.StateSpace`` (``dt = period``).
@@ -138,15 +108,6 @@ class DiscreteController:
         }
         out.update({name: getattr(self, name).tolist() for name in _MATRICES})
         return out
-
-    def save(self, path: str | Path) -> Path:
-        """Write :meth:`to_dict` as JSON to ``path`` (atomically) and return the path."""
-        from .._files import atomic_path
-
-        path = Path(path)
-        with atomic_path(path, suffix=".json") as tmp:
-            tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        return path
 
 
 def discretize(ctrl: Controller, period: Any) -> DiscreteController:

@@ -15,9 +15,9 @@ from scipy import linalg, sparse
 from .._design import Design
 from .._network import Network
 from .._saturation import saturation_levels
-from .._validation import as_positive_float
+from .._validation import as_positive_float, check_option
 from ._coords import from_error, to_error
-from ._delay import Delay, check_delay
+from ._delay import Delay
 from ._initial import draw_entries
 from ._model import ClosedLoop
 from ._options import (
@@ -32,7 +32,7 @@ from ._options import (
     check_until,
     require_run_memory,
 )
-from ._sampling import Sampling, check_sampling
+from ._sampling import Sampling
 
 __all__ = ["Batch", "simulate_batch"]
 
@@ -247,8 +247,8 @@ def simulate_batch(
     max_points = check_max_points(max_points)
     ic_size = check_ic_size(ic_size)
     seed = check_seed(seed)
-    sampling = check_sampling(sampling)
-    delay = check_delay(delay)
+    sampling = check_option(sampling, Sampling, "sampling", "ss.Sampling(period=...)")
+    delay = check_option(delay, Delay, "delay", "ss.Delay(input=..., communication=...)")
     if sampling is not None and delay is not None:
         raise ValueError("`sampling` and `delay` together are not simulated yet: pass one")
     if sampling is not None and sampling.random and seed is None:

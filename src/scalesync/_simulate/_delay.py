@@ -23,7 +23,7 @@ from scipy import sparse
 
 from .._network import Network
 
-__all__ = ["Delay", "ResolvedDelay", "check_delay"]
+__all__ = ["Delay", "ResolvedDelay"]
 
 Array = NDArray[np.float64]
 
@@ -184,13 +184,3 @@ class Delay:
             return {"min": float(arr.min(initial=0.0)), "max": float(arr.max(initial=0.0))}
 
         return {"input": show(self.input), "communication": show(self.communication)}
-
-
-def check_delay(delay: Any) -> Delay | None:
-    """``delay``: None or a :class:`Delay`."""
-    if delay is None or isinstance(delay, Delay):
-        return delay
-    raise TypeError(
-        f"`delay` must be a scalesync.Delay; got {type(delay).__name__}: pass "
-        "delay=ss.Delay(input=..., communication=...)"
-    )

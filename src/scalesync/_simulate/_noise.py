@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Noise", "check_noise"]
+__all__ = ["Noise"]
 
 
 def _intensity(value: Any, name: str) -> float:
@@ -63,13 +63,3 @@ class Noise:
     def settings(self) -> dict[str, Any]:
         """What a result records about the noise."""
         return {"measurement": self.measurement}
-
-
-def check_noise(noise: Any) -> Noise | None:
-    """``noise``: None or a :class:`Noise`."""
-    if noise is None or isinstance(noise, Noise):
-        return noise
-    raise TypeError(
-        f"`noise` must be a scalesync.Noise; got {type(noise).__name__}: pass "
-        "noise=ss.Noise(measurement=...)"
-    )

@@ -19,7 +19,7 @@ from .._validation import as_positive_float
 from ._noise import Noise
 from ._switching import Switching
 
-__all__ = ["ResolvedSampling", "Sampling", "check_sampling"]
+__all__ = ["ResolvedSampling", "Sampling"]
 
 Array = NDArray[np.float64]
 
@@ -202,13 +202,3 @@ class Sampling:
             "offsets": off.tolist() if isinstance(off, np.ndarray) else off,
             "jitter": self.jitter,
         }
-
-
-def check_sampling(sampling: Any) -> Sampling | None:
-    """``sampling``: None or a :class:`Sampling`."""
-    if sampling is None or isinstance(sampling, Sampling):
-        return sampling
-    raise TypeError(
-        f"`sampling` must be a scalesync.Sampling; got {type(sampling).__name__}: pass "
-        "sampling=ss.Sampling(period=...)"
-    )

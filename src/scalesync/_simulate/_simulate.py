@@ -18,16 +18,16 @@ from .._design import Design
 from .._errors import DimensionError
 from .._network import Network
 from .._saturation import saturation_levels
-from .._validation import as_count, as_positive_float
+from .._validation import as_count, as_positive_float, check_option
 from ._accuracy import estimate_error
 from ._choices import check_method, check_threads, resolve_engine, special_method
 from ._choose import choose, warn_if_stiff
-from ._delay import Delay, check_delay
+from ._delay import Delay
 from ._engines._base import Engine, Start
 from ._engines._registry import ENGINES
 from ._initial import draw_entries
 from ._model import ClosedLoop
-from ._noise import Noise, check_noise
+from ._noise import Noise
 from ._options import (
     LARGEST_STATE,
     RunOptions,
@@ -43,8 +43,8 @@ from ._options import (
 )
 from ._outcome import Outcome, Status
 from ._result import Simulation
-from ._sampling import Sampling, check_sampling
-from ._switching import Switching, check_switching
+from ._sampling import Sampling
+from ._switching import Switching
 
 __all__ = ["RECORD_BYTES", "simulate"]
 
@@ -277,15 +277,17 @@ def simulate(
     progress = check_progress(progress)
     if not isinstance(error_estimate, bool | np.bool_):
         raise TypeError(f"`error_estimate` must be True or False; got {error_estimate!r}")
-    sampling = check_sampling(sampling)
-    noise = check_noise(noise)
-    switching = check_switching(switching)
+    sampling = check_option(sampling, Sampling, "sampling", "ss.Sampling(period=...)")
+    noise = check_option(noise, Noise, "noise", "ss.Noise(measurement=...)")
+    switching = check_option(
+        switching, Switching, "switching", "ss.Switching([net_a, net_b], dwell=...)"
+    )
     if sampling is None and (noise is not None or switching is not None):
         what = "`noise`" if noise is not None else "`switching`"
         raise ValueError(
             f"{what} acts at the agents' samples: pass sampling=ss.Sampling(period=...) too"
         )
-    delay = check_delay(delay)
+    delay = check_option(delay, Delay, "delay", "ss.Delay(input=..., communication=...)")
     engine_name, method, sampled_why = special_method(
         engine_name, method, sampling=sampling, delay=delay
     )

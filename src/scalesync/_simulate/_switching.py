@@ -21,7 +21,7 @@ from scipy.sparse import csgraph
 from .._network import Network
 from .._validation import as_positive_float
 
-__all__ = ["Switching", "check_switching"]
+__all__ = ["Switching"]
 
 
 def _adjacency(graph: Any, k: int) -> sparse.csr_array:
@@ -174,13 +174,3 @@ class Switching:
             "times": list(self.times) if self.times is not None else None,
             "link_failure": self.link_failure,
         }
-
-
-def check_switching(switching: Any) -> Switching | None:
-    """``switching``: None or a :class:`Switching`."""
-    if switching is None or isinstance(switching, Switching):
-        return switching
-    raise TypeError(
-        f"`switching` must be a scalesync.Switching; got {type(switching).__name__}: pass "
-        "switching=ss.Switching([net_a, net_b], dwell=...)"
-    )

@@ -31,7 +31,7 @@ from scipy import integrate, sparse
 
 from ._loop import ATOL, CUR, RTOL
 from ._method import CompiledMethod, Setup
-from ._natural import to_rows
+from ._natural import natural_states, to_rows
 
 __all__ = ["Delayed"]
 
@@ -46,13 +46,10 @@ class Delayed(CompiledMethod, name="DDE", generated=(), kernels=("_natural", "_d
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
         delay, design = setup.delay, setup.design
         assert delay is not None and design is not None and setup.iota is not None
-        n, m = setup.n, setup.m
+        m = setup.m
         N = setup.rows.shape[0]
         csr = setup.csr
-        Lbar = sparse.csr_array((csr.data, csr.indices, csr.indptr), shape=(N, N))
-        chi, eps = setup.rows[:, :n], setup.rows[:, n : 2 * n]
-        xc0 = chi if not setup.partial else np.hstack([setup.rows[:, 2 * n :] + Lbar @ chi, chi])
-        z0 = np.ascontiguousarray(np.hstack([chi + eps, xc0]))
+        z0 = np.ascontiguousarray(np.hstack(natural_states(setup)))
         S = z0.shape[1]
         ctrl = [design.controller(root=r) for r in (False, True)]
         stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
@@ -121,6 +118,14 @@ class Delayed(CompiledMethod, name="DDE", generated=(), kernels=("_natural", "_d
 LANDS_ON_RECORDS = False
 
 
+@njit(cache=True, inline="always")
+def hermite_weights(x):
+    """The cubic Hermite basis at fraction x: weights of y0, h f0, y1 and h f1."""
+    x2 = x * x
+    x3 = x2 * x
+    return 2.0 * x3 - 3.0 * x2 + 1.0, x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2
+
+
 @njit(cache=True)
 def hermite(hist, s, i, z0, out):
     """Agent i's state at time s: the initial state before 0, else the cubic Hermite
@@ -150,13 +155,7 @@ def hermite(hist, s, i, z0, out):
     a = (oldest + lo) % L
     b = (oldest + hi) % L
     h = Ht[b] - Ht[a]
-    x = (s - Ht[a]) / h
-    x2 = x * x
-    x3 = x2 * x
-    h00 = 2.0 * x3 - 3.0 * x2 + 1.0
-    h10 = x3 - 2.0 * x2 + x
-    h01 = -2.0 * x3 + 3.0 * x2
-    h11 = x3 - x2
+    h00, h10, h01, h11 = hermite_weights((s - Ht[a]) / h)
     for q in range(S):
         out[q] = (
             h00 * Hy[a, i, q] + h10 * h * Hf[a, i, q] + h01 * Hy[b, i, q] + h11 * h * Hf[b, i, q]
@@ -397,12 +396,7 @@ def rows_at(work, st, x, h, out, PR):
             for q in range(S):
                 buf[i, q] = Z[d, i, q]
     else:
-        x2 = x * x
-        x3 = x2 * x
-        h00 = 2.0 * x3 - 3.0 * x2 + 1.0
-        h10 = x3 - 2.0 * x2 + x
-        h01 = -2.0 * x3 + 3.0 * x2
-        h11 = x3 - x2
+        h00, h10, h01, h11 = hermite_weights(x)
         for i in range(N):
             for q in range(S):
                 buf[i, q] = (h00 * Z[c, i, q] + h10 * h * K[0, i, q] + h01 * Z[d, i, q]

@@ -7,9 +7,31 @@ event. Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 
 from __future__ import annotations
 
-from numba import njit
+from typing import Any
 
-__all__ = ["to_rows"]
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy import sparse
+
+__all__ = ["natural_states", "to_rows"]
+
+
+def natural_states(setup: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each agent's ``x̃ = χ + ε`` and ``x_c`` (``χ``, or ``(ξ + L̄ χ, χ)``) from the rows
+    of ``setup`` (a :class:`._method.Setup`)."""
+    n = setup.n
+    rows = setup.rows
+    N = rows.shape[0]
+    csr = setup.csr
+    chi, eps = rows[:, :n], rows[:, n : 2 * n]
+    if not setup.partial:
+        return np.ascontiguousarray(chi + eps), np.ascontiguousarray(chi)
+    Lbar = sparse.csr_array((csr.data, csr.indices, csr.indptr), shape=(N, N))
+    return np.ascontiguousarray(chi + eps), np.ascontiguousarray(
+        np.hstack([rows[:, 2 * n :] + Lbar @ chi, chi])
+    )
+
 
 # --- kernel ---
 

@@ -33,7 +33,7 @@ from scipy import sparse
 from ...._design._discrete import discretize
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
-from ._natural import to_rows
+from ._natural import natural_states, to_rows
 
 __all__ = ["Sampled"]
 
@@ -49,9 +49,7 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
         A, B, C = design.agent.A, design.agent.B, design.agent.C
         p = C.shape[0]
         csr = setup.csr
-        Lbar = sparse.csr_array((csr.data, csr.indices, csr.indptr), shape=(N, N))
-        chi, eps = setup.rows[:, :n], setup.rows[:, n : 2 * n]
-        xc0 = chi if not setup.partial else np.hstack([setup.rows[:, 2 * n :] + Lbar @ chi, chi])
+        x0, xc0 = natural_states(setup)
         h = float(sampling.period)
         ctrl = [discretize(design.controller(root=r), h) for r in (False, True)]
         g = ctrl[0].H_c.shape[0]
@@ -68,7 +66,7 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
         S0 = np.clip(xc0 @ ctrl[0].F_c.T, -lev, lev)
         G0 = xc0 @ ctrl[0].H_c.T + S0 @ ctrl[0].E_c.T
         rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
-        state = (two(chi + eps), two(xc0), two(xc0), two(S0), two(G0),
+        state = (two(x0), two(xc0), two(xc0), two(S0), two(G0),
                  two(np.zeros(N)), two(np.zeros(N)), two(rng))  # fmt: skip
         maps = (phi, gam, aug, np.empty((n, n)), np.empty((n, m)), *scratch)
         stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
