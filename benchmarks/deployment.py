@@ -42,22 +42,34 @@ SIZES = (3, 10, 100, 1000)
 #: Example 2's fastest mode (about -143) holds its period near 0.01 while its loops settle
 #: in hundreds of time units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents.
 SIZES_2 = (3, 10, 30, 100)
+#: The delay cost case's network: whole-state steps follow the densest kinks (see the
+#: summary), so 10⁵ agents are out of its reach.
+DELAY_AGENTS = 10_000
+
+
+def _baseline(extra: dict, n_agents: int = 100_000) -> tuple:
+    """Example 1 on a scale-free network of ``n_agents``, t in [0, 30]: the kernels of the
+    continuous run and of ``extra`` (``sampling=`` or ``delay=``) compiled first, then the
+    continuous run timed. Returns the design, network, keywords, the run and its time."""
+    import scalesync as ss
+
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(n_agents, seed=0)
+    T = 30.0
+    kw = dict(t_final=T, seed=0, progress=False, error_estimate=False, t_eval=[0.0, T])
+    small = ss.networks.scale_free(50, seed=0)  # compile outside the timings
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}))
+    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}), **extra)
+    began = time.perf_counter()
+    cont = ss.simulate(d, net, **kw)
+    return d, net, kw, cont, time.perf_counter() - began
 
 
 def cost() -> dict:
     import scalesync as ss
 
-    d = ss.design(ss.example(1).agent)
-    net = ss.networks.scale_free(100_000, seed=0)
-    T = 30.0
-    kw = dict(t_final=T, seed=0, progress=False, error_estimate=False, t_eval=[0.0, T])
-    small = ss.networks.scale_free(50, seed=0)  # compile outside the timings
-    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}))
-    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}),
-                sampling=ss.Sampling(period=0.1))  # fmt: skip
-    began = time.perf_counter()
-    cont = ss.simulate(d, net, **kw)
-    wall = time.perf_counter() - began
+    d, net, kw, cont, wall = _baseline({"sampling": ss.Sampling(period=0.1)})
+    T = kw["t_final"]
     mean_step = T / cont.stats["n_steps"]
     out = {"continuous": {"method": cont.settings["method"], "wall": wall,
                           "steps": cont.stats["n_steps"], "mean_step": mean_step}}  # fmt: skip
@@ -77,29 +89,27 @@ def cost() -> dict:
 def delay_cost() -> dict:
     import scalesync as ss
 
-    d = ss.design(ss.example(1).agent)
-    net = ss.networks.scale_free(100_000, seed=0)
-    T = 30.0
-    kw = dict(t_final=T, seed=0, progress=False, error_estimate=False, t_eval=[0.0, T])
-    small = ss.networks.scale_free(50, seed=0)  # compile outside the timings
-    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}))
-    ss.simulate(d, small, **(kw | {"t_final": 1.0, "t_eval": [0.0, 1.0]}),
-                delay=ss.Delay(input=0.05))  # fmt: skip
-    began = time.perf_counter()
-    cont = ss.simulate(d, net, **kw)
-    wall = time.perf_counter() - began
-    out = {"continuous": {"method": cont.settings["method"], "wall": wall,
+    d, net, kw, cont, wall = _baseline({"delay": ss.Delay(input=0.05)}, DELAY_AGENTS)
+    out = {"n_agents": DELAY_AGENTS,
+           "continuous": {"method": cont.settings["method"], "wall": wall,
                           "steps": cont.stats["n_steps"]}}  # fmt: skip
-    for tau in (0.05, 0.2):
-        for rtol in (None, 1e-8):
+    for rtol in (1e-6,):  # at 1e-8 DDE takes over ten minutes here
+        began = time.perf_counter()
+        rk = ss.simulate(d, net, **kw, method="RK45", rtol=rtol)
+        rk_wall = time.perf_counter() - began
+        out[f"RK45/rtol={rtol:g}"] = {"wall": rk_wall, "steps": rk.stats["n_steps"],
+                                      "status": rk.status}  # fmt: skip
+        print(f"RK45 at rtol {rtol:g}: {rk_wall:.1f} s, {rk.stats['n_steps']} steps")
+        for tau in (0.05,):
             began = time.perf_counter()
             sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
-                              rtol=rtol)  # fmt: skip
+                              rtol=rtol, max_wall_time=600)  # fmt: skip
             wall_d = time.perf_counter() - began
-            key = f"tau={tau:g}/rtol={sim.settings['rtol']:g}"
+            key = f"DDE/tau={tau:g}/rtol={rtol:g}"
             out[key] = {"wall": wall_d, "steps": sim.stats["n_steps"], "ratio": wall_d / wall,
-                        "status": sim.status}  # fmt: skip
-            print(f"{key}: {wall_d:.1f} s against {wall:.1f} s ({wall_d / wall:.2f}×)")
+                        "status": sim.status, "t_end": float(sim.t[-1])}  # fmt: skip
+            print(f"{key}: {wall_d:.1f} s ({sim.status} at t = {sim.t[-1]:.3g}, "
+                  f"{sim.stats['n_steps']} steps) against {wall:.1f} s")  # fmt: skip
     return out
 
 
@@ -180,18 +190,20 @@ def _summary(res: dict) -> str:
         c = res["delaycost"]
         cont = c["continuous"]
         lines += [
-            f"## Delays at N = 10⁵ ({c['date']})",
+            f"## Delays at N = {c['n_agents']} ({c['date']})",
             "",
             f"Continuous ({cont['method']}, default rtol): {cont['wall']:.1f} s, "
-            f"{cont['steps']} steps. With input and communication delays τ (DDE):",
+            f"{cont['steps']} steps. Compiled RK45 on the whole state and DDE with input "
+            "and communication delays τ:",
             "",
-            "| case | time | steps | time / continuous | status |",
+            "| case | time | steps | status | DDE time / continuous |",
             "|---|---|---|---|---|",
         ]
         for key, v in c.items():
-            if key.startswith("tau="):
-                lines.append(f"| {key} | {v['wall']:.1f} s | {v['steps']} | "
-                             f"**{v['ratio']:.2f}** | {v['status']} |")  # fmt: skip
+            if key.startswith(("RK45/", "DDE/")):
+                ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
+                lines.append(f"| {key} | {v['wall']:.1f} s | {v['steps']} | {v['status']} | "
+                             f"{ratio} |")  # fmt: skip
         lines.append("")
     for number in (1, 2):
         key = f"delays{number}"

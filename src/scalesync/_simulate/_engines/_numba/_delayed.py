@@ -71,14 +71,17 @@ class Delayed(CompiledMethod, name="DDE", generated=(), kernels=("_natural", "_d
         K = np.zeros((7, N, S))
         g, p = c0.H_c.shape[0], design.agent.C.shape[0]
         scr = (np.zeros((N, S)), np.zeros(S), np.zeros(S), np.zeros(S), np.zeros(m),
-               np.zeros(p), np.zeros(g), np.zeros(g), np.zeros(g))  # fmt: skip
+               np.zeros(p), np.zeros(g), np.zeros(g), np.zeros(g), np.zeros((N, S)),
+               np.zeros((N, g)))  # fmt: skip
         rk = integrate.RK45
         tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
         base = (csr.indptr, csr.indices, csr.data)
         brk = delay.breaks(setup.t_final)
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed
+        comm = delay.communication
+        uniform = float(comm[0]) if comm.size and np.all(comm == comm[0]) and comm[0] > 0 else -1.0
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
-                          delay.largest, 0.0])  # fmt: skip
+                          delay.largest, 0.0, uniform])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, z0)
         module.dde_start(work)
         f0 = np.sqrt(np.mean(K[0] ** 2))
@@ -192,11 +195,16 @@ def rhs(work, t, Y, D):
     A, B, Cout, Ac, Bc, Cc, Dc, Fc, Hc, Ec, lev = work[3]
     indptr, indices, data, tau_e, tau_in, iota = work[4]
     z0 = work[10]
-    _, zi, zj, zd, s, zb, zh, xi_i, xi_j = work[9]
+    _, zi, zj, zd, s, zb, zh, xi_i, xi_j, Zd, Gd = work[9]
     N, S = Y.shape
     n = A.shape[0]
     p = Cout.shape[0]
     g = Hc.shape[0]
+    uniform = work[8][8]
+    if uniform > 0.0:  # one delay on every link: each agent's past state and message once
+        for i in range(N):
+            hermite(hist, t - uniform, i, z0, Zd[i])
+            message_into(Hc, Ec, Fc, lev, Zd[i], n, s, Gd[i])
     for i in range(N):
         k = 1 if iota[i] > 0.0 else 0
         # the agent: x̃' = A x̃ + B σ(u(t - τ_i))
@@ -220,8 +228,21 @@ def rhs(work, t, Y, D):
             zb[r] = iota[i] * v
         for r in range(g):
             zh[r] = 0.0
+        if uniform > 0.0:
+            for e in range(indptr[i], indptr[i + 1]):
+                j = indices[e]
+                w = data[e]
+                for r in range(p):
+                    v = 0.0
+                    for q in range(n):
+                        v += Cout[r, q] * (Zd[i, q] - Zd[j, q])
+                    zb[r] += w * v
+                for r in range(g):
+                    zh[r] += w * (Gd[i, r] - Gd[j, r])
         last = -1.0
         for e in range(indptr[i], indptr[i + 1]):
+            if uniform > 0.0:
+                break
             j = indices[e]
             w = data[e]
             tau = tau_e[e]
