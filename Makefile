@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/engine.py benchmarks/results/engine
 	$(BIN)/python benchmarks/accuracy.py benchmarks/results/accuracy
 	$(BIN)/python benchmarks/tuning.py benchmarks/results/tuning
+	$(BIN)/python benchmarks/deployment.py benchmarks/results/deployment
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check src tests examples benchmarks
