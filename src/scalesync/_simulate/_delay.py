@@ -181,6 +181,8 @@ class Delay:
             if isinstance(v, float):
                 return v
             arr = v.data if sparse.issparse(v) else np.asarray(v)
-            return {"min": float(arr.min(initial=0.0)), "max": float(arr.max(initial=0.0))}
+            if arr.size == 0:
+                return {"min": 0.0, "max": 0.0}
+            return {"min": float(arr.min()), "max": float(arr.max())}
 
         return {"input": show(self.input), "communication": show(self.communication)}

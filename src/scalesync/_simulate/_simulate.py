@@ -181,7 +181,8 @@ def simulate(
         the network part's rate passes 50 and it fits: at most 1,500 network states, or
         undirected with at most 1,000 agents; else RKC when the rate passes 700) or, with
         SciPy's engine, RK45 (BDF with the exact sparse Jacobian for a stiff loop of up to
-        20,000 states).
+        20,000 states). ``"ZOH"`` and ``"DDE"`` (``"numba"``) run only sampled-data loops
+        (``sampling=``) and loops with delays (``delay=``), and ``"auto"`` picks them there.
     rtol, atol : float
         Solver tolerances; ``rtol`` defaults to ``1e-8`` with the compiled engine (with
         the multirate methods the global error at the horizon is then at most 1e-6 of the
