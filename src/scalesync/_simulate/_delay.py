@@ -91,7 +91,7 @@ class ResolvedDelay:
         return np.ascontiguousarray(pts[:most], dtype=np.float64)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compared by identity
 class Delay:
     """Constant input and communication delays (see the module for what each delays).
 

@@ -52,7 +52,7 @@ class ResolvedSampling:
         return replace(self, offsets=self.offsets[perm], seeds=self.seeds[perm], graphs=graphs)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compared by identity
 class Sampling:
     """Each agent's controller runs on a digital clock and holds its input between samples.
 
