@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 import campaign_faults
+from scalesync._campaign._checks import spec_to_toml
 from scalesync._campaign._run import RECORD_FIELDS, run_task
 from scalesync._campaign._spec import parse_campaign
 from scalesync._campaign._store import Store
@@ -434,3 +435,35 @@ def test_a_sampled_campaign_reports_its_margin(tmp_path):
     assert "Sampling-period margins" in page
     assert "<td>paper</td><td>3</td><td>0.2</td><td>0.9</td>" in page
     assert (c.folder / "report" / "sampling_margin_vs_n.png").stat().st_size > 1000
+
+
+def test_delay_and_link_failure_axes_parse_and_run():
+    """The delay axes (continuous controllers) and link failures (with sampling periods)
+    are axes too; a run of each records its values (one run each, compiled, no cluster)."""
+    delayed = SMALL.replace("rho = [1.0]", "rho = [1.0]\ninput_delay = [0.05]\n"
+                            "communication_delay = [0.02, 0.1]")  # fmt: skip
+    spec = parse_campaign(delayed, "delayed.toml")
+    tasks = spec.tasks()
+    assert len(tasks) == 2 * parse_campaign(SMALL, "small.toml").tasks().__len__()
+    assert "/tau_in=0.05/tau_c=0.02/" in tasks[0].key
+    record = run_task(tasks[0])
+    assert record["input_delay"] == 0.05 and record["communication_delay"] == 0.02
+    assert record["status"] == "synchronized", record["message"]
+    lossy = SAMPLED.replace("sampling_period = [0.2, 0.9]",
+                            "sampling_period = [0.2]\nlink_failure = [0.0, 0.3]")  # fmt: skip
+    spec = parse_campaign(lossy, "lossy.toml")
+    assert [t.deployment for t in spec.tasks()][:2] == [
+        {"sampling_period": 0.2, "link_failure": 0.0},
+        {"sampling_period": 0.2, "link_failure": 0.0},
+    ]
+    again = parse_campaign(spec_to_toml(spec), "again.toml")
+    assert again.deployment == spec.deployment
+    for bad, match in (
+        ("link_failure = [1.0]", "probabilities in"),
+        ("link_failure = [0.1]", "give `sampling_period` too"),
+    ):
+        with pytest.raises(ScenarioError, match=match):
+            parse_campaign(SMALL.replace("rho = [1.0]", f"rho = [1.0]\n{bad}"), "bad.toml")
+    with pytest.raises(ScenarioError, match="with delays is not simulated yet"):
+        parse_campaign(SAMPLED.replace("sampling_period", "input_delay = [0.1]\nsampling_period"),
+                       "bad.toml")  # fmt: skip

@@ -100,8 +100,8 @@ def spec_to_toml(spec: CampaignSpec) -> str:
         f"ic_magnitudes = {_toml_value(list(spec.ic_magnitudes))}",
         f"rho = {_toml_value(list(spec.rhos))}",
     ]
-    if spec.sampling_periods:
-        lines.append(f"sampling_period = {_toml_value(list(spec.sampling_periods))}")
+    for axis, values in spec.deployment.items():
+        lines.append(f"{axis} = {_toml_value(list(values))}")
     for family, params in spec.families.items():
         if params:
             lines += ["", f"[families.{family}]"]

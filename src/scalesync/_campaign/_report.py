@@ -130,38 +130,49 @@ def _fig_distribution(records: list[dict[str, Any]], path: Path) -> Path:
     return _save(fig, path)
 
 
-def sampling_margins(records: list[dict[str, Any]]) -> list[tuple[str, int, float, float]]:
-    """Per family and size, on the campaign's grid of sampling periods: the largest period
-    up to which every run converged (nan: not even the smallest), and the smallest at which
-    some run did not (inf: none did not). Continuous runs are left out."""
+#: Each deployment axis: its label and the file of its margin figure.
+_AXES = {
+    "sampling_period": ("sampling-period", "sampling_margin_vs_n.png"),
+    "input_delay": ("input-delay", "input_delay_margin_vs_n.png"),
+    "communication_delay": ("communication-delay", "communication_delay_margin_vs_n.png"),
+    "link_failure": ("link-failure", "link_failure_margin_vs_n.png"),
+}
+
+
+def grid_margins(
+    records: list[dict[str, Any]], axis: str = "sampling_period"
+) -> list[tuple[str, int, float, float]]:
+    """Per family and size, on the campaign's grid of the deployment ``axis``: the largest
+    value up to which every run converged (nan: not even the smallest), and the smallest
+    at which some run did not (inf: none did not). Runs without the axis are left out."""
     cells: dict[tuple[str, int], dict[float, list[bool]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
-        if r.get("sampling_period") is not None:
-            h = float(r["sampling_period"])
-            cells[(r["family"], int(r["n_agents"]))][h].append(bool(r["converged"]))
+        if r.get(axis) is not None:
+            cells[(r["family"], int(r["n_agents"]))][float(r[axis])].append(bool(r["converged"]))
     out = []
-    for (family, N), by_h in sorted(cells.items()):
+    for (family, N), by_value in sorted(cells.items()):
         margin, failing = math.nan, math.inf
-        for h in sorted(by_h):
-            if not all(by_h[h]):
-                failing = h
+        for v in sorted(by_value):
+            if not all(by_value[v]):
+                failing = v
                 break
-            margin = h
+            margin = v
         out.append((family, N, margin, failing))
     return out
 
 
-def _fig_margins(margins: list[tuple[str, int, float, float]], path: Path) -> Path:
-    """The sampling-period margin against N per family: a scale-free margin is flat."""
+def _fig_margins(margins: list[tuple[str, int, float, float]], label: str, path: Path) -> Path:
+    """A deployment margin against N per family: a scale-free margin is flat."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for family in sorted({m[0] for m in margins}):
         rows = [m for m in margins if m[0] == family]
         ax.plot([m[1] for m in rows], [m[2] for m in rows], "o-", label=family)
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    if all(m[2] > 0 for m in margins if math.isfinite(m[2])):
+        ax.set_yscale("log")
     ax.set_xlabel("agents N")
-    ax.set_ylabel("sampling-period margin (grid)")
+    ax.set_ylabel(f"{label} margin (grid)")
     ax.legend()
     return _save(fig, path)
 
@@ -215,12 +226,13 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-#: The report's figures, in the order they appear (the last only with sampling periods).
+#: The report's figures, in the order they appear (the margins only for the deployment
+#: axes a campaign sweeps).
 _FIGURES = (
     "settling_time_vs_n.png",
     "success_rate.png",
     "settling_time_distribution.png",
-    "sampling_margin_vs_n.png",
+    *(name for _, name in _AXES.values()),
 )
 
 
@@ -255,19 +267,21 @@ def report(campaign: Campaign | str | Path, *, out: str | Path | None = None) ->
             _fig_distribution(records, folder / _FIGURES[2]),
         ),
     ]
-    margins = sampling_margins(records)
     margin_html = ""
-    if margins:
+    for axis, (label, name) in _AXES.items():
+        margins = grid_margins(records, axis)
+        if not margins:
+            continue
         figures.append(
             (
-                "Sampling-period margin against N: the largest period of the sweep up to which "
-                "every run converged",
-                _fig_margins(margins, folder / _FIGURES[3]),
+                f"{label.capitalize()} margin against N: the largest value of the sweep up to "
+                "which every run converged",
+                _fig_margins(margins, label, folder / name),
             )
         )
         rows = [[f, str(N), f"{m:g}", f"{x:g}"] for f, N, m, x in margins]
-        margin_html = "<h2>Sampling-period margins</h2>" + _table(
-            ["family", "N", "margin (every run converged)", "first period with a failure"], rows
+        margin_html += f"<h2>{label.capitalize()} margins</h2>" + _table(
+            ["family", "N", "margin (every run converged)", "first value with a failure"], rows
         )
     failed = [r for r in records if not r["converged"]]
     images = "".join(

@@ -36,6 +36,9 @@ RECORD_FIELDS: tuple[str, ...] = (
     "ic_magnitude",
     "rho",
     "sampling_period",
+    "input_delay",
+    "communication_delay",
+    "link_failure",
     "rep",
     "status",
     "converged",
@@ -86,7 +89,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
         "n_agents": task.n_agents,
         "ic_magnitude": task.ic_magnitude,
         "rho": task.rho,
-        "sampling_period": task.sampling_period,
+        **task.deployment,
         "rep": task.rep,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
@@ -115,9 +118,22 @@ def _worker_memory_limit() -> float | None:
     return float(limit) if limit else None
 
 
+def _deployment_options(axes: dict[str, float], sampling: Any, delay: Any, switching: Any) -> dict:
+    """``simulate``'s ``sampling``, ``delay`` and ``switching`` for a run's deployment axes."""
+    out: dict[str, Any] = {}
+    if "sampling_period" in axes:
+        out["sampling"] = sampling(period=axes["sampling_period"])
+    if "input_delay" in axes or "communication_delay" in axes:
+        out["delay"] = delay(input=axes.get("input_delay", 0.0),
+                             communication=axes.get("communication_delay", 0.0))  # fmt: skip
+    if "link_failure" in axes:
+        out["switching"] = switching(link_failure=axes["link_failure"])
+    return out
+
+
 def _run_into(task: RunTask, record: dict[str, Any]) -> None:
     """Build, simulate and measure one run; fill ``record``. Raises on any problem."""
-    from .._simulate import Sampling, simulate
+    from .._simulate import Delay, Sampling, Switching, simulate
     from ._families import FAMILIES
 
     sim_opts = dict(task.simulation)
@@ -137,7 +153,7 @@ def _run_into(task: RunTask, record: dict[str, Any]) -> None:
         seed=ic_seed,
         ic_size=(M / 10.0, M),
         progress=False,
-        sampling=None if task.sampling_period is None else Sampling(period=task.sampling_period),
+        **_deployment_options(task.deployment, Sampling, Delay, Switching),
         **sim_opts,
     )
     rel = sim.sync_error(relative=True)

@@ -19,7 +19,10 @@
     seeds = 3               # repetitions of each (family, size, magnitude, ρ)
     ic_magnitudes = [1, 10, 100]   # magnitude M: entries ±U(M/10, M)
     rho = [0.1, 1.0, 10.0]
-    sampling_period = [0.1, 0.3]   # optional: sampled-data controllers at each period
+    sampling_period = [0.1, 0.3]   # optional deployment axes: sampled-data controllers,
+    # input_delay = [0.05]         # input and communication delays (continuous-time),
+    # communication_delay = [0.05]
+    # link_failure = [0.0, 0.2]    # link failures at each sample (with sampling_period)
 
     [families.random_tree]  # optional parameters of each family
     extra_edges_per_agent = 1.0
@@ -33,8 +36,8 @@
 
 A run's seeds derive from the campaign seed and its key without ρ, so runs that differ only
 in ρ — and the same run of two campaigns with the same seed, e.g. two designs — see the
-same network and initial conditions (and so do runs that differ only in the sampling
-period). A run's key is ``family/N=../ic=../rho=..(/h=..)/rep=..``;
+same network and initial conditions (and so do runs that differ only in a deployment
+axis). A run's key is ``family/N=../ic=../rho=..(/h=..)(/tau_in=..)(/tau_c=..)(/p=..)/rep=..``;
 together with a hash of everything that
 determines its result (model, design options, family parameters, simulation settings and
 the campaign seed) it identifies the run in the store, so rerunning a campaign skips what is
@@ -60,13 +63,23 @@ from .._toml import ScenarioError, Source, parse_toml
 from ._checks import check_family, simulation_value, spec_to_toml
 from ._families import FAMILIES
 
-__all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
+__all__ = ["BUILTIN", "DEPLOYMENT", "CampaignSpec", "RunTask", "load_campaign"]
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "campaign": ("name", "seed", "trajectories"),
     "agent": AGENT_KEYS,
     "design": DESIGN_KEYS,
-    "sweep": ("families", "sizes", "seeds", "ic_magnitudes", "rho", "sampling_period"),
+    "sweep": (
+        "families",
+        "sizes",
+        "seeds",
+        "ic_magnitudes",
+        "rho",
+        "sampling_period",
+        "input_delay",
+        "communication_delay",
+        "link_failure",
+    ),
     "families": ("*",),
     "simulation": (
         "t_final",
@@ -116,7 +129,13 @@ class RunTask:
     seed_entropy: int
     spawn_key: tuple[int, ...]
     trajectory_dir: str | None = None
-    sampling_period: float | None = None  # None: continuous-time controllers
+    #: The run's value of each deployment axis the campaign sweeps (see DEPLOYMENT).
+    deployment: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def sampling_period(self) -> float | None:
+        """The run's sampling period (None: continuous-time controllers)."""
+        return self.deployment.get("sampling_period")
 
     def seeds(self) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
         """Independent seeds for the network and the initial conditions of this run."""
@@ -157,7 +176,13 @@ class CampaignSpec:
     trajectories: bool = False
     source_text: str = field(default="", repr=False)
     source_path: str = ""
-    sampling_periods: tuple[float, ...] = ()  # empty: continuous-time controllers only
+    #: The values of each deployment axis swept (see DEPLOYMENT); empty: none.
+    deployment: dict[str, tuple[float, ...]] = field(default_factory=dict)
+
+    @property
+    def sampling_periods(self) -> tuple[float, ...]:
+        """The sampling periods swept (empty: continuous-time controllers only)."""
+        return self.deployment.get("sampling_period", ())
 
     def tasks(self, *, trajectory_dir: str | None = None) -> list[RunTask]:
         """Every run of the campaign, in a fixed order."""
@@ -165,12 +190,16 @@ class CampaignSpec:
         for family, params in self.families.items():
             for N in self.sizes:
                 for M in self.ic_magnitudes:
-                    for rho, h, rep in itertools.product(
-                        self.rhos, self.sampling_periods or (None,), range(self.seeds)
+                    axes = [a for a in DEPLOYMENT if a in self.deployment]
+                    grids = [self.deployment[a] for a in axes]
+                    for rho, *values, rep in itertools.product(
+                        self.rhos, *grids, range(self.seeds)
                     ):
                         draw = f"{family}/N={N}/ic={M:g}/rep={rep}"
-                        clock = "" if h is None else f"/h={h:g}"
-                        key = f"{family}/N={N}/ic={M:g}/rho={rho:g}{clock}/rep={rep}"
+                        where = "".join(
+                            f"/{DEPLOYMENT[a]}={v:g}" for a, v in zip(axes, values, strict=True)
+                        )
+                        key = f"{family}/N={N}/ic={M:g}/rho={rho:g}{where}/rep={rep}"
                         config = {
                             "agent": self.agent,
                             "design": self.design,
@@ -188,14 +217,14 @@ class CampaignSpec:
                                 n_agents=N,
                                 ic_magnitude=float(M),
                                 rho=float(rho),
-                                rep=rep,
+                                rep=int(rep),
                                 agent=self.agent,
                                 design=self.design,
                                 simulation=self.simulation,
                                 seed_entropy=self.seed,
                                 spawn_key=_spawn_key(draw),
                                 trajectory_dir=trajectory_dir if self.trajectories else None,
-                                sampling_period=h,
+                                deployment=dict(zip(axes, map(float, values), strict=True)),
                             )
                         )
         return out
@@ -220,6 +249,41 @@ def _positive_list(src: Source, data: dict[str, Any], key: str, kind: type) -> t
     if twice:
         raise src.error("sweep", key, f"lists {twice[0]!r} more than once; give each value once")
     return tuple(kind(v) for v in value)
+
+
+#: The deployment axes a campaign may sweep, with the tag each puts in a run's key.
+DEPLOYMENT: dict[str, str] = {
+    "sampling_period": "h",
+    "input_delay": "tau_in",
+    "communication_delay": "tau_c",
+    "link_failure": "p",
+}
+
+
+def _deployment(src: Source, data: dict[str, Any]) -> dict[str, tuple[float, ...]]:
+    """The deployment axes of ``[sweep]``, checked (see :data:`DEPLOYMENT`)."""
+    out: dict[str, tuple[float, ...]] = {}
+    for axis in DEPLOYMENT:
+        if axis not in data["sweep"]:
+            continue
+        if axis != "link_failure":
+            out[axis] = _positive_list(src, data, axis, float)
+            continue
+        value = data["sweep"][axis]
+        if not isinstance(value, list) or not value or any(
+            isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1 for v in value
+        ):  # fmt: skip
+            raise src.error(
+                "sweep", axis, f"must be a list of probabilities in [0, 1); got {value!r}"
+            )
+        out[axis] = tuple(float(v) for v in value)
+    if "link_failure" in out and "sampling_period" not in out:
+        raise src.error("sweep", "link_failure", "acts at the samples: give `sampling_period` too")
+    if "sampling_period" in out and ({"input_delay", "communication_delay"} & set(out)):
+        raise src.error(
+            "sweep", "sampling_period", "with delays is not simulated yet: sweep one of them"
+        )
+    return out
 
 
 def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
@@ -296,18 +360,16 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
             "sweep", "ic_magnitudes", f"entries beyond {LARGEST_STATE:g} overflow float64"
         )
     rhos = _positive_list(src, data, "rho", float)
-    periods = (
-        _positive_list(src, data, "sampling_period", float)
-        if "sampling_period" in data["sweep"]
-        else ()
-    )
-    runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos) * max(1, len(periods))
+    deployment = _deployment(src, data)
+    runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos)
+    for grid in deployment.values():
+        runs *= len(grid)
     if runs > MAX_RUNS:
         raise src.error(
             "sweep",
             None,
             f"the campaign defines {runs} runs (families × sizes × seeds × magnitudes × ρ "
-            "× sampling periods); "
+            "× the deployment axes); "
             f"at most {MAX_RUNS} per campaign: split it into several",
         )
     sim = dict(_SIM_DEFAULTS)
@@ -330,7 +392,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
         trajectories=trajectories,
         source_text=text,
         source_path=str(p),
-        sampling_periods=periods,
+        deployment=deployment,
     )
 
 
@@ -364,6 +426,7 @@ def campaign_for(
     ic_magnitudes: tuple[float, ...],
     simulation: dict[str, Any] | None = None,
     sampling_periods: tuple[float, ...] = (),
+    deployment: dict[str, tuple[float, ...]] | None = None,
 ) -> CampaignSpec:
     """A campaign of one existing :class:`~scalesync.Design` (its gains, c, ρ) from Python."""
     g = design.gains.as_dict()
@@ -373,6 +436,9 @@ def campaign_for(
     )
     agent = {k: getattr(design.agent, k).tolist() for k in ("A", "B", "C")}
     sim = dict(_SIM_DEFAULTS) | dict(simulation or {})
+    axes = {k: tuple(float(v) for v in vs) for k, vs in (deployment or {}).items()}
+    if sampling_periods:
+        axes["sampling_period"] = tuple(float(h) for h in sampling_periods)
     spec = CampaignSpec(
         name=name,
         seed=seed,
@@ -384,7 +450,7 @@ def campaign_for(
         ic_magnitudes=tuple(float(m) for m in ic_magnitudes),
         rhos=(float(design.rho),),
         simulation=sim,
-        sampling_periods=tuple(float(h) for h in sampling_periods),
+        deployment=axes,
     )
     text = spec_to_toml(spec)
     return parse_campaign(text, f"{name}.toml")

@@ -291,7 +291,7 @@ def _quarantined(task: RunTask, message: str) -> dict[str, Any]:
         n_agents=task.n_agents,
         ic_magnitude=task.ic_magnitude,
         rho=task.rho,
-        sampling_period=task.sampling_period,
+        **task.deployment,
         rep=task.rep,
         status="failed",
         converged=False,
