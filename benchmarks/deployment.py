@@ -22,7 +22,8 @@ DDE) at its default rtol 1e-10 and at the continuous run's 1e-8, against the con
 run in the same session.
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
-(or 2), the same families, N = 3, 10 and 100, three seeds, bisection to 2 %.
+(or 2), the same families, N = 3, 10 and 100, three seeds, bisection to 2 %, the runs at
+rtol 1e-6 (a margin needs the verdict, not 1e-10).
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -119,7 +120,8 @@ def delay_margins(number: int) -> dict:
     d = ss.design(ss.example(number).agent)
     res = {}
     for parameter in ("input_delay", "communication_delay"):
-        m = ss.margin(d, parameter, families=FAMILIES, sizes=(3, 10, 100), seeds=3, rtol=0.02)
+        m = ss.margin(d, parameter, families=FAMILIES, sizes=(3, 10, 100), seeds=3, rtol=0.02,
+                      options={"rtol": 1e-6})  # fmt: skip
         res[parameter] = {"table": m.table(), "wall": m.wall_time,
                           "rows": [{"family": r.family, "n_agents": r.n_agents,
                                     "value": r.value, "failing": r.failing,

@@ -363,6 +363,8 @@ def test_margin_refuses_bad_input_before_any_run():
         ss.margin("design", "sampling_period")
     with pytest.raises(ValueError, match="'link_failure' acts at the agents' samples"):
         ss.margin(d, "link_failure")
+    with pytest.raises(ValueError, match=r"`options` may not set \['seed'\]"):
+        ss.margin(d, "sampling_period", options={"seed": 3})
     with pytest.raises(ValueError, match="a probability for 'link_failure': below 1"):
         ss.margin(d, "link_failure", sampling=ss.Sampling(period=0.3), ceiling=1.5)
 

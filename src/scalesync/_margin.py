@@ -207,6 +207,7 @@ def _failure(
     sampling: Any,
     ic_size: Sequence[float],
     count: list[int],
+    options: dict[str, Any],
 ) -> str:
     """``""`` when every case synchronizes with ``parameter`` at ``value``, else what the
     first one that did not did instead; ``count[0]`` counts the runs."""
@@ -225,7 +226,8 @@ def _failure(
         count[0] += 1
         sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
                        ic_size=ic_size, progress=False, error_estimate=False,
-                       sampling=clocks, switching=switching, delay=delay)  # fmt: skip
+                       sampling=clocks, switching=switching, delay=delay,
+                       **options)  # fmt: skip
         what = _outcome(sim)
         if what:
             return what
@@ -246,6 +248,7 @@ def margin(
     ceiling: float | None = None,
     sampling: Any = None,
     horizon: float = HORIZON,
+    options: dict[str, Any] | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     family_params: dict[str, dict[str, Any]] | None = None,
     progress: bool = True,
@@ -287,6 +290,9 @@ def margin(
     horizon : float, default 10
         A run synchronizes when it reaches 1e-3 within this many times the time its
         continuous loop takes to (near a margin convergence slows down).
+    options : dict, optional
+        More keywords of :func:`scalesync.simulate` for every searched run (not the
+        continuous reference), e.g. ``{"rtol": 1e-6}`` to search delays faster.
     ic_size : (float, float)
         Size range of the drawn initial entries (as :func:`scalesync.simulate`'s).
     family_params : dict, optional
@@ -338,6 +344,10 @@ def margin(
     if floor >= ceiling:
         raise ValueError(f"`floor` ({floor:g}) must be below `ceiling` ({ceiling:g})")
     params = dict(family_params or {})
+    extra = dict(options or {})
+    clash = {"t_final", "seed", "until", "ic_size", "sampling", "switching", "delay"} & set(extra)
+    if clash:
+        raise ValueError(f"`options` may not set {sorted(clash)}: margin sets those itself")
     if start is None and parameter == "link_failure":
         start = 0.1
     elif start is None:
@@ -359,7 +369,7 @@ def margin(
                 cases.append((net, run_seed, horizon * float(cont.t[-1])))
             count = [0]
             fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
-                            ic_size=ic_size, count=count)  # fmt: skip
+                            ic_size=ic_size, count=count, options=extra)  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
             row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0], degree)
@@ -379,6 +389,7 @@ def margin(
             "horizon": horizon,
             "ic_size": list(ic_size),
             "start": start,
+            "options": extra,
         },
         wall_time=time.perf_counter() - began,
     )
