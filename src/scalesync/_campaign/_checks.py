@@ -17,7 +17,7 @@ from ._families import FAMILIES
 if TYPE_CHECKING:
     from ._spec import CampaignSpec
 
-__all__ = ["check_family", "simulation_value", "spec_to_toml"]
+__all__ = ["DEPLOYMENT", "check_family", "deployment_axes", "simulation_value", "spec_to_toml"]
 
 
 def check_family(src: Source, family: str, params: dict[str, Any], sizes: tuple[int, ...]) -> None:
@@ -109,3 +109,41 @@ def spec_to_toml(spec: CampaignSpec) -> str:
     lines += ["", "[simulation]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in spec.simulation.items()]
     return "\n".join(lines) + "\n"
+
+
+#: The deployment axes a campaign may sweep, with the tag each puts in a run's key.
+DEPLOYMENT: dict[str, str] = {
+    "sampling_period": "h",
+    "input_delay": "tau_in",
+    "communication_delay": "tau_c",
+    "link_failure": "p",
+}
+
+
+def deployment_axes(
+    src: Source, data: dict[str, Any], positive_list: Any
+) -> dict[str, tuple[float, ...]]:
+    """The deployment axes of ``[sweep]``, checked (see :data:`DEPLOYMENT`);
+    ``positive_list`` reads a list of positive numbers."""
+    out: dict[str, tuple[float, ...]] = {}
+    for axis in DEPLOYMENT:
+        if axis not in data["sweep"]:
+            continue
+        if axis != "link_failure":
+            out[axis] = positive_list(src, data, axis, float)
+            continue
+        value = data["sweep"][axis]
+        if not isinstance(value, list) or not value or any(
+            isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1 for v in value
+        ):  # fmt: skip
+            raise src.error(
+                "sweep", axis, f"must be a list of probabilities in [0, 1); got {value!r}"
+            )
+        out[axis] = tuple(float(v) for v in value)
+    if "link_failure" in out and "sampling_period" not in out:
+        raise src.error("sweep", "link_failure", "acts at the samples: give `sampling_period` too")
+    if "sampling_period" in out and ({"input_delay", "communication_delay"} & set(out)):
+        raise src.error(
+            "sweep", "sampling_period", "with delays is not simulated yet: sweep one of them"
+        )
+    return out

@@ -60,10 +60,10 @@ from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
 from .._simulate._options import LARGEST_STATE
 from .._toml import ScenarioError, Source, parse_toml
-from ._checks import check_family, simulation_value, spec_to_toml
+from ._checks import DEPLOYMENT, check_family, deployment_axes, simulation_value, spec_to_toml
 from ._families import FAMILIES
 
-__all__ = ["BUILTIN", "DEPLOYMENT", "CampaignSpec", "RunTask", "load_campaign"]
+__all__ = ["BUILTIN", "CampaignSpec", "RunTask", "load_campaign"]
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "campaign": ("name", "seed", "trajectories"),
@@ -251,41 +251,6 @@ def _positive_list(src: Source, data: dict[str, Any], key: str, kind: type) -> t
     return tuple(kind(v) for v in value)
 
 
-#: The deployment axes a campaign may sweep, with the tag each puts in a run's key.
-DEPLOYMENT: dict[str, str] = {
-    "sampling_period": "h",
-    "input_delay": "tau_in",
-    "communication_delay": "tau_c",
-    "link_failure": "p",
-}
-
-
-def _deployment(src: Source, data: dict[str, Any]) -> dict[str, tuple[float, ...]]:
-    """The deployment axes of ``[sweep]``, checked (see :data:`DEPLOYMENT`)."""
-    out: dict[str, tuple[float, ...]] = {}
-    for axis in DEPLOYMENT:
-        if axis not in data["sweep"]:
-            continue
-        if axis != "link_failure":
-            out[axis] = _positive_list(src, data, axis, float)
-            continue
-        value = data["sweep"][axis]
-        if not isinstance(value, list) or not value or any(
-            isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1 for v in value
-        ):  # fmt: skip
-            raise src.error(
-                "sweep", axis, f"must be a list of probabilities in [0, 1); got {value!r}"
-            )
-        out[axis] = tuple(float(v) for v in value)
-    if "link_failure" in out and "sampling_period" not in out:
-        raise src.error("sweep", "link_failure", "acts at the samples: give `sampling_period` too")
-    if "sampling_period" in out and ({"input_delay", "communication_delay"} & set(out)):
-        raise src.error(
-            "sweep", "sampling_period", "with delays is not simulated yet: sweep one of them"
-        )
-    return out
-
-
 def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
     """Parse a campaign from its TOML ``text`` (``path`` names it in errors)."""
     p = Path(path)
@@ -360,7 +325,7 @@ def parse_campaign(text: str, path: str | Path) -> CampaignSpec:
             "sweep", "ic_magnitudes", f"entries beyond {LARGEST_STATE:g} overflow float64"
         )
     rhos = _positive_list(src, data, "rho", float)
-    deployment = _deployment(src, data)
+    deployment = deployment_axes(src, data, _positive_list)
     runs = len(fam) * len(sizes) * seeds * len(mags) * len(rhos)
     for grid in deployment.values():
         runs *= len(grid)

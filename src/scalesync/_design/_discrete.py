@@ -16,7 +16,7 @@ runs, agent by agent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,8 +24,11 @@ from numpy.typing import ArrayLike, NDArray
 from .._linalg import zoh
 from .._validation import as_positive_float
 from ._checks import Matrix
-from ._controller import Controller, ControllerForm
+from ._form import ControllerForm
 from ._protocol import ProtocolSpec
+
+if TYPE_CHECKING:
+    from ._controller import Controller
 
 __all__ = ["DiscreteController", "discretize"]
 
