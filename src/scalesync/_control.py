@@ -85,21 +85,7 @@ def controller_to_control(
     q = ctrl.D_c.shape[1]
     k = ctrl.H_c.shape[0]
     label = name or ("root_controller" if ctrl.root else "controller")
-    linear = control.ss(
-        ctrl.A_c,
-        np.hstack([ctrl.B_c, ctrl.C_c, ctrl.D_c]),
-        np.vstack([ctrl.F_c, ctrl.H_c]),
-        np.block(
-            [
-                [np.zeros((m, m)), np.zeros((m, p)), np.zeros((m, q))],
-                [ctrl.E_c, np.zeros((k, p)), np.zeros((k, q))],
-            ]
-        ),
-        inputs=_names("sat_u", m) + _names("zeta_bar", p) + _names("zeta_hat", q),
-        outputs=_names("u", m) + _names("xi", k),
-        states=_state_names(ctrl),
-        name=f"{label}_linear" if saturation else label,
-    )
+    linear = _linear_part(ctrl, f"{label}_linear" if saturation else label)
     if not saturation:
         return linear
     level = ctrl.saturation
@@ -129,12 +115,20 @@ def discrete_controller_to_control(ctrl: DiscreteController, *, name: str | None
     """The linear part of the sampled controller ``ctrl`` as a discrete-time
     ``control.StateSpace`` (``dt = ctrl.period``): inputs ``sat_u``, ``zeta_bar`` and
     ``zeta_hat``, outputs ``u`` and ``xi``."""
+    label = name or ("root_controller" if ctrl.root else "controller")
+    return _linear_part(ctrl, label, ctrl.period)
+
+
+def _linear_part(ctrl: Controller | DiscreteController, name: str, dt: float | None = None) -> Any:
+    """``ctrl``'s linear part as a ``control.StateSpace`` (continuous when ``dt`` is None):
+    inputs ``sat_u``, ``zeta_bar``, ``zeta_hat``; outputs ``u``, ``xi``."""
     control = import_control()
-    m, p, q = ctrl.B_d.shape[1], ctrl.C_d.shape[1], ctrl.D_d.shape[1]
+    X, Y, Z, W = (getattr(ctrl, key) for key in ctrl._matrices[:4])
+    m, p, q = Y.shape[1], Z.shape[1], W.shape[1]
     k = ctrl.H_c.shape[0]
-    return control.ss(
-        ctrl.A_d,
-        np.hstack([ctrl.B_d, ctrl.C_d, ctrl.D_d]),
+    args = [
+        X,
+        np.hstack([Y, Z, W]),
         np.vstack([ctrl.F_c, ctrl.H_c]),
         np.block(
             [
@@ -142,11 +136,14 @@ def discrete_controller_to_control(ctrl: DiscreteController, *, name: str | None
                 [ctrl.E_c, np.zeros((k, p)), np.zeros((k, q))],
             ]
         ),
-        ctrl.period,
+    ]
+    return control.ss(
+        *args,
+        *([] if dt is None else [dt]),
         inputs=_names("sat_u", m) + _names("zeta_bar", p) + _names("zeta_hat", q),
         outputs=_names("u", m) + _names("xi", k),
         states=_state_names(ctrl),
-        name=name or ("root_controller" if ctrl.root else "controller"),
+        name=name,
     )
 
 
