@@ -17,9 +17,9 @@ scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000 (Exa
 3, 10, 30 and 100, see ``SIZES_2``), three seeds each, bisection to 2 %: the table, the
 time it took, and ``margins{k}.png`` (margin against N per family).
 
-``delaycost``: the same N = 10⁵ loop with input and communication delays ``τ`` (method
-DDE) at its default rtol 1e-10 and at the continuous run's 1e-8, against the continuous
-run in the same session.
+``delaycost``: the same loop at N = 10⁴ and 10⁵ with input and communication delays
+``τ = 0.05`` (method DDE) at rtol 1e-6, and compiled RK45 at that rtol, against the
+continuous run (default method and rtol) in the same session.
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families, N = 3, 10 and 100, three seeds, bisection to 2 %, the runs at
@@ -43,9 +43,8 @@ SIZES = (3, 10, 100, 1000)
 #: Example 2's fastest mode (about -143) holds its period near 0.01 while its loops settle
 #: in hundreds of time units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents.
 SIZES_2 = (3, 10, 30, 100)
-#: The delay cost case's network: whole-state steps follow the densest kinks (see the
-#: summary), so 10⁵ agents are out of its reach.
-DELAY_AGENTS = 10_000
+#: The delay cost case's networks.
+DELAY_AGENTS = (10_000, 100_000)
 
 
 def _baseline(extra: dict, n_agents: int = 100_000) -> tuple:
@@ -90,27 +89,33 @@ def cost() -> dict:
 def delay_cost() -> dict:
     import scalesync as ss
 
-    d, net, kw, cont, wall = _baseline({"delay": ss.Delay(input=0.05)}, DELAY_AGENTS)
-    out = {"n_agents": DELAY_AGENTS,
-           "continuous": {"method": cont.settings["method"], "wall": wall,
-                          "steps": cont.stats["n_steps"]}}  # fmt: skip
-    for rtol in (1e-6,):  # at 1e-8 DDE takes over ten minutes here
-        began = time.perf_counter()
-        rk = ss.simulate(d, net, **kw, method="RK45", rtol=rtol)
-        rk_wall = time.perf_counter() - began
-        out[f"RK45/rtol={rtol:g}"] = {"wall": rk_wall, "steps": rk.stats["n_steps"],
-                                      "status": rk.status}  # fmt: skip
-        print(f"RK45 at rtol {rtol:g}: {rk_wall:.1f} s, {rk.stats['n_steps']} steps")
-        for tau in (0.05,):
+    out = {}
+    for n_agents in DELAY_AGENTS:
+        d, net, kw, cont, wall = _baseline({"delay": ss.Delay(input=0.05)}, n_agents)
+        res = {"continuous": {"method": cont.settings["method"], "wall": wall,
+                              "steps": cont.stats["n_steps"]}}  # fmt: skip
+        for rtol in (1e-6,):  # a margin's tolerance; at 1e-8 DDE takes minutes here
             began = time.perf_counter()
-            sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
-                              rtol=rtol, max_wall_time=600)  # fmt: skip
-            wall_d = time.perf_counter() - began
-            key = f"DDE/tau={tau:g}/rtol={rtol:g}"
-            out[key] = {"wall": wall_d, "steps": sim.stats["n_steps"], "ratio": wall_d / wall,
-                        "status": sim.status, "t_end": float(sim.t[-1])}  # fmt: skip
-            print(f"{key}: {wall_d:.1f} s ({sim.status} at t = {sim.t[-1]:.3g}, "
-                  f"{sim.stats['n_steps']} steps) against {wall:.1f} s")  # fmt: skip
+            rk = ss.simulate(d, net, **kw, method="RK45", rtol=rtol)
+            rk_wall = time.perf_counter() - began
+            res[f"RK45/rtol={rtol:g}"] = {"wall": rk_wall, "steps": rk.stats["n_steps"],
+                                          "status": rk.status}  # fmt: skip
+            print(f"N = {n_agents}, RK45 at rtol {rtol:g}: {rk_wall:.1f} s, "
+                  f"{rk.stats['n_steps']} steps")  # fmt: skip
+            for tau in (0.05,):
+                began = time.perf_counter()
+                sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
+                                  rtol=rtol, max_wall_time=600)  # fmt: skip
+                wall_d = time.perf_counter() - began
+                key = f"DDE/tau={tau:g}/rtol={rtol:g}"
+                res[key] = {"wall": wall_d, "steps": sim.stats["n_steps"],
+                            "ratio": wall_d / wall, "status": sim.status,
+                            "t_end": float(sim.t[-1])}  # fmt: skip
+                print(
+                    f"N = {n_agents}, {key}: {wall_d:.1f} s ({sim.status} at t = "
+                    f"{sim.t[-1]:.3g}, {sim.stats['n_steps']} steps) against {wall:.1f} s"
+                )
+        out[str(n_agents)] = res
     return out
 
 
@@ -190,22 +195,27 @@ def _summary(res: dict) -> str:
         lines.append("")
     if "delaycost" in res:
         c = res["delaycost"]
-        cont = c["continuous"]
         lines += [
-            f"## Delays at N = {c['n_agents']} ({c['date']})",
+            f"## Delays ({c['date']})",
             "",
-            f"Continuous ({cont['method']}, default rtol): {cont['wall']:.1f} s, "
-            f"{cont['steps']} steps. Compiled RK45 on the whole state and DDE with input "
-            "and communication delays τ:",
+            "Example 1, scale-free network, t in [0, 30]: the continuous run (default method "
+            "and rtol), compiled RK45 on the whole state and DDE with input and "
+            "communication delays τ, in one session:",
             "",
-            "| case | time | steps | status | DDE time / continuous |",
-            "|---|---|---|---|---|",
+            "| N | case | time | steps | status | DDE time / continuous |",
+            "|---|---|---|---|---|---|",
         ]
-        for key, v in c.items():
-            if key.startswith(("RK45/", "DDE/")):
-                ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
-                lines.append(f"| {key} | {v['wall']:.1f} s | {v['steps']} | {v['status']} | "
-                             f"{ratio} |")  # fmt: skip
+        for size, runs in c.items():
+            if size == "date":
+                continue
+            cont = runs["continuous"]
+            lines.append(f"| {size} | continuous ({cont['method']}) | {cont['wall']:.1f} s | "
+                         f"{cont['steps']} | | |")  # fmt: skip
+            for key, v in runs.items():
+                if key.startswith(("RK45/", "DDE/")):
+                    ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
+                    lines.append(f"| {size} | {key} | {v['wall']:.1f} s | {v['steps']} | "
+                                 f"{v['status']} | {ratio} |")  # fmt: skip
         lines.append("")
     for number in (1, 2):
         key = f"delays{number}"

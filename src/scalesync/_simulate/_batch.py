@@ -251,6 +251,11 @@ def simulate_batch(
     delay = check_option(delay, Delay, "delay", "ss.Delay(input=..., communication=...)")
     if sampling is not None and delay is not None:
         raise ValueError("`sampling` and `delay` together are not simulated yet: pass one")
+    if delay is not None and callable(delay.history):
+        raise ValueError(
+            "a callable `delay.history` is one run's past: give it to `simulate`, or use "
+            "history='constant' or 'zero' for a batch"
+        )
     if sampling is not None and sampling.random and seed is None:
         raise ValueError("the sampling clocks are random: pass `seed=`")
     level = saturation_levels(saturation, design.agent.m)

@@ -8,8 +8,11 @@ Two constant delays, each uniform, per agent or (communication) per edge:
   from ``j`` is ``τ_ij`` old, ``Σ_j a_ij (y_i - y_j)(t - τ_ij)`` and
   ``Σ_j a_ij (ξ_i - ξ_j)(t - τ_ij)``; a root agent's own ``ι_i (y_i - y_r)`` is current.
 
-Before ``t = 0`` every state holds its initial value (a constant history).
-:meth:`Delay.resolve` turns the option into per-agent and per-edge arrays for a network.
+What the delayed terms read before ``t = 0`` is the *history*: by default every state
+holds its initial value; ``"zero"``: nothing was applied or sent before the start (the
+delayed inputs and messages are zero); or a function of time for the agents' (and their
+controllers') past. :meth:`Delay.resolve` turns the option into per-agent and per-edge
+arrays, and a history into sampled past states, for one run.
 """
 
 from __future__ import annotations
@@ -19,13 +22,20 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
+from scipy import interpolate, linalg, sparse
 
 from .._network import Network
 
 __all__ = ["Delay", "ResolvedDelay"]
 
 Array = NDArray[np.float64]
+
+HISTORIES = ("constant", "zero")
+#: A given history is sampled at most this many times on ``[-largest delay, 0]`` (fewer
+#: when its samples would pass :data:`PAST_BYTES`), and read by cubic Hermite interpolation
+#: of a cubic spline through the samples.
+PAST_POINTS = 64
+PAST_BYTES = 64 * 2**20
 
 
 def _delays(value: Any, name: str) -> Any:
@@ -58,6 +68,10 @@ class ResolvedDelay:
     input: Array  # (N,)
     communication: Array  # (nnz,), aligned with adjacency's CSR entries
     adjacency: Any = None  # the network's adjacency (CSR, sorted indices)
+    history: str = "constant"  # "constant", "zero" or "given"
+    #: a given history: times (M,) from -largest to 0, natural states [x - x_r, x_c] and
+    #: their derivatives (M, N, S)
+    past: tuple[Array, Array, Array] | None = None
 
     def permuted(self, perm: NDArray[np.int64]) -> ResolvedDelay:
         """The same, with the agents renumbered: new agent ``k`` is old agent ``perm[k]``."""
@@ -68,7 +82,11 @@ class ResolvedDelay:
         new_tau = sparse.csr_array(shifted[perm][:, perm])
         new_adj.sort_indices()
         new_tau.sort_indices()
-        return ResolvedDelay(self.input[perm], new_tau.data - 1.0, new_adj)
+        past = None
+        if self.past is not None:
+            times, Z, F = self.past
+            past = (times, np.ascontiguousarray(Z[:, perm]), np.ascontiguousarray(F[:, perm]))
+        return ResolvedDelay(self.input[perm], new_tau.data - 1.0, new_adj, self.history, past)
 
     @property
     def largest(self) -> float:
@@ -103,11 +121,23 @@ class Delay:
         Each link's delay ``τ_ij >= 0``: one number for every link, one per receiving
         agent, or a matrix with the network's pattern (entry ``(i, j)`` for the link
         ``j -> i``).
+    history : {"constant", "zero"} or callable, default "constant"
+        What the delayed terms read before ``t = 0``. ``"constant"``: every state holds
+        its initial value. ``"zero"``: nothing was applied or sent before the start
+        (delayed inputs, relative outputs and messages read 0). A callable
+        ``history(t)``, called for ``t`` in ``[-τ_max, 0]``, returns the agents' states
+        ``x`` of shape ``(N, n)``, or a pair ``(x, controller)`` with the controllers'
+        states of shape ``(N, n_c)`` (as ``simulate``'s ``x0`` and ``controller0``;
+        without them the controllers hold their initial states); the exosystem's past is
+        its own, ``x_r(t) = e^{A t} x_r(0)``. The state at ``t = 0`` is the run's initial
+        state, which may differ from ``history(0)``.
 
     Notes
     -----
-    Before ``t = 0`` every state holds its initial value. The run uses method ``"DDE"``
-    (Dormand-Prince on a history buffer, by the method of steps).
+    The run uses method ``"DDE"`` (Dormand-Prince on a history buffer, by the method of
+    steps). A callable history is sampled at up to 64 points of ``[-τ_max, 0]`` and
+    interpolated by a cubic spline: give a smooth one (a kink between samples is
+    smoothed).
 
     Examples
     --------
@@ -118,8 +148,15 @@ class Delay:
 
     input: Any = 0.0
     communication: Any = 0.0
+    history: Any = "constant"
 
     def __post_init__(self) -> None:
+        if not (callable(self.history) or (isinstance(self.history, str)
+                                           and self.history in HISTORIES)):  # fmt: skip
+            raise ValueError(
+                f"`history` must be one of {HISTORIES} or a function of time returning the "
+                f"agents' past states; got {self.history!r}"
+            )
         object.__setattr__(self, "input", _delays(self.input, "input"))
         object.__setattr__(self, "communication", _delays(self.communication, "communication"))
         if sparse.issparse(self.input) or (
@@ -131,10 +168,14 @@ class Delay:
         def show(v: Any) -> str:
             return repr(v) if isinstance(v, float) else f"array of {np.size(v)}"
 
-        return f"Delay(input={show(self.input)}, communication={show(self.communication)})"
+        kind = self.history if isinstance(self.history, str) else "given"
+        more = "" if kind == "constant" else f", history={kind!r}"
+        return f"Delay(input={show(self.input)}, communication={show(self.communication)}{more})"
 
-    def resolve(self, network: Network) -> ResolvedDelay:
-        """The per-agent and per-edge delays on ``network``."""
+    def resolve(self, network: Network, start: Any = None, A: Any = None) -> ResolvedDelay:
+        """The per-agent and per-edge delays on ``network``; for a callable history also
+        its samples, from the run's initial states ``start`` (x0, controller0, xr0) and
+        the agent's ``A``."""
         N = network.n_agents
         adj = network.adjacency
         if isinstance(self.input, np.ndarray) and self.input.size != N:
@@ -170,9 +211,57 @@ class Delay:
                     f"or a sparse ({N}, {N}) matrix; got shape {comm.shape}"
                 )
             edges = np.repeat(comm, np.diff(adj.indptr))
-        return ResolvedDelay(
-            np.ascontiguousarray(inp), np.ascontiguousarray(edges, dtype=float), adj
+        kind = self.history if isinstance(self.history, str) else "given"
+        out = ResolvedDelay(
+            np.ascontiguousarray(inp), np.ascontiguousarray(edges, dtype=float), adj, kind
         )
+        if kind == "given" and out.largest > 0:
+            if start is None or A is None:
+                raise ValueError("a callable `history` needs the run's initial states")
+            out = ResolvedDelay(out.input, out.communication, adj, kind,
+                                self._past(out.largest, start, np.asarray(A)))  # fmt: skip
+        return out
+
+    def _past(self, largest: float, start: Any, A: Array) -> tuple[Array, Array, Array]:
+        """The history sampled on ``[-largest, 0]`` in natural coordinates, with the
+        derivatives of a cubic spline through the samples."""
+        x0, c0, xr0 = (np.asarray(v, dtype=np.float64) for v in
+                       (start.x0, start.controller0, start.xr0))  # fmt: skip
+        N, n = x0.shape
+        S = n + c0.shape[1]
+        points = int(max(8, min(PAST_POINTS, PAST_BYTES // (16 * N * S))))
+        times = np.linspace(-largest, 0.0, points)
+        Z = np.empty((points, N, S))
+        for k, t in enumerate(times):
+            Z[k] = self._state(float(t), x0, c0, xr0, A)
+        F = interpolate.CubicSpline(times, Z, axis=0)(times, 1)
+        return times, Z, np.ascontiguousarray(F)
+
+    def _state(self, t: float, x0: Array, c0: Array, xr0: Array, A: Array) -> Array:
+        """``[x - x_r, controller]`` at ``t <= 0`` from the callable history, checked."""
+        N, n = x0.shape
+        try:
+            got = self.history(t)
+        except Exception as exc:
+            raise ValueError(f"`delay.history({t:g})` raised {exc!r}") from exc
+        pair = isinstance(got, tuple)
+        if pair and len(got) != 2:
+            raise ValueError(
+                f"`delay.history(t)` must return x of shape ({N}, {n}) or a pair (x, "
+                f"controller); got a tuple of {len(got)}"
+            )
+        x = np.asarray(got[0] if pair else got, dtype=np.float64)
+        c = np.asarray(got[1], dtype=np.float64) if pair else c0
+        for name, value, shape in (("x", x, x0.shape), ("controller", c, c0.shape)):
+            if value.shape != shape:
+                raise ValueError(
+                    f"`delay.history({t:g})` gave {name} of shape {value.shape}; it must "
+                    f"be {shape} (one row per agent)"
+                )
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"`delay.history({t:g})` gave a non-finite {name}")
+        xr = linalg.expm(A * t) @ xr0
+        return np.hstack([x - xr, c])
 
     def settings(self) -> dict[str, Any]:
         """What a result records about the delays."""
@@ -185,4 +274,9 @@ class Delay:
                 return {"min": 0.0, "max": 0.0}
             return {"min": float(arr.min()), "max": float(arr.max())}
 
-        return {"input": show(self.input), "communication": show(self.communication)}
+        kind = self.history if isinstance(self.history, str) else "given"
+        return {
+            "input": show(self.input),
+            "communication": show(self.communication),
+            "history": kind,
+        }

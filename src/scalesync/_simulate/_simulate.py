@@ -232,7 +232,8 @@ def simulate(
     delay : Delay, optional
         Constant input and communication delays, uniform, per agent or per edge (method
         ``"DDE"``: Dormand-Prince by the method of steps on a history buffer, steps at most
-        the smallest delay); before ``t = 0`` every state holds its initial value. See
+        the smallest delay); before ``t = 0`` the delayed terms read the delay's
+        ``history`` (by default every state holds its initial value). See
         docs/deployment.md.
 
     Returns
@@ -306,8 +307,8 @@ def simulate(
         if sampling is None
         else sampling.resolve(network, seed, noise=noise, switching=switching)
     )
-    delays = None if delay is None else delay.resolve(network)
     start = initial_states(loop, x0, xr0, controller0, seed=seed, ic_size=ic_size)
+    delays = None if delay is None else delay.resolve(network, start, design.agent.A)
     requested = method
     engine_name, method, why, default_rtol = choose(
         loop, engine_name, method, rtol, threads=threads

@@ -35,6 +35,7 @@ from scipy import integrate
 
 from ...._design import Design
 from ..._outcome import Status
+from ._delayed_rows import delayed_source
 
 __all__ = ["IMPORTS", "VALUES", "generated_source"]
 
@@ -93,8 +94,9 @@ def generated_source(
 
     ``part="full"``: rows ``[χ, ε(, ξ)]``; ``"network"``: rows ``[ε(, ξ)]`` (the linear
     network part alone). Always ``exchange_row`` and ``derivative``; ``pieces`` adds
-    ``"stages"`` (``stage1`` ... ``stage6``), ``"rkc_stage"`` and ``"chi_f"`` (the
-    per-agent ``χ`` of the multirate method, ``part="network"`` only). ``parallel``: the
+    ``"stages"`` (``stage1`` ... ``stage6``), ``"rkc_stage"``, ``"chi_f"`` (the
+    per-agent ``χ`` of the multirate method, ``part="network"`` only) and ``"delayed"``
+    (the delayed method's rows, :mod:`._delayed_rows`). ``parallel``: the
     passes over the agents run on Numba's threads (``prange``).
     """
     A, B, C = design.agent.A, design.agent.B, design.agent.C
@@ -215,6 +217,8 @@ def generated_source(
             + "\n".join(v_lines)
             + "\n"
         )
+    if "delayed" in pieces:
+        chunks.append(delayed_source(design, levels, const))
     params = np.array(const.values, dtype=np.float64)
     return "".join(chunks), params
 

@@ -23,26 +23,41 @@ turned into the engine's error-coordinate rows for records. Everything after the
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
 from numba import njit
 from scipy import integrate, sparse
 
-from ._history import hermite, hermite_weights, needed, push
+from ._history import hermite_weights, make_room, push, seek, state_at
 from ._loop import ATOL, CUR, RTOL
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
+from ._system import delay_exchange, delay_input, delay_row
 
 __all__ = ["Delayed"]
 
+
+def _memory() -> int:
+    """This machine's memory in bytes (0 where the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
 #: The history buffer holds at most this many bytes (its entries: the accepted points
-#: within the largest delay, each with its derivative).
-HISTORY_BYTES = 512 * 2**20
+#: within the largest delay, each with its derivative): an eighth of the machine's memory,
+#: and at least 512 MiB. Its pages are touched only as entries are written.
+HISTORY_BYTES = max(512 * 2**20, _memory() // 8)
 
 
 class Delayed(
-    CompiledMethod, name="DDE", generated=(), kernels=("_natural", "_history", "_delayed")
+    CompiledMethod,
+    name="DDE",
+    generated=("delayed",),
+    kernels=("_natural", "_history", "_delayed"),
 ):
     """Delays by the method of steps: Dormand-Prince on a history buffer."""
 
@@ -66,27 +81,36 @@ class Delayed(
         net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
                adj.data.astype(np.float64), np.ascontiguousarray(delay.communication),
                np.ascontiguousarray(delay.input), iota)  # fmt: skip
-        entries = int(max(16, min(65536, HISTORY_BYTES // (16 * N * S))))
+        past = delay.past
+        ahead = 0 if past is None else past[0].size  # a given history's samples
+        ring = ahead + 16  # the first ring; the buffer: it times a power of 2
+        most = max(ring, min(65536, HISTORY_BYTES // (16 * N * S)))
+        entries = ring * 2 ** int(np.log2(most / ring))
         hist = (np.zeros(entries), np.zeros((entries, N, S)), np.zeros((entries, N, S)),
-                np.zeros(3, dtype=np.int64))  # fmt: skip
+                np.array([0, 0, 0, 0, ring], dtype=np.int64))  # fmt: skip
+        if past is not None:  # the history before 0 is the buffer's first entries
+            hist[0][:ahead], hist[1][:ahead], hist[2][:ahead] = past
+            hist[3][:4] = (ahead - 1, ahead, 0, 1)
+        before = np.zeros_like(z0) if delay.history == "zero" else z0
         Z = np.zeros((2, N, S))
         Z[0] = z0
         K = np.zeros((7, N, S))
         g, p = c0.H_c.shape[0], design.agent.C.shape[0]
-        scr = (np.zeros((N, S)), np.zeros(S), np.zeros(S), np.zeros(S), np.zeros(m),
-               np.zeros(p), np.zeros(g), np.zeros(g), np.zeros(g), np.zeros((N, S)),
-               np.zeros((N, g)))  # fmt: skip
+        G = p + g  # the exchange [C x̃, ξ]
+        scr = (np.zeros((N, S)), np.zeros((3, S)), np.zeros((2, G)), np.zeros(G),
+               np.zeros((N, m)), np.zeros((N, G)), np.zeros(6), np.zeros(6), np.zeros(6),
+               np.zeros((1, m)))  # fmt: skip
         rk = integrate.RK45
         tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
         base = (csr.indptr, csr.indices, csr.data)
         brk = delay.breaks(setup.t_final)
-        # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed
+        # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
+        # the delay of every link and the input delay of every agent (-1: not one > 0)
         comm = delay.communication
-        uniform = float(comm[0]) if comm.size and np.all(comm == comm[0]) and comm[0] > 0 else -1.0
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
-                          delay.largest, 0.0, uniform])  # fmt: skip
-        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, z0)
-        module.dde_start(work)
+                          delay.largest, 0.0, _uniform(comm), _uniform(delay.input)])  # fmt: skip
+        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, before)
+        module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
         y0 = np.sqrt(np.mean(z0**2))
         h0 = 0.01 * max(y0, 1e-6) / f0 if f0 > 0 else 1e-3
@@ -119,134 +143,90 @@ class Delayed(
         return 1 + 6 * (n_steps + n_rejected)
 
 
+def _uniform(delays: Any) -> float:
+    """The one delay of every entry when they are all equal and > 0, else -1."""
+    return (
+        float(delays[0]) if delays.size and np.all(delays == delays[0]) and delays[0] > 0 else -1.0
+    )
+
+
 # --- kernel ---
 
 LANDS_ON_RECORDS = False
 
 
 @njit(cache=True)
-def sat_input(Fc, lev, xc, off, out):
-    """out = σ(F_c x_c), x_c read from xc[off:]."""
-    for r in range(out.size):
-        u = 0.0
-        for q in range(Fc.shape[1]):
-            u += Fc[r, q] * xc[off + q]
-        out[r] = min(max(u, -lev[r]), lev[r])
-
-
-@njit(cache=True)
-def message_into(Hc, Ec, Fc, lev, z, n, s, out):
-    """out = ξ = H_c x_c + E_c σ(F_c x_c) of the state z = [x̃, x_c] (s: scratch σ)."""
-    sat_input(Fc, lev, z, n, s)
-    for r in range(out.size):
-        v = 0.0
-        for q in range(Hc.shape[1]):
-            v += Hc[r, q] * z[n + q]
-        for q in range(s.size):
-            v += Ec[r, q] * s[q]
-        out[r] = v
-
-
-@njit(cache=True)
-def rhs(work, t, Y, D):
-    """D = f(t, Y) for every agent, the delayed values from the history."""
+def rhs(work, t, Y, D, PR):
+    """D = f(t, Y) for every agent, the delayed values from the history (each delayed
+    time located once, for every agent) and the rows generated (:mod:`._delayed_rows`)."""
     hist = work[2]
-    A, B, Cout, Ac, Bc, Cc, Dc, Fc, Hc, Ec, lev = work[3]
     indptr, indices, data, tau_e, tau_in, iota = work[4]
-    z0 = work[10]
-    _, zi, zj, zd, s, zb, zh, xi_i, xi_j, Zd, Gd = work[9]
-    N, S = Y.shape
-    n = A.shape[0]
-    p = Cout.shape[0]
-    g = Hc.shape[0]
-    uniform = work[8][8]
-    if uniform > 0.0:  # one delay on every link: each agent's past state and message once
+    z0 = work[10]  # the states before 0 (unless the history is in the buffer)
+    _, Zs, Xs, net, Ud, Gd, loc, lin, le, Us = work[9]  # Zs: own, neighbour's, input's
+    N = Y.shape[0]
+    E = net.size
+    uniform, uniform_in = work[8][8], work[8][9]
+    shared_in = uniform_in > 0.0 and uniform_in == uniform  # the input delay is the links'
+    if uniform > 0.0:  # one delay on every link: each agent's past exchange (input) once
+        seek(hist, t - uniform, loc)
         for i in range(N):
-            hermite(hist, t - uniform, i, z0, Zd[i])
-            message_into(Hc, Ec, Fc, lev, Zd[i], n, s, Gd[i])
+            state_at(hist, loc, i, z0, Zs, 0)
+            delay_exchange(Zs, 0, Gd, i, PR)
+            if shared_in:
+                delay_input(Zs, 0, Ud, i, PR)
+    if uniform_in > 0.0 and not shared_in:
+        seek(hist, t - uniform_in, lin)
+    last_in = -1.0
     for i in range(N):
-        k = 1 if iota[i] > 0.0 else 0
-        # the agent: x̃' = A x̃ + B σ(u(t - τ_i))
-        if tau_in[i] > 0.0:
-            hermite(hist, t - tau_in[i], i, z0, zd)
-            sat_input(Fc, lev, zd, n, s)
-        else:
-            sat_input(Fc, lev, Y[i], n, s)
-        for r in range(n):
-            v = 0.0
-            for q in range(n):
-                v += A[r, q] * Y[i, q]
-            for q in range(s.size):
-                v += B[r, q] * s[q]
-            D[i, r] = v
-        # what it reads: ζ̄ = ι C x̃_i + Σ a C (x̃_i - x̃_j)(t - τ), ζ̂ = Σ a (ξ_i - ξ_j)(t - τ)
-        for r in range(p):
-            v = 0.0
-            for q in range(n):
-                v += Cout[r, q] * Y[i, q]
-            zb[r] = iota[i] * v
-        for r in range(g):
-            zh[r] = 0.0
+        for r in range(E):
+            net[r] = 0.0
         if uniform > 0.0:
             for e in range(indptr[i], indptr[i + 1]):
                 j = indices[e]
                 w = data[e]
-                for r in range(p):
-                    v = 0.0
-                    for q in range(n):
-                        v += Cout[r, q] * (Zd[i, q] - Zd[j, q])
-                    zb[r] += w * v
-                for r in range(g):
-                    zh[r] += w * (Gd[i, r] - Gd[j, r])
-        last = -1.0
-        for e in range(indptr[i], indptr[i + 1]):
-            if uniform > 0.0:
-                break
-            j = indices[e]
-            w = data[e]
-            tau = tau_e[e]
-            if tau > 0.0:
-                if tau != last:  # the agent's own delayed state, once per delay
-                    hermite(hist, t - tau, i, z0, zi)
-                    message_into(Hc, Ec, Fc, lev, zi, n, s, xi_i)
+                for r in range(E):
+                    net[r] += w * (Gd[i, r] - Gd[j, r])
+        else:
+            last = -1.0
+            for e in range(indptr[i], indptr[i + 1]):
+                j = indices[e]
+                w = data[e]
+                tau = tau_e[e]
+                if tau != last:  # the agent's own exchange, once per delay
+                    if tau > 0.0:
+                        seek(hist, t - tau, le)
+                        state_at(hist, le, i, z0, Zs, 0)
+                        delay_exchange(Zs, 0, Xs, 0, PR)
+                    else:
+                        delay_exchange(Y, i, Xs, 0, PR)
                     last = tau
-                hermite(hist, t - tau, j, z0, zj)
-            else:
-                if last != 0.0:
-                    for q in range(S):
-                        zi[q] = Y[i, q]
-                    message_into(Hc, Ec, Fc, lev, zi, n, s, xi_i)
-                    last = 0.0
-                for q in range(S):
-                    zj[q] = Y[j, q]
-            message_into(Hc, Ec, Fc, lev, zj, n, s, xi_j)
-            for r in range(p):
-                v = 0.0
-                for q in range(n):
-                    v += Cout[r, q] * (zi[q] - zj[q])
-                zb[r] += w * v
-            for r in range(g):
-                zh[r] += w * (xi_i[r] - xi_j[r])
-        # the protocol: x_c' = A_c x_c + B_c σ(F_c x_c) + C_c ζ̄ + D_c ζ̂
-        sat_input(Fc, lev, Y[i], n, s)
-        for r in range(S - n):
-            v = 0.0
-            for q in range(S - n):
-                v += Ac[k, r, q] * Y[i, n + q]
-            for q in range(s.size):
-                v += Bc[k, r, q] * s[q]
-            for q in range(p):
-                v += Cc[k, r, q] * zb[q]
-            for q in range(g):
-                v += Dc[k, r, q] * zh[q]
-            D[i, n + r] = v
+                if tau > 0.0:
+                    state_at(hist, le, j, z0, Zs, 1)
+                    delay_exchange(Zs, 1, Xs, 1, PR)
+                else:
+                    delay_exchange(Y, j, Xs, 1, PR)
+                for r in range(E):
+                    net[r] += w * (Xs[0, r] - Xs[1, r])
+        tin = tau_in[i]
+        if tin > 0.0 and shared_in:
+            delay_row(Y, i, Ud, i, net, iota[i], D, PR)
+            continue
+        if tin > 0.0:
+            if uniform_in <= 0.0 and tin != last_in:
+                seek(hist, t - tin, lin)
+                last_in = tin
+            state_at(hist, lin, i, z0, Zs, 2)
+            delay_input(Zs, 2, Us, 0, PR)
+        else:
+            delay_input(Y, i, Us, 0, PR)
+        delay_row(Y, i, Us, 0, net, iota[i], D, PR)
 
 
 @njit(cache=True)
-def dde_start(work):
+def dde_start(work, PR):
     """f at t = 0 (the constant history), the first history entry."""
     Z, K, hist = work[0], work[1], work[2]
-    rhs(work, 0.0, Z[0], K[0])
+    rhs(work, 0.0, Z[0], K[0], PR)
     push(hist, 0.0, Z[0], K[0])
 
 
@@ -289,14 +269,14 @@ def attempt(work, st, ctl, h, PR):
                 for j in range(s):
                     acc += tabA[s, j] * K[j, i, q]
                 Y[i, q] = W[i, q] + h * acc
-        rhs(work, t + tabC[s] * h, Y, K[s])
+        rhs(work, t + tabC[s] * h, Y, K[s], PR)
     for i in range(N):
         for q in range(S):
             acc = 0.0
             for j in range(6):
                 acc += tabB[j] * K[j, i, q]
             Z[d, i, q] = W[i, q] + h * acc
-    rhs(work, t + h, Z[d], K[6])
+    rhs(work, t + h, Z[d], K[6], PR)
     rtol, atol = ctl[RTOL], ctl[ATOL]
     errsq = 0.0
     big = 0.0
@@ -321,7 +301,7 @@ def accept(work, st, ctl, h, PR):
     Z, K, hist = work[0], work[1], work[2]
     clock = work[8]
     t_new = clock[0] + h
-    if needed(hist, t_new, clock[6]) >= hist[0].size:
+    if not make_room(hist, t_new, clock[6]):
         clock[7] = 1.0
     push(hist, t_new, Z[1 - int(st[CUR])], K[6])
     return 0.0

@@ -1,8 +1,13 @@
 """The history of a delayed run: accepted points with their derivatives, in a ring buffer.
 
 ``hist = (Ht, Hy, Hf, info)``: times, states and derivatives of the newest ``info[1]``
-points, the newest at ``info[0]``; ``info[2]`` is set once an entry was dropped. A past
-state is read by cubic Hermite interpolation, the initial state before ``t = 0``.
+points, the newest at ``info[0]``, in a ring of the first ``info[4]`` entries (doubled, up
+to the buffer's size, when the points within the largest delay fill it: memory follows
+what the run needs); ``info[2]`` is set once an entry was dropped; ``info[3]`` when the
+history before ``t = 0`` is in the buffer (its first entries, the last of them at ``0⁻``
+and the run's start after it at ``0``). A past state is read by
+cubic Hermite interpolation; before ``t = 0``, unless ``info[3]``, it is a given constant
+state (the initial state, or zero).
 Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
@@ -24,23 +29,25 @@ def hermite_weights(x):
 
 
 @njit(cache=True)
-def hermite(hist, s, i, z0, out):
-    """Agent i's state at time s: the initial state before 0, else the cubic Hermite
-    interpolant of the history's entries around s (the newest one past them)."""
-    Ht, Hy, Hf, info = hist
-    S = out.size
+def seek(hist, s, loc):
+    """Where time s lies in the history, for every agent at once: ``loc = [a, b, w0, w1,
+    w2, w3]``, the state at s being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` (the
+    cubic Hermite interpolant of the entries around s; the newest one past them, the
+    oldest before them: a lost entry, flagged); ``a = -1``: before ``t = 0``, a constant
+    state (see :func:`state_at`). Of two entries at one time (``0⁻`` and ``0``) a time
+    before it reads the first and a time at or after it the second."""
+    Ht, _, _, info = hist
     count = info[1]
-    if s <= 0.0 or count == 0:
-        for q in range(S):
-            out[q] = z0[i, q]
+    if (s <= 0.0 and info[3] == 0) or count == 0:
+        loc[0] = -1.0
         return
-    L = Ht.size
+    L = info[4]
     head = info[0]  # the newest entry
     oldest = (head - count + 1) % L
     if s >= Ht[head] or s <= Ht[oldest]:  # the newest point, or a lost entry (flagged)
         at = head if s >= Ht[head] else oldest
-        for q in range(S):
-            out[q] = Hy[at, i, q]
+        loc[0], loc[1] = at, at
+        loc[2], loc[3], loc[4], loc[5] = 1.0, 0.0, 0.0, 0.0
         return
     lo, hi = 0, count - 1  # positions from the oldest: Ht[pos lo] <= s < Ht[pos hi]
     while hi - lo > 1:
@@ -53,17 +60,31 @@ def hermite(hist, s, i, z0, out):
     b = (oldest + hi) % L
     h = Ht[b] - Ht[a]
     h00, h10, h01, h11 = hermite_weights((s - Ht[a]) / h)
+    loc[0], loc[1] = a, b
+    loc[2], loc[3], loc[4], loc[5] = h00, h10 * h, h01, h11 * h
+
+
+@njit(cache=True, inline="always")
+def state_at(hist, loc, i, z0, out, k):
+    """``out[k]`` = agent i's state at the time :func:`seek` put in ``loc`` (``z0[i]``, the
+    constant state, before 0)."""
+    _, Hy, Hf, _ = hist
+    S = out.shape[1]
+    if loc[0] < 0.0:
+        for q in range(S):
+            out[k, q] = z0[i, q]
+        return
+    a, b = int(loc[0]), int(loc[1])
+    w0, w1, w2, w3 = loc[2], loc[3], loc[4], loc[5]
     for q in range(S):
-        out[q] = (
-            h00 * Hy[a, i, q] + h10 * h * Hf[a, i, q] + h01 * Hy[b, i, q] + h11 * h * Hf[b, i, q]
-        )
+        out[k, q] = w0 * Hy[a, i, q] + w1 * Hf[a, i, q] + w2 * Hy[b, i, q] + w3 * Hf[b, i, q]
 
 
 @njit(cache=True)
 def push(hist, t, Y, F):
     """Keep the point (t, Y, F) as the history's newest entry; flag a lost needed one."""
     Ht, Hy, Hf, info = hist
-    L = Ht.size
+    L = info[4]
     head = (info[0] + 1) % L if info[1] > 0 else 0
     if info[1] == L:
         info[2] = 1  # the oldest entry is dropped: history incomplete from here
@@ -81,7 +102,7 @@ def needed(hist, t, largest):
     """Entries the history must keep at time t: those within the largest delay, and one
     before."""
     Ht, _, _, info = hist
-    L = Ht.size
+    L = info[4]
     count = info[1]
     keep = 0
     for pos in range(count):
@@ -90,3 +111,23 @@ def needed(hist, t, largest):
         if Ht[idx] <= t - largest:
             break
     return keep
+
+
+@njit(cache=True)
+def make_room(hist, t, largest):
+    """Before the point at t is pushed: double the ring when the entries needed at t fill
+    it (the entries at positions 0 ... head move past the old end, in order); False when
+    they fill the whole buffer (a size of the first ring times a power of 2)."""
+    Ht, Hy, Hf, info = hist
+    L = info[4]
+    if needed(hist, t, largest) < L:
+        return True
+    if 2 * L > Ht.size:
+        return False
+    for pos in range(info[0] + 1):  # the ring is full: its oldest entry follows the head
+        Ht[L + pos] = Ht[pos]
+        Hy[L + pos] = Hy[pos]
+        Hf[L + pos] = Hf[pos]
+    info[0] += L
+    info[4] = 2 * L
+    return True

@@ -32,6 +32,9 @@ __all__ = [
     "chi_hold",
     "chi_v",
     "commit",
+    "delay_exchange",
+    "delay_input",
+    "delay_row",
     "derivative",
     "exchange_row",
     "fit",
@@ -82,6 +85,11 @@ chi_f = _generated
 chi_hold = _generated
 #: ``chi_v(xs, out, PR)``: one agent's saturation arguments over their levels (linear).
 chi_v = _generated
+#: ``delay_exchange(Z, i, G, k, PR)``, ``delay_input(Z, i, U, k, PR)`` and
+#: ``delay_row(Y, i, U, iu, net, iota_i, D, PR)``: the delayed method's exchange
+#: ``[C x̃, ξ]`` and input ``σ(F_c x_c)`` of a natural state, and one agent's derivative
+#: (see :mod:`._delayed_rows`).
+delay_exchange = delay_input = delay_row = _generated
 
 #: The method's hooks (see :mod:`._method`).
 attempt = accept = fit = rows_at = new_error = commit = grow = shrink = _generated

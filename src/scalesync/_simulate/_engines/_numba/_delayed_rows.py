@@ -1,0 +1,90 @@
+"""The generated part of method ``"DDE"``: each agent's exchange and row, unrolled.
+
+In natural coordinates ``z = [x̃, x_c]`` (``x̃ = x - x_r``) an agent of a delayed run is
+
+    x̃' = A x̃ + B σ(F_c x_c(t - τ_i)),
+    x_c' = A_c x_c + B_c σ(F_c x_c) + C_c (ι C x̃ + net_y) + D_c net_ξ,
+
+where ``net = Σ_j a_ij (G_i - G_j)(t - τ_ij)`` gathers the *exchange* ``G = [C x̃, ξ]``,
+``ξ = H_c x_c + E_c σ(F_c x_c)``, of past states (see :mod:`._delayed`). This module
+writes ``delay_exchange`` (``G`` of one state), ``delay_input`` (``σ(F_c x_c)`` of one
+state) and ``delay_row`` (one agent's derivative from its state, its delayed input and
+its gathered ``net``), with the matrices of
+:meth:`scalesync.Design.controller` unrolled (root agents' own ``A_c, B_c, C_c, D_c``
+behind a branch) and their numbers written by the caller's constants (see
+:mod:`._codegen`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...._design import Design
+
+__all__ = ["delayed_source"]
+
+
+def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> str:
+    """The source of ``delay_exchange``, ``delay_input`` and ``delay_row`` for ``design``;
+    ``const`` writes each number (a literal or a run-time parameter, see
+    :class:`._codegen._Constants`)."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    n = A.shape[0]
+    ctrl = [design.controller(root=r) for r in (False, True)]
+    c0 = ctrl[0]
+    nc = c0.A_c.shape[0]
+    p, g, m = C.shape[0], c0.H_c.shape[0], c0.F_c.shape[0]
+    x = [f"z{q}" for q in range(n)]
+    xc = [f"z{n + q}" for q in range(nc)]
+
+    def saturated(state: list[str], prefix: str) -> list[str]:
+        out = [f"    {prefix}u{r} = {e}" for r, e in enumerate(const.lin(c0.F_c, state))]
+        for r in range(m):
+            lev = const(levels[r])
+            out.append(f"    {prefix}s{r} = min(max({prefix}u{r}, -{lev}), {lev})")
+        return out
+
+    def load(array: str, row: str, names: list[str], start: int = 0) -> list[str]:
+        return [f"    {v} = {array}[{row}, {start + q}]" for q, v in enumerate(names)]
+
+    own_s = [f"s{r}" for r in range(m)]
+    exchange = load("Z", "i", x + xc) + saturated(xc, "")
+    values = const.lin(C, x) + [
+        f"{h} + {e}" for h, e in zip(const.lin(c0.H_c, xc), const.lin(c0.E_c, own_s), strict=True)
+    ]
+    exchange += [f"    G[k, {r}] = {v}" for r, v in enumerate(values)]
+
+    held = load("Z", "i", xc, n) + saturated(xc, "")
+    held += [f"    U[k, {r}] = s{r}" for r in range(m)]
+
+    row = load("Y", "i", x + xc)
+    row += [f"    ds{r} = U[iu, {r}]" for r in range(m)]
+    Ax, Bu = const.lin(A, x), const.lin(B, [f"ds{r}" for r in range(m)])
+    row += [f"    D[i, {r}] = {a} + {b}" for r, (a, b) in enumerate(zip(Ax, Bu, strict=True))]
+    row += saturated(xc, "")
+    row += [f"    zb{r} = iota_i * ({e}) + net[{r}]" for r, e in enumerate(const.lin(C, x))]
+    row += [f"    zh{r} = net[{p + r}]" for r in range(g)]
+    zb, zh = [f"zb{r}" for r in range(p)], [f"zh{r}" for r in range(g)]
+
+    def protocol(c: Any) -> list[str]:
+        parts = [const.lin(c.A_c, xc), const.lin(c.B_c, own_s), const.lin(c.C_c, zb),
+                 const.lin(c.D_c, zh)]  # fmt: skip
+        return [f"        D[i, {n + r}] = " + " + ".join(t[r] for t in parts) for r in range(nc)]
+
+    row += ["    if iota_i > 0.0:", *protocol(ctrl[1]), "    else:", *protocol(c0)]
+    return (
+        f"\n\nDELAY_EXCHANGE = {p + g}\n"
+        '\n\n@njit(cache=True, inline="always")\ndef delay_exchange(Z, i, G, k, PR):\n'
+        '    """G[k] = [C x̃, ξ] of the state Z[i] = [x̃, x_c]."""\n' + "\n".join(exchange) + "\n"
+        '\n\n@njit(cache=True, inline="always")\ndef delay_input(Z, i, U, k, PR):\n'
+        '    """U[k] = σ(F_c x_c) of the state Z[i] = [x̃, x_c] (an input, once delayed)."""\n'
+        + "\n".join(held)
+        + "\n"
+        '\n\n@njit(cache=True, inline="always")\n'
+        "def delay_row(Y, i, U, iu, net, iota_i, D, PR):\n"
+        '    """D[i] = f for agent i: its input U[iu], net its gathered differences of\n'
+        '    exchanges, iota_i its link to the reference."""\n' + "\n".join(row) + "\n"
+    )
