@@ -22,8 +22,8 @@ time it took, and ``margins{k}.png`` (margin against N per family).
 continuous run (default method and rtol) in the same session.
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
-(or 2), the same families, N = 3, 10 and 100, three seeds, bisection to 2 %, the runs at
-rtol 1e-6 (a margin needs the verdict, not 1e-10).
+(or 2), the same families and sizes as the sampling margins, three seeds, bisection to
+2 %, the runs at rtol 1e-6 (a margin needs the verdict, not 1e-10).
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -124,9 +124,11 @@ def delay_margins(number: int) -> dict:
 
     d = ss.design(ss.example(number).agent)
     res = {}
+    sizes = SIZES if number == 1 else SIZES_2
     for parameter in ("input_delay", "communication_delay"):
-        m = ss.margin(d, parameter, families=FAMILIES, sizes=(3, 10, 100), seeds=3, rtol=0.02,
+        m = ss.margin(d, parameter, families=FAMILIES, sizes=sizes, seeds=3, rtol=0.02,
                       options={"rtol": 1e-6})  # fmt: skip
+        print(m.table(), f"\n{parameter}: {m.wall_time / 60:.1f} min", flush=True)
         res[parameter] = {"table": m.table(), "wall": m.wall_time,
                           "rows": [{"family": r.family, "n_agents": r.n_agents,
                                     "value": r.value, "failing": r.failing,

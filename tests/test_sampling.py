@@ -451,11 +451,62 @@ def test_measurement_noise_gives_a_band_proportional_to_its_intensity():
     assert quiet.level < 1e-3 * bands[0].level  # without noise the error keeps falling
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_process_noise_enters_the_plants_through_B_alone(kind):
+    """Linear regime, random models of every class (partial-state): each period the
+    simulated loop is the lifted matrix plus a disturbance ``Γ w`` on the agents' states
+    alone, ``z[k+1] - M z[k] = D w[k]`` (``Γ`` the hold's input map), to 1e-9 of the
+    disturbance's size. The ``w`` recovered from it are the drawn disturbances: mean 0 and
+    standard deviation σ (N·m·K = 1600 draws: the sample std is within 10 % of σ, over
+    5 of its standard errors, and the mean within 5 standard errors of 0)."""
+    seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
+    d = random_design(kind, "partial", seed)
+    net = ss.networks.random_tree(4, extra_edges=2, seed=seed)
+    N, n, m = net.n_agents, d.agent.n, d.agent.m
+    h, sigma = 0.05, 1e-7
+    K = int(np.ceil(1600 / (N * m)))
+    sim = ss.simulate(d, net, t_final=K * h, t_eval=np.arange(K + 1) * h, seed=seed,
+                      ic_size=(1e-6, 1e-5), sampling=ss.Sampling(period=h), engine=PYTHON,
+                      noise=ss.Noise(process=sigma), progress=False)  # fmt: skip
+    assert sim.success and np.abs(sim.u).max() < 1.0  # never saturated: linear
+    assert sim.settings["noise"] == {"measurement": 0.0, "process": sigma}
+    z = np.concatenate([sim.x - sim.xr[:, None, :], sim.controller], axis=2).reshape(K + 1, -1)
+    M = _lifted(d, net, h)
+    _, G = _hold(d.agent.A, d.agent.B, h)
+    w = z.shape[1] // N
+    Dmap = np.zeros((z.shape[1], N * m))
+    for i in range(N):
+        Dmap[i * w : i * w + n, i * m : (i + 1) * m] = G
+    residual = z[1:] - z[:-1] @ M.T  # (K, N w)
+    drawn, *_ = np.linalg.lstsq(Dmap, residual.T, rcond=None)
+    size = sigma * np.abs(G).max()
+    np.testing.assert_allclose(Dmap @ drawn, residual.T, atol=1e-9 * size, rtol=0)
+    values = drawn.ravel()
+    assert values.std() == pytest.approx(sigma, rel=0.1)
+    assert abs(values.mean()) < 5 * sigma / np.sqrt(values.size)
+
+
+def test_process_noise_gives_a_band_proportional_to_its_intensity():
+    """As for measurement noise: past the transient the loop is linear, so doubling the
+    disturbance doubles the band (the same seed draws the same numbers)."""
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.paper_network(1)
+    kw = dict(t_final=300, seed=0, progress=False, sampling=ss.Sampling(period=0.1))
+    bands = [ss.simulate(d, net, noise=ss.Noise(process=s), **kw).noise_band()
+             for s in (1e-4, 2e-4)]  # fmt: skip
+    assert bands[1].level == pytest.approx(2 * bands[0].level, rel=1e-3)
+    assert bands[1].mean == pytest.approx(2 * bands[0].mean, rel=1e-3)
+    both = ss.simulate(d, net, noise=ss.Noise(measurement=1e-4, process=1e-4), **kw)
+    assert both.noise_band().level > bands[0].level
+
+
 @pytest.mark.parametrize(
     ("make", "match"),
     [
         (lambda: ss.Noise(measurement=-1e-3), "must be a finite number >= 0"),
         (lambda: ss.Noise(measurement=float("nan")), "must be a finite number >= 0"),
+        (lambda: ss.Noise(process=-1.0), r"`process` must be a finite number >= 0"),
+        (lambda: ss.Noise(process="big"), r"`process` must be a number >= 0"),
         (lambda: ss.Switching(link_failure=1.0), r"probability in \[0, 1\)"),
         (lambda: ss.Switching(link_failure=-0.1), r"probability in \[0, 1\)"),
         (lambda: ss.Switching([_edge(1, 0), _edge(1, 0, N=4)], dwell=1.0), "differ in size"),

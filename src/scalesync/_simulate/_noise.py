@@ -1,8 +1,11 @@
-"""``Noise``: what the sampled agents read is noisy.
+"""``Noise``: what the sampled agents read is noisy, and their plants are disturbed.
 
 Measurement noise enters where a digital controller reads its sensors: at its samples.
 Each sample of each agent's ``ζ̄`` (its relative output measurement) gets independent
-Gaussian noise, drawn from the run's seed.
+Gaussian noise. Process noise is a random input disturbance ``w_i``, drawn afresh at each
+of the agent's samples and held until the next, as its input is: the agent runs
+``x_i' = A x_i + B (σ(u_i) + w_i)``, while its controller knows only ``σ(u_i)``. Both are
+drawn from the run's seed.
 """
 
 from __future__ import annotations
@@ -33,14 +36,21 @@ def _intensity(value: Any, name: str) -> float:
 
 @dataclass(frozen=True)
 class Noise:
-    """Additive measurement noise on what each agent reads at its samples.
+    """Additive measurement noise on what each agent reads at its samples, and process
+    noise on its plant's input.
 
     Parameters
     ----------
-    measurement : float
+    measurement : float, default 0
         Standard deviation of the Gaussian noise added to every component of every
         sample of ``ζ̄_i`` (an agent's relative output measurement), independently; in the
         units of ``y``.
+    process : float, default 0
+        Standard deviation of the Gaussian disturbance ``w_i`` on every input channel of
+        every agent, drawn at each of its samples and held until the next: the agent
+        runs ``x_i' = A x_i + B (σ(u_i) + w_i)``. In the units of ``u``; a white
+        disturbance of intensity ``q`` sampled every ``h`` corresponds to
+        ``process = sqrt(q / h)``.
 
     Notes
     -----
@@ -52,14 +62,16 @@ class Noise:
     --------
     >>> import scalesync as ss
     >>> ss.Noise(measurement=1e-3)
-    Noise(measurement=0.001)
+    Noise(measurement=0.001, process=0.0)
     """
 
-    measurement: float
+    measurement: float = 0.0
+    process: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "measurement", _intensity(self.measurement, "measurement"))
+        object.__setattr__(self, "process", _intensity(self.process, "process"))
 
     def settings(self) -> dict[str, Any]:
         """What a result records about the noise."""
-        return {"measurement": self.measurement}
+        return {"measurement": self.measurement, "process": self.process}

@@ -32,7 +32,8 @@ CLOCK_STREAM = 1
 class ResolvedSampling:
     """What the agents of one sampled run do: ``period``, each agent's ``offsets`` in
     ``[0, period)``, ``jitter``, each agent's seeds for its jitter, noise and links
-    (``(N, 3)`` integers in ``[1, 2^31 - 2]``), the measurement ``noise``, the
+    (``(N, 3)`` integers in ``[1, 2^31 - 2]``), the measurement ``noise`` and ``process``
+    noise, the
     ``link_failure`` probability, and the schedule: its ``graphs`` (adjacency matrices),
     the time each piece ``starts`` and its ``cycle`` (0: not periodic)."""
 
@@ -42,6 +43,7 @@ class ResolvedSampling:
     seeds: Array
     noise: float = 0.0
     link_failure: float = 0.0
+    process: float = 0.0
     graphs: tuple[Any, ...] = ()
     starts: Array = field(default_factory=lambda: np.zeros(1))
     cycle: float = 0.0
@@ -158,6 +160,7 @@ class Sampling:
         drawn from ``seed`` where they are random."""
         n_agents = network.n_agents
         level = 0.0 if noise is None else noise.measurement
+        process = 0.0 if noise is None else noise.process
         failing = 0.0 if switching is None else switching.link_failure
         if switching is None:
             graphs, starts, cycle = (network.adjacency,), np.zeros(1), 0.0
@@ -169,7 +172,7 @@ class Sampling:
                 f"`sampling.offsets` has {offsets.size} entries for a network of {n_agents} "
                 "agents: give one offset per agent (or one number)"
             )
-        random = self.random or level > 0 or failing > 0
+        random = self.random or level > 0 or process > 0 or failing > 0
         if random and seed is None:
             raise ValueError(
                 "the sampling clocks are random (offsets='random' or jitter > 0), or the "
@@ -192,6 +195,7 @@ class Sampling:
         return ResolvedSampling(
             self.period, values, self.jitter, seeds, noise=level, link_failure=failing,
             graphs=tuple(graphs), starts=np.asarray(starts, dtype=np.float64), cycle=cycle,
+            process=process,
         )  # fmt: skip
 
     def settings(self) -> dict[str, Any]:

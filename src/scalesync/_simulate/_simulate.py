@@ -221,9 +221,10 @@ def simulate(
         clocks (``offsets="random"``, jitter) are drawn from ``seed``, apart from the
         initial states. See docs/deployment.md.
     noise : Noise, optional
-        Gaussian measurement noise on each sample of each agent's ``ζ̄`` (needs
-        ``sampling``), drawn from ``seed``; ``sim.noise_band()`` measures the band the
-        error enters and stays in.
+        Gaussian measurement noise on each sample of each agent's ``ζ̄``, and process
+        noise (an input disturbance held between samples), drawn from ``seed`` (needs
+        ``sampling``); ``sim.noise_band()`` measures the band the error enters and stays
+        in.
     switching : Switching, optional
         The graphs the agents read over time (periodic or at given times) and random link
         failures at each sample (needs ``sampling``); ``network`` supplies the agents and

@@ -67,7 +67,7 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
         G0 = xc0 @ ctrl[0].H_c.T + S0 @ ctrl[0].E_c.T
         rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
         state = (two(x0), two(xc0), two(xc0), two(S0), two(G0),
-                 two(np.zeros(N)), two(np.zeros(N)), two(rng))  # fmt: skip
+                 two(np.zeros(N)), two(np.zeros(N)), two(rng), two(np.zeros((N, m))))  # fmt: skip
         maps = (phi, gam, aug, np.empty((n, n)), np.empty((n, m)), *scratch)
         stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
                  for k in ("A_d", "B_d", "C_d", "D_d")]  # fmt: skip
@@ -86,7 +86,8 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
         reads = (ptr, np.concatenate([a.indices for a in graphs]).astype(np.int64),
                  np.concatenate([a.data for a in graphs]).astype(np.float64),
                  np.asarray(sampling.starts, dtype=np.float64),
-                 np.array([sampling.cycle, sampling.link_failure, sampling.noise]))  # fmt: skip
+                 np.array([sampling.cycle, sampling.link_failure, sampling.noise,
+                           sampling.process]))  # fmt: skip
         work = (state, maps, gains, net, prm, clock, scr, reads)
         module.first_samples(work)
         return work, float(setup.t_final)
@@ -211,12 +212,13 @@ def active_graph(starts, cycle, t):
 
 @njit(cache=True)
 def sample(work, d, t):
-    """Every agent whose sample falls at t (in buffer d) publishes, then reads and updates."""
-    X, Cx, Q, S, G, tn, kc, rng = work[0]
+    """Every agent whose sample falls at t (in buffer d) publishes, then reads and updates;
+    its plant's disturbance (process noise) is drawn for the interval that starts."""
+    X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
     iota, offs = work[3][3], work[3][4]
     ptr, indices, data, starts, rd = work[7]
-    failing, sigma = rd[1], rd[2]
+    failing, sigma, process = rd[1], rd[2], rd[3]
     period, jitter = work[4][0], work[4][1]
     Y, due, zb, zh = work[6][0], work[6][1], work[6][2], work[6][3]
     N = X.shape[1]
@@ -271,6 +273,9 @@ def sample(work, d, t):
         if sigma > 0.0:
             for r in range(p):
                 zb[r] += sigma * normal(rng[d], i)
+        if process > 0.0:
+            for r in range(m):
+                Wd[d, i, r] = process * normal(rng[d], i)
         k = 1 if iota[i] > 0.0 else 0
         for r in range(nc):
             v = 0.0
@@ -312,7 +317,7 @@ def first_samples(work):
 @njit(cache=True)
 def advance_plants(work, c, tau, out):
     """out = the agents' x̃ a time tau after the point in buffer c (inputs held)."""
-    X, S = work[0][0], work[0][3]
+    X, S, Wd = work[0][0], work[0][3], work[0][8]
     phi, gam, aug, pt, gt, E, T1, T2 = work[1]
     period = work[4][0]
     if abs(tau - period) <= 1e-12 * period:
@@ -327,7 +332,7 @@ def advance_plants(work, c, tau, out):
             for q in range(n):
                 v += P[r, q] * X[c, i, q]
             for q in range(m):
-                v += Gm[r, q] * S[c, i, q]
+                v += Gm[r, q] * (S[c, i, q] + Wd[c, i, q])
             out[i, r] = v
 
 
@@ -343,7 +348,7 @@ def fit(work, t, h):
 @njit(cache=True)
 def attempt(work, st, ctl, h, PR):
     """Hold every input over h, then sample the agents due at the step's end."""
-    X, Cx, Q, S, G, tn, kc, rng = work[0]
+    X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     c = int(st[CUR])
     d = 1 - c
     advance_plants(work, c, h, X[d])
@@ -354,6 +359,7 @@ def attempt(work, st, ctl, h, PR):
             Q[d, i, q] = Q[c, i, q]
         for q in range(S.shape[2]):
             S[d, i, q] = S[c, i, q]
+            Wd[d, i, q] = Wd[c, i, q]
         for q in range(G.shape[2]):
             G[d, i, q] = G[c, i, q]
         tn[d, i] = tn[c, i]
