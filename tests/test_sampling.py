@@ -35,9 +35,30 @@ def _hold(A, B, tau):
     return E[:n, :n], E[:n, n:]
 
 
-def _wired(design, net, h, t_final, x0, xr0, xc0, offsets):
+def _schedule(clocks, h, t_final, seeds=None):
+    """Each agent's sample times: its offset plus k periods, plus its jitter drawn from
+    its own Park-Miller stream (``seeds``, one per agent, as the run resolves them)."""
+    out = []
+    for i, o in enumerate(clocks.offsets):
+        state, times, k = (None if seeds is None else float(seeds[i])), [], 0
+        while True:
+            jitter = 0.0
+            if seeds is not None and clocks.jitter > 0:
+                state = (state * 48271.0) % 2147483647.0
+                jitter = clocks.jitter * state / 2147483647.0
+            te = o + k * h + jitter
+            if te > t_final:
+                break
+            times.append(round(te, 12))
+            k += 1
+        out.append(times)
+    return out
+
+
+def _wired(design, net, h, t_final, x0, xr0, xc0, schedule):
     """The sampled loop event by event, agent by agent, from the exported discrete
-    controllers alone: returns x - x_r and the controller states at t_final."""
+    controllers alone (``schedule``: each agent's sample times): returns x - x_r and the
+    controller states at t_final."""
     A, B, C = design.agent.A, design.agent.B, design.agent.C
     N = net.n_agents
     adj = net.adjacency.toarray()
@@ -47,15 +68,12 @@ def _wired(design, net, h, t_final, x0, xr0, xc0, offsets):
     cur, nxt = xc0.copy(), xc0.copy()
     held = np.array([ss.saturate(c.input(v)) for c, v in zip(ctrl, cur, strict=True)])
     xi = np.array([c.message(v) for c, v in zip(ctrl, cur, strict=True)])
-    ks = [np.arange(int((t_final - o) / h) + 1) for o in offsets]
-    times = sorted({round(o + k * h, 12) for o, kk in zip(offsets, ks, strict=True) for k in kk})
+    times = sorted({te for agent in schedule for te in agent})
     t = 0.0
     for te in times:
         P, G = _hold(A, B, te - t)
         xt, t = xt @ P.T + held @ G.T, te
-        due = [
-            i for i in range(N) if np.isclose((te - offsets[i]) / h, round((te - offsets[i]) / h))
-        ]
+        due = [i for i in range(N) if te in schedule[i]]
         for i in due:  # every agent due publishes first
             cur[i] = nxt[i]
             held[i] = ss.saturate(ctrl[i].input(cur[i]))
@@ -117,12 +135,14 @@ def test_discrete_controller_exports(tmp_path):
 @pytest.mark.parametrize(
     ("number", "coupling", "offsets"),
     [(1, "full", "common"), (1, "full", "staggered"), (1, "partial", "common"),
-     (1, "partial", "staggered"), (2, "full", "common"), (2, "partial", "staggered")],
+     (1, "partial", "staggered"), (2, "full", "common"), (2, "partial", "staggered"),
+     (1, "partial", "jittered"), (2, "full", "jittered")],
 )  # fmt: skip
 def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, offsets):
     """The simulator equals the exported discrete controllers wired agent by agent, event
     by event (under saturation, |u| up to 40), to 1e-12 of the states: both are exact,
-    so only rounding differs."""
+    so only rounding differs. A common clock, fixed staggered offsets, and random offsets
+    with jitter (the reference draws each agent's jitter from its own stream)."""
     ex = ss.example(number)
     agent = ex.agent if coupling == "partial" else ss.Agent(ex.agent.A, ex.agent.B)
     d = ss.design(agent, coupling=coupling)
@@ -132,19 +152,24 @@ def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, 
     x0, xr0 = rng.uniform(-3, 3, (N, n)), rng.uniform(-1, 1, n)
     xc0 = rng.uniform(-3, 3, (N, nc))
     h, T = 0.1, 3.05 if number == 1 else 1.05  # Example 2's Python run is slower
-    offs = np.zeros(N) if offsets == "common" else np.array([0.0, 0.03, 0.07])
+    if offsets == "jittered":
+        clocks = ss.Sampling(period=h, offsets="random", jitter=0.04)
+    else:
+        offs = np.zeros(N) if offsets == "common" else np.array([0.0, 0.03, 0.07])
+        clocks = ss.Sampling(period=h, offsets=offs)
     sim = ss.simulate(d, net, t_final=T, x0=x0, xr0=xr0, controller0=xc0, t_eval=[T],
-                      sampling=ss.Sampling(period=h, offsets=offs), engine=PYTHON,
-                      progress=False)  # fmt: skip
-    xt, xc = _wired(d, net, h, T, x0, xr0, xc0, offs)
+                      sampling=clocks, engine=PYTHON, seed=7, progress=False)  # fmt: skip
+    resolved = clocks.resolve(net, 7)
+    xt, xc = _wired(d, net, h, T, x0, xr0, xc0,
+                    _schedule(resolved, h, T, resolved.seeds[:, 0]))  # fmt: skip
     assert sim.success and sim.settings["method"] == "ZOH"
     assert np.abs(sim.u).max() > 1.0 or np.abs(xc0 @ d.controller().F_c.T).max() > 1.0
     scale = np.abs(xt).max()
     np.testing.assert_allclose(sim.x[-1] - sim.xr[-1], xt, atol=1e-12 * scale)
     np.testing.assert_allclose(sim.controller[-1], xc, atol=1e-12 * max(scale, 1.0))
-    periods = int(T / h) + 1
-    steps = periods if offsets == "common" else 3 * periods - 1  # one per distinct instant
-    assert sim.stats["n_steps"] == steps
+    # one step per period - jitter (each agent samples at most once in one), whatever
+    # the offsets
+    assert sim.stats["n_steps"] == int(np.ceil(T / (h - clocks.jitter)))
 
 
 def _lifted(design, net, h):
@@ -272,7 +297,7 @@ def test_random_clocks_come_from_the_seed():
         d, net, seed=5, engine=PYTHON, **(kw | {"sampling": ss.Sampling(period=0.1)})
     )
     np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
-    assert a.stats["n_steps"] == b.stats["n_steps"] >= 55  # 3 distinct instants per period
+    assert a.stats["n_steps"] == b.stats["n_steps"] == 25  # steps of period - jitter
     np.testing.assert_array_equal(a.x[0], plain.x[0])  # same initial states
     assert not np.allclose(a.x[-1], c.x[-1])
     assert not np.allclose(a.x[-1], plain.x[-1])

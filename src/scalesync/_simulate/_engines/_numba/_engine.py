@@ -185,7 +185,9 @@ class NumbaEngine(Engine):
         kernel = self._kernel(design, loop.saturation, method, o.threads > 1)
         mod, PR = kernel.module, kernel.params
         N, S = W0.shape
-        perm = locality_order(Lbar) if N >= REORDER_MIN else None
+        perm = method.order(o)
+        if perm is None and N >= REORDER_MIN:
+            perm = locality_order(Lbar)
         rows0 = np.ascontiguousarray(W0 if perm is None else W0[perm], dtype=np.float64)
         setup = Setup(
             rows=rows0,

@@ -128,6 +128,11 @@ class CompiledMethod(ABC):
     def rows(self, work: Any, st: Array) -> Array:
         """The full rows at the current point (a new array)."""
 
+    def order(self, options: Any) -> NDArray[np.int64] | None:
+        """The agents' order in memory for a run with ``options`` (the engine's
+        :class:`RunOptions`); None: the engine's (its locality order on large networks)."""
+        return None
+
     def failure(self, work: Any) -> str | None:
         """Why the method stopped the run itself, when it did (the run then ends as
         ``failed`` with this message); None otherwise."""

@@ -31,14 +31,18 @@ from numba import njit
 from scipy import sparse
 
 from ...._design._discrete import discretize
+from ._hold import fixed_maps, held_k, plant_at
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
+from ._streams import draw, normal, uniform
 
 __all__ = ["Sampled"]
 
 
-class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_sampled")):
+class Sampled(
+    CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_hold", "_streams", "_sampled")
+):
     """The sampled-data loop with zero-order holds, exactly."""
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
@@ -74,21 +78,30 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
         gains = (*stack, ctrl[0].F_c.copy(), ctrl[0].H_c.copy(), ctrl[0].E_c.copy(), C.copy(), lev)
         net = (csr.indptr, csr.indices, csr.data, np.asarray(setup.iota, dtype=np.float64),
                np.asarray(sampling.offsets, dtype=np.float64))  # fmt: skip
-        prm = np.array([h, float(sampling.jitter), float(setup.partial)])
+        # period, jitter, partial, and [A, B]'s norm (Taylor's series where it times the
+        # interval is at most 1)
+        prm = np.array([h, float(sampling.jitter), float(setup.partial),
+                        float(np.abs(aug).sum(axis=1).max())])  # fmt: skip
         clock = np.array([0.0, 0.0, -1.0])
-        scr = (np.empty((N, p)), np.empty(N), np.empty(p), np.empty(g), np.empty((N, n)))
+        nc = xc0.shape[1]
+        # each agent's sample time in the step (inf: none), the samples' order, its state
+        # and output there, Taylor's terms, ζ̄, ζ̂, a neighbour's state, records' scratch
+        scr = (np.full(N, np.inf), np.zeros(N, dtype=np.int64), np.zeros((1, N, n)),
+               np.zeros((N, p)), np.zeros((3, n)), np.zeros(p), np.zeros(g), np.zeros((1, n)),
+               np.zeros((N, nc)), np.zeros((N, n)))  # fmt: skip
         graphs = [sparse.csr_array(a) for a in sampling.graphs]
         for a in graphs:
             a.sort_indices()
         ptr = np.ascontiguousarray(np.stack([a.indptr.astype(np.int64) for a in graphs]))
         base = np.cumsum([0] + [a.nnz for a in graphs])[:-1].astype(np.int64)
         ptr += base[:, None]
+        fixed = fixed_maps(aug, n, C, h, sampling, graphs)
         reads = (ptr, np.concatenate([a.indices for a in graphs]).astype(np.int64),
                  np.concatenate([a.data for a in graphs]).astype(np.float64),
                  np.asarray(sampling.starts, dtype=np.float64),
                  np.array([sampling.cycle, sampling.link_failure, sampling.noise,
                            sampling.process]))  # fmt: skip
-        work = (state, maps, gains, net, prm, clock, scr, reads)
+        work = (state, maps, gains, net, prm, clock, scr, reads, fixed)
         module.first_samples(work)
         return work, float(setup.t_final)
 
@@ -105,6 +118,14 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
             out.append(xc[:, :n] - Lbar @ chi)
         return np.ascontiguousarray(np.hstack(out))
 
+    def order(self, options: Any) -> Any:
+        """Agents that sample at different times are kept in the order of their offsets,
+        so that a step's samples run through memory in order."""
+        offsets = options.sampling.offsets
+        if offsets.size > 1 and np.ptp(offsets) > 0:
+            return np.argsort(offsets, kind="stable").astype(np.int64)
+        return None
+
     def nfev(self, st: Any, n_steps: int, n_rejected: int) -> int:
         return 0
 
@@ -112,89 +133,9 @@ class Sampled(CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_s
 # --- kernel ---
 
 LANDS_ON_RECORDS = False
-#: Park-Miller's minimal standard generator, for each agent's jitter: its products stay
-#: below 2^47, exact in float64, so the compiled kernel and plain Python draw the same.
-MODULUS = 2147483647.0
-MULTIPLIER = 48271.0
 
 
-@njit(cache=True)
-def matmul_into(P, Q, out):
-    """out = P @ Q for small square matrices, written out."""
-    k = P.shape[0]
-    for r in range(k):
-        for c in range(k):
-            acc = 0.0
-            for q in range(k):
-                acc += P[r, q] * Q[q, c]
-            out[r, c] = acc
-
-
-@njit(cache=True)
-def zoh_into(aug, tau, phi, gam, E, T1, T2):
-    """phi = exp(A tau) and gam = (integral of exp(A s) over [0, tau]) B, from the
-    exponential of aug = [[A, B], [0, 0]] times tau: Taylor's series of degree 18 on a
-    scaled matrix of norm at most 1/2 (its remainder is below 1e-22), then squarings."""
-    k = aug.shape[0]
-    n = phi.shape[0]
-    norm = 0.0
-    for r in range(k):
-        acc = 0.0
-        for c in range(k):
-            acc += abs(aug[r, c])
-        norm = max(norm, acc * tau)
-    squarings = 0
-    while norm > 0.5:
-        norm *= 0.5
-        squarings += 1
-    scale = tau / 2.0**squarings
-    for r in range(k):  # E = I, T1 = the current term
-        for c in range(k):
-            E[r, c] = 1.0 if r == c else 0.0
-            T1[r, c] = E[r, c]
-    for j in range(1, 19):
-        matmul_into(T1, aug, T2)
-        for r in range(k):
-            for c in range(k):
-                T1[r, c] = T2[r, c] * (scale / j)
-                E[r, c] += T1[r, c]
-    for _ in range(squarings):
-        matmul_into(E, E, T2)
-        for r in range(k):
-            for c in range(k):
-                E[r, c] = T2[r, c]
-    for r in range(n):
-        for c in range(n):
-            phi[r, c] = E[r, c]
-        for c in range(k - n):
-            gam[r, c] = E[r, n + c]
-
-
-@njit(cache=True)
-def uniform(rng, i, k):
-    """The next number of agent i's stream k (0: jitter, 1: noise, 2: links), uniform
-    on (0, 1)."""
-    rng[i, k] = (rng[i, k] * MULTIPLIER) % MODULUS
-    return rng[i, k] / MODULUS
-
-
-@njit(cache=True)
-def draw(rng, i, jitter):
-    """The next jitter of agent i, uniform on [0, jitter)."""
-    if jitter <= 0.0:
-        return 0.0
-    return jitter * uniform(rng, i, 0)
-
-
-@njit(cache=True)
-def normal(rng, i):
-    """A standard normal number from agent i's noise stream (Box-Muller)."""
-    u1 = uniform(rng, i, 1)
-    u2 = uniform(rng, i, 1)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def active_graph(starts, cycle, t):
     """The schedule's graph at time t (pieces from ``starts``, cycling when cycle > 0)."""
     tau = t
@@ -210,26 +151,77 @@ def active_graph(starts, cycle, t):
     return k
 
 
+@njit(cache=True, inline="always")
+def full_period(prm, t, t_end):
+    """Whether (t, t_end] is a full period ``(k h, (k + 1) h]`` of a clock without jitter,
+    whose intervals' maps are fixed (see :func:`._hold.fixed_maps`)."""
+    period = prm[0]
+    k = round(t / period)
+    return (prm[1] == 0.0 and abs(t - k * period) <= 1e-9 * period
+            and abs(t_end - t - period) <= 1e-12 * period)  # fmt: skip
+
+
 @njit(cache=True)
-def sample(work, d, t):
-    """Every agent whose sample falls at t (in buffer d) publishes, then reads and updates;
-    its plant's disturbance (process noise) is drawn for the interval that starts."""
+def sample_window(work, c, d, t, t_end):
+    """Every sample in (t, t_end] (from t = 0: in [0, 0]), in time order: the agents due
+    at one instant all publish (into buffer d), then read and update. Reads see every
+    neighbour at that instant: the state from its own sample in the step where it had one
+    (the ``Xe`` row), else from the step's start in buffer c; its latest message. Each
+    agent's disturbance (process noise) is drawn for the interval that starts."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
     iota, offs = work[3][3], work[3][4]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
     period, jitter = work[4][0], work[4][1]
-    Y, due, zb, zh = work[6][0], work[6][1], work[6][2], work[6][3]
+    ev, order, _, Ye, term, zb, zh, xj, _, _ = work[6]
+    Xe = work[6][2][0]
+    mp, prm = work[1], work[4]
+    phi, gam, aug = mp[0], mp[1], mp[2]
+    Po, Go, _, _, CPe, CGe = work[8]
+    E3 = work[6][2]
     N = X.shape[1]
-    n, nc, m, g, p = X.shape[2], Cx.shape[2], S.shape[2], G.shape[2], Y.shape[1]
-    slack = 1e-12 * max(1.0, abs(t))
+    fixed = full_period(prm, t, t_end)
+    n, nc, m, g, p = X.shape[2], Cx.shape[2], S.shape[2], G.shape[2], Cout.shape[0]
+    slack = 1e-12 * max(1.0, abs(t_end))
     count = 0
+    lo, hi = np.inf, -np.inf
     for i in range(N):
-        due[i] = 0.0
-        if tn[d, i] <= t + slack:
-            due[i] = 1.0
+        ev[i] = np.inf
+        if tn[c, i] <= t_end + slack:
+            order[count] = i
             count += 1
+            lo, hi = min(lo, tn[c, i]), max(hi, tn[c, i])
+    if count == 0:
+        return
+    if hi - lo > slack:  # several instants: in time order
+        keys = np.empty(count)
+        for a in range(count):
+            keys[a] = tn[c, order[a]]
+        perm = np.argsort(keys, kind="mergesort")
+        picked = order[:count].copy()
+        for a in range(count):
+            order[a] = picked[perm[a]]
+    g1 = 0
+    while g1 < count:
+        g0 = g1
+        s = tn[c, order[g0]]
+        while g1 < count and tn[c, order[g1]] <= s + 1e-12 * max(1.0, abs(s)):
+            g1 += 1
+        if s >= t_end - slack:
+            s = t_end
+        for a in range(g0, g1):
+            i = order[a]
+            if fixed:
+                held_k(Po, Go, i, S, Wd, X, c, i, c, Xe, i)
+            else:
+                plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, s - t, c, Xe, i)
+            ev[i] = s
+            for r in range(p):
+                v = 0.0
+                for q in range(n):
+                    v += Cout[r, q] * Xe[i, q]
+                Ye[i, r] = v
             for q in range(nc):
                 Cx[d, i, q] = Q[d, i, q]
             for r in range(m):
@@ -244,114 +236,97 @@ def sample(work, d, t):
                 for q in range(m):
                     v += Ec[r, q] * S[d, i, q]
                 G[d, i, r] = v
-    if count == 0:
-        return
-    for i in range(N):
-        for r in range(p):
-            v = 0.0
-            for q in range(n):
-                v += Cout[r, q] * X[d, i, q]
-            Y[i, r] = v
-    graph = active_graph(starts, rd[0], t)
-    for i in range(N):
-        if due[i] == 0.0:
-            continue
-        # zeta_bar = iota y_i + sum_j a_ij (y_i - y_j), zeta_hat = sum_j a_ij (xi_i - xi_j)
-        for r in range(p):
-            zb[r] = iota[i] * Y[i, r]
-        for r in range(g):
-            zh[r] = 0.0
-        for e in range(ptr[graph, i], ptr[graph, i + 1]):
-            if failing > 0.0 and uniform(rng[d], i, 2) < failing:
-                continue  # the link is down at this sample
-            j = indices[e]
-            w = data[e]
+        graph = active_graph(starts, rd[0], s)
+        for a in range(g0, g1):
+            i = order[a]
+            # zeta_bar = iota y_i + sum_j a_ij (y_i - y_j), zeta_hat = sum_j a_ij (xi_i - xi_j)
             for r in range(p):
-                zb[r] += w * (Y[i, r] - Y[j, r])
+                zb[r] = iota[i] * Ye[i, r]
             for r in range(g):
-                zh[r] += w * (G[d, i, r] - G[d, j, r])
-        if sigma > 0.0:
-            for r in range(p):
-                zb[r] += sigma * normal(rng[d], i)
-        if process > 0.0:
-            for r in range(m):
-                Wd[d, i, r] = process * normal(rng[d], i)
-        k = 1 if iota[i] > 0.0 else 0
-        for r in range(nc):
-            v = 0.0
-            for q in range(nc):
-                v += Ad[k, r, q] * Cx[d, i, q]
-            for q in range(m):
-                v += Bd[k, r, q] * S[d, i, q]
-            for q in range(p):
-                v += Cd[k, r, q] * zb[q]
-            for q in range(g):
-                v += Dd[k, r, q] * zh[q]
-            Q[d, i, r] = v
-        kc[d, i] += 1.0
-        tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
-
-
-@njit(cache=True)
-def next_sample(work, c):
-    """The earliest next sample of any agent (buffer c)."""
-    tn = work[0][5]
-    first = np.inf
-    for i in range(tn.shape[1]):
-        first = min(first, tn[c, i])
-    return first
+                zh[r] = 0.0
+            for e in range(ptr[graph, i], ptr[graph, i + 1]):
+                if failing > 0.0 and uniform(rng[d], i, 2) < failing:
+                    continue  # the link is down at this sample
+                j = indices[e]
+                w = data[e]
+                if ev[j] == s:
+                    for r in range(p):
+                        zb[r] += w * (Ye[i, r] - Ye[j, r])
+                elif fixed and ev[j] < s:  # y_j = C (P x_j + G u_j) after j's sample
+                    for r in range(p):
+                        v = 0.0
+                        for q in range(n):
+                            v += CPe[e, r, q] * Xe[j, q]
+                        for q in range(m):
+                            v += CGe[e, r, q] * (S[d, j, q] + Wd[d, j, q])
+                        zb[r] += w * (Ye[i, r] - v)
+                else:
+                    if fixed:  # j samples later: from the period's start, as agent i
+                        held_k(Po, Go, i, S, Wd, X, c, j, c, xj, 0)
+                    elif ev[j] < s:
+                        plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, j, s - ev[j], d, xj, 0)
+                    else:
+                        plant_at(phi, gam, aug, prm, S, Wd, term, X, c, j, s - t, c, xj, 0)
+                    for r in range(p):
+                        v = 0.0
+                        for q in range(n):
+                            v += Cout[r, q] * xj[0, q]
+                        zb[r] += w * (Ye[i, r] - v)
+                for r in range(g):
+                    zh[r] += w * (G[d, i, r] - G[d, j, r])
+            if sigma > 0.0:
+                for r in range(p):
+                    zb[r] += sigma * normal(rng[d], i)
+            if process > 0.0:
+                for r in range(m):
+                    Wd[d, i, r] = process * normal(rng[d], i)
+            k = 1 if iota[i] > 0.0 else 0
+            for r in range(nc):
+                v = 0.0
+                for q in range(nc):
+                    v += Ad[k, r, q] * Cx[d, i, q]
+                for q in range(m):
+                    v += Bd[k, r, q] * S[d, i, q]
+                for q in range(p):
+                    v += Cd[k, r, q] * zb[q]
+                for q in range(g):
+                    v += Dd[k, r, q] * zh[q]
+                Q[d, i, r] = v
+            kc[d, i] += 1.0
+            tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
 
 
 @njit(cache=True)
 def first_samples(work):
-    """The first sample times (offsets and jitter), the samples at t = 0, the next one."""
+    """The first sample times (offsets and jitter) and the samples at t = 0."""
     tn, rng = work[0][5], work[0][7]
     offs = work[3][4]
     jitter = work[4][1]
     for i in range(tn.shape[1]):
         tn[0, i] = offs[i] + draw(rng[0], i, jitter)
-    sample(work, 0, 0.0)
-    work[5][1] = next_sample(work, 0)
-
-
-@njit(cache=True)
-def advance_plants(work, c, tau, out):
-    """out = the agents' x̃ a time tau after the point in buffer c (inputs held)."""
-    X, S, Wd = work[0][0], work[0][3], work[0][8]
-    phi, gam, aug, pt, gt, E, T1, T2 = work[1]
-    period = work[4][0]
-    if abs(tau - period) <= 1e-12 * period:
-        P, Gm = phi, gam
-    else:
-        zoh_into(aug, tau, pt, gt, E, T1, T2)
-        P, Gm = pt, gt
-    n, m = X.shape[2], S.shape[2]
-    for i in range(X.shape[1]):
-        for r in range(n):
-            v = 0.0
-            for q in range(n):
-                v += P[r, q] * X[c, i, q]
-            for q in range(m):
-                v += Gm[r, q] * (S[c, i, q] + Wd[c, i, q])
-            out[i, r] = v
+    sample_window(work, 0, 0, 0.0, 0.0)
 
 
 @njit(cache=True)
 def fit(work, t, h):
-    """The step ends at the next sample instant (or earlier, where the loop says)."""
+    """At most the shortest time between two samples of one agent (period - jitter), so
+    that each agent samples at most once in a step."""
     clock = work[5]
     clock[0] = t
-    gap = clock[1] - t
-    return min(h, gap) if gap > 0.0 else h
+    return min(h, work[4][0] - work[4][1])
 
 
 @njit(cache=True)
 def attempt(work, st, ctl, h, PR):
-    """Hold every input over h, then sample the agents due at the step's end."""
+    """The samples in the step, in time order, each agent advanced exactly to its own;
+    then every agent at the step's end."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
+    ev, term = work[6][0], work[6][4]
+    mp, prm = work[1], work[4]
+    phi, gam, aug = mp[0], mp[1], mp[2]
     c = int(st[CUR])
     d = 1 - c
-    advance_plants(work, c, h, X[d])
+    t = work[5][0]
     N = X.shape[1]
     for i in range(N):
         for q in range(Cx.shape[2]):
@@ -366,9 +341,19 @@ def attempt(work, st, ctl, h, PR):
         kc[d, i] = kc[c, i]
         for q in range(rng.shape[2]):
             rng[d, i, q] = rng[c, i, q]
-    sample(work, d, work[5][0] + h)
+    sample_window(work, c, d, t, t + h)
+    E3 = work[6][2]
+    Xd = X[d]
+    Pend, Gend = work[8][2], work[8][3]
+    fixed = full_period(prm, t, t + h)
     big = 0.0
     for i in range(N):
+        if fixed:  # every agent sampled, o_i before the end
+            held_k(Pend, Gend, i, S, Wd, E3, 0, i, d, Xd, i)
+        elif ev[i] <= t + h:
+            plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, i, t + h - ev[i], d, Xd, i)
+        else:
+            plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, h, c, Xd, i)
         for q in range(X.shape[2]):
             big = max(big, abs(X[d, i, q]))
         for q in range(Q.shape[2]):
@@ -384,18 +369,34 @@ def accept(work, st, ctl, h, PR):
 
 @njit(cache=True)
 def rows_at(work, st, x, h, out, PR):
-    """The rows at fraction x of the step: exact agents, controllers held. A time within
-    rounding of the step's end is its end (where the sampled controllers have jumped)."""
-    X, Cx = work[0][0], work[0][1]
+    """The rows at fraction x of the step: each agent exact from its last sample (in the
+    step, or before it), its controller held since. A time within rounding of an agent's
+    sample is after it (where its controller has jumped)."""
+    X, Cx, S, Wd = work[0][0], work[0][1], work[0][3], work[0][8]
     indptr, indices, data = work[3][0], work[3][1], work[3][2]
     partial = work[4][2] != 0.0
+    ev, term, Cs, Xs = work[6][0], work[6][4], work[6][8], work[6][9]
+    mp, prm = work[1], work[4]
+    phi, gam, aug = mp[0], mp[1], mp[2]
     c = int(st[CUR])
-    if (1.0 - x) * h <= 1e-12 * max(1.0, abs(work[5][0] + h)):
-        to_rows(X[1 - c], Cx[1 - c], partial, indptr, indices, data, out)
+    d = 1 - c
+    t = work[5][0]
+    if x >= 1.0:
+        to_rows(X[d], Cx[d], partial, indptr, indices, data, out)
         return
-    Xs = work[6][4]
-    advance_plants(work, c, x * h, Xs)
-    to_rows(Xs, Cx[c], partial, indptr, indices, data, out)
+    tm = t + x * h
+    slack = 1e-12 * max(1.0, abs(tm))
+    E3 = work[6][2]
+    for i in range(X.shape[1]):
+        if ev[i] <= tm + slack:
+            plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, i, max(tm - ev[i], 0.0), d, Xs, i)
+            b = d
+        else:
+            plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, x * h, c, Xs, i)
+            b = c
+        for q in range(Cx.shape[2]):
+            Cs[i, q] = Cx[b, i, q]
+    to_rows(Xs, Cs, partial, indptr, indices, data, out)
 
 
 @njit(cache=True)
@@ -414,10 +415,8 @@ def new_error(work, st):
 
 @njit(cache=True)
 def commit(work, st):
-    """The step's end becomes the current point; find the next sample instant."""
-    c = 1 - int(st[CUR])
-    st[CUR] = c
-    work[5][1] = next_sample(work, c)
+    """The step's end becomes the current point."""
+    st[CUR] = 1 - int(st[CUR])
 
 
 @njit(cache=True, inline="always")

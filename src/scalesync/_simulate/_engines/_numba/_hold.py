@@ -1,0 +1,193 @@
+"""The held plant: an agent's state after an interval with its input held, exactly.
+
+Between samples an agent is linear with a constant input, ``x̃(t + τ) = exp(A τ) x̃(t) +
+Γ(τ) u`` with ``Γ(τ) = ∫_0^τ exp(A s) ds B``. The maps of the intervals a clock repeats
+(the period; with fixed offsets, each agent's offset and the rest of its period, and the
+gap between two neighbours' samples) are computed once (:func:`hold_maps`,
+:func:`fixed_maps`; in the kernel :func:`zoh_into`); any other interval is summed by
+Taylor's series to rounding. Everything after the ``kernel`` line is kernel code (see
+:mod:`._cache`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["fixed_maps", "hold_maps"]
+
+
+def hold_maps(aug: NDArray[np.float64], taus: NDArray[np.float64], n: int) -> tuple:
+    """``exp(A τ)`` and ``Γ(τ)`` for each τ of ``taus`` (arrays of shape (k, n, n) and
+    (k, n, m)), from the exponentials of ``aug = [[A, B], [0, 0]]`` times τ: for each
+    distinct τ at once, Taylor's series of degree 18 on the matrices scaled to norm at
+    most 1/2 (remainder below 1e-22), then squared back."""
+    taus = np.asarray(taus, dtype=np.float64)
+    values, where = np.unique(taus, return_inverse=True)
+    k = aug.shape[0]
+    M = aug[None, :, :] * values[:, None, None]
+    norm = float(np.abs(M).sum(axis=2).max(initial=0.0))
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    M = M / 2.0**squarings
+    E = np.broadcast_to(np.eye(k), M.shape).copy()
+    for j in range(18, 0, -1):  # Horner: I + M (I + M/2 (I + ...))
+        E = np.eye(k) + (M @ E) / j
+    for _ in range(squarings):
+        E = E @ E
+    E = E[where.ravel()]
+    return np.ascontiguousarray(E[:, :n, :n]), np.ascontiguousarray(E[:, :n, n:])
+
+
+def fixed_maps(aug: Any, n: int, C: Any, h: float, sampling: Any, graphs: list) -> tuple:
+    """A clock without jitter repeats its intervals in every full period ``(k h, (k+1) h]``:
+    agent ``i`` samples at ``k h + o_i`` (``o_i = h`` for offset 0), so it is advanced by
+    ``o_i`` to its sample and by ``h - o_i`` to the period's end, and it reads a
+    neighbour ``j`` that sampled before it ``o_i - o_j`` after that sample. Returns the
+    maps of those intervals, per agent and, times ``C``, per edge of every graph (one
+    placeholder each with jitter)."""
+    m = aug.shape[0] - n
+    if sampling.jitter > 0:
+        one = (np.zeros((1, n, n)), np.zeros((1, n, m)))
+        return (*one, *one, np.zeros((1, C.shape[0], n)), np.zeros((1, C.shape[0], m)))
+    o = np.where(sampling.offsets > 0, sampling.offsets, h)
+    rows = np.concatenate([np.repeat(np.arange(a.shape[0]), np.diff(a.indptr)) for a in graphs])
+    cols = np.concatenate([a.indices for a in graphs])
+    Pe, Ge = hold_maps(aug, o[rows] - o[cols], n)
+    return (*hold_maps(aug, o, n), *hold_maps(aug, h - o, n),
+            np.ascontiguousarray(C @ Pe), np.ascontiguousarray(C @ Ge))  # fmt: skip
+
+
+# --- kernel ---
+
+
+@njit(cache=True)
+def matmul_into(P, Q, out):
+    """out = P @ Q for small square matrices, written out."""
+    k = P.shape[0]
+    for r in range(k):
+        for c in range(k):
+            acc = 0.0
+            for q in range(k):
+                acc += P[r, q] * Q[q, c]
+            out[r, c] = acc
+
+
+@njit(cache=True)
+def zoh_into(aug, tau, phi, gam, E, T1, T2):
+    """phi = exp(A tau) and gam = (integral of exp(A s) over [0, tau]) B, from the
+    exponential of aug = [[A, B], [0, 0]] times tau: Taylor's series of degree 18 on a
+    scaled matrix of norm at most 1/2 (its remainder is below 1e-22), then squarings."""
+    k = aug.shape[0]
+    n = phi.shape[0]
+    norm = 0.0
+    for r in range(k):
+        acc = 0.0
+        for c in range(k):
+            acc += abs(aug[r, c])
+        norm = max(norm, acc * tau)
+    squarings = 0
+    while norm > 0.5:
+        norm *= 0.5
+        squarings += 1
+    scale = tau / 2.0**squarings
+    for r in range(k):  # E = I, T1 = the current term
+        for c in range(k):
+            E[r, c] = 1.0 if r == c else 0.0
+            T1[r, c] = E[r, c]
+    for j in range(1, 19):
+        matmul_into(T1, aug, T2)
+        for r in range(k):
+            for c in range(k):
+                T1[r, c] = T2[r, c] * (scale / j)
+                E[r, c] += T1[r, c]
+    for _ in range(squarings):
+        matmul_into(E, E, T2)
+        for r in range(k):
+            for c in range(k):
+                E[r, c] = T2[r, c]
+    for r in range(n):
+        for c in range(n):
+            phi[r, c] = E[r, c]
+        for c in range(k - n):
+            gam[r, c] = E[r, n + c]
+
+
+@njit(cache=True, inline="always")
+def held(P, Gm, S, Wd, X0, b, i, ub, out, k):
+    """out[k] = P X0[b, i] + Gm (S + Wd)[ub, i]: agent i's x̃ after a hold with the
+    interval's maps ``P = exp(A τ)`` and ``Gm``."""
+    n, m = X0.shape[2], S.shape[2]
+    for r in range(n):
+        v = 0.0
+        for q in range(n):
+            v += P[r, q] * X0[b, i, q]
+        for q in range(m):
+            v += Gm[r, q] * (S[ub, i, q] + Wd[ub, i, q])
+        out[k, r] = v
+
+
+@njit(cache=True, inline="always")
+def held_k(P3, G3, e, S, Wd, X0, b, i, ub, out, k):
+    """:func:`held` with the ``e``-th maps of ``P3`` and ``G3`` (an agent's or an edge's)."""
+    n, m = X0.shape[2], S.shape[2]
+    for r in range(n):
+        v = 0.0
+        for q in range(n):
+            v += P3[e, r, q] * X0[b, i, q]
+        for q in range(m):
+            v += G3[e, r, q] * (S[ub, i, q] + Wd[ub, i, q])
+        out[k, r] = v
+
+
+@njit(cache=True)
+def plant_at(phi, gam, aug, prm, S, Wd, term, X0, b, i, tau, ub, out, k):
+    """out[k] = agent i's x̃ a time tau after the point X0[b, i], its input and
+    disturbance of buffer ub held: itself at 0, the period's exact maps at one period,
+    else Taylor's series summed to rounding on each of the ``2^s`` equal parts of tau
+    on which ``||[A, B]||`` times the part is at most 1/2. ``prm``: ``work[4]`` (the
+    period, and ``||[A, B]||`` at 3), ``term``: scratch (3, n)."""
+    n, m = X0.shape[2], S.shape[2]
+    if tau == 0.0:
+        for q in range(n):
+            out[k, q] = X0[b, i, q]
+        return
+    if abs(tau - prm[0]) <= 1e-12 * prm[0]:
+        held(phi, gam, S, Wd, X0, b, i, ub, out, k)
+        return
+    parts = 1
+    while prm[3] * tau / parts > 0.5:
+        parts *= 2
+    dt = tau / parts
+    for q in range(n):
+        out[k, q] = X0[b, i, q]
+    for _ in range(parts):
+        big = 0.0
+        for r in range(n):  # the first term: (A x + B u) dt
+            v = 0.0
+            for q in range(n):
+                v += aug[r, q] * out[k, q]
+            for q in range(m):
+                v += aug[r, n + q] * (S[ub, i, q] + Wd[ub, i, q])
+            term[0, r] = v * dt
+        for r in range(n):
+            term[2, r] = out[k, r] + term[0, r]
+            big = max(big, abs(term[2, r]))
+        for j in range(2, 40):
+            small = True
+            for r in range(n):
+                v = 0.0
+                for q in range(n):
+                    v += aug[r, q] * term[0, q]
+                term[1, r] = v * (dt / j)
+            for r in range(n):
+                term[0, r] = term[1, r]
+                term[2, r] += term[0, r]
+                if abs(term[0, r]) > 1e-17 * big:
+                    small = False
+            if small:
+                break
+        for r in range(n):
+            out[k, r] = term[2, r]
