@@ -3,13 +3,14 @@
 Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
-                                        [delays1] [delays2]
+                                        [delays1] [delays2] [delayfigure]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
 tolerance, then the sampled loop (``Sampling(period=h)``, method ZOH) with ``h`` at half,
-one and two times the continuous run's mean step, all timed in one session with their
-kernels compiled beforehand, without error estimates.
+one and two times the continuous run's mean step on a common clock, and at the mean step
+with random offsets, and random offsets with a jitter of 0.2 h, all timed in one session
+with their kernels compiled beforehand, without error estimates.
 
 ``margins1``, ``margins2``: :func:`scalesync.margin` of the sampling period for Example
 1 (or 2), partial-state, default design, on random trees (one extra edge per agent),
@@ -24,6 +25,8 @@ continuous run (default method and rtol) in the same session.
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families and sizes as the sampling margins, three seeds, bisection to
 2 %, the runs at rtol 1e-6 (a margin needs the verdict, not 1e-10).
+
+``delayfigure``: ``delays.png``, the delay margins against N from the stored results.
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -74,15 +77,21 @@ def cost() -> dict:
     out = {"continuous": {"method": cont.settings["method"], "wall": wall,
                           "steps": cont.stats["n_steps"], "mean_step": mean_step}}  # fmt: skip
     scale = float(np.linalg.norm(cont.x[0] - cont.xr[0], axis=1).max())
-    for factor in (0.5, 1.0, 2.0):
+    cases = [(f, "common", {}) for f in (0.5, 1.0, 2.0)] + [
+        (1.0, "random", {"offsets": "random"}),
+        (1.0, "random+jitter", {"offsets": "random", "jitter": 0.2 * mean_step}),
+    ]
+    for factor, clock, extra in cases:
         h = factor * mean_step
         began = time.perf_counter()
-        sim = ss.simulate(d, net, **kw, sampling=ss.Sampling(period=h))
+        sim = ss.simulate(d, net, **kw, sampling=ss.Sampling(period=h, **extra))
         wall_s = time.perf_counter() - began
         dev = float(np.abs(sim.x[-1] - cont.x[-1]).max() / scale)
-        out[f"sampled_{factor:g}"] = {"period": h, "wall": wall_s, "steps": sim.stats["n_steps"],
-                                      "ratio": wall_s / wall, "deviation": dev}  # fmt: skip
-        print(f"period {h:.4g}: {wall_s:.1f} s against {wall:.1f} s ({wall_s / wall:.2f}×)")
+        key = f"sampled_{factor:g}" + ("" if clock == "common" else f"_{clock}")
+        out[key] = {"period": h, "wall": wall_s, "steps": sim.stats["n_steps"], "clock": clock,
+                    "ratio": wall_s / wall, "deviation": dev}  # fmt: skip
+        print(f"period {h:.4g} ({clock}): {wall_s:.1f} s against {wall:.1f} s "
+              f"({wall_s / wall:.2f}×)")  # fmt: skip
     return out
 
 
@@ -185,14 +194,16 @@ def _summary(res: dict) -> str:
             f"Continuous ({cont['method']}, default rtol): {cont['wall']:.1f} s, "
             f"{cont['steps']} steps, mean step {cont['mean_step']:.3g}.",
             "",
-            "| period | × mean step | time | steps | time / continuous | deviation at t = 30 |",
-            "|---|---|---|---|---|---|",
+            "| period | × mean step | clocks | time | steps | time / continuous | deviation at "
+            "t = 30 |",
+            "|---|---|---|---|---|---|---|",
         ]
         for key, v in c.items():
             if key.startswith("sampled_"):
                 lines.append(
-                    f"| {v['period']:.4g} | {key.split('_')[1]} | {v['wall']:.1f} s | "
-                    f"{v['steps']} | **{v['ratio']:.2f}** | {v['deviation']:.2e} |"
+                    f"| {v['period']:.4g} | {key.split('_')[1]} | {v.get('clock', 'common')} | "
+                    f"{v['wall']:.1f} s | {v['steps']} | **{v['ratio']:.2f}** | "
+                    f"{v['deviation']:.2e} |"
                 )
         lines.append("")
     if "delaycost" in res:
@@ -248,6 +259,33 @@ def _summary(res: dict) -> str:
     return "\n".join(lines)
 
 
+def delay_figure(res: dict, folder: Path) -> None:
+    """``delays.png``: the input- and communication-delay margins against N per family,
+    for each example measured, from the stored results (no new runs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    numbers = [k for k in (1, 2) if f"delays{k}" in res]
+    fig, axes = plt.subplots(len(numbers), 2, figsize=(10, 3.6 * len(numbers)), squeeze=False)
+    for row, number in zip(axes, numbers, strict=True):
+        for ax, parameter in zip(row, ("input_delay", "communication_delay"), strict=True):
+            rows = res[f"delays{number}"][parameter]["rows"]
+            for family in FAMILIES:
+                pts = sorted((r["n_agents"], r["value"]) for r in rows if r["family"] == family)
+                ax.plot(*zip(*pts, strict=True), marker="o", label=family.replace("_", " "))
+            ax.set_xscale("log")
+            ax.set_xlabel("N (agents)")
+            ax.set_ylabel(parameter.replace("_", " ") + " margin")
+            ax.set_title(f"Example {number}: {parameter.replace('_', ' ')}")
+            ax.set_ylim(bottom=0)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "delays.png", dpi=110)
+
+
 def main(argv: list[str]) -> None:
     out = Path(argv[0])
     out.mkdir(parents=True, exist_ok=True)
@@ -263,9 +301,13 @@ def main(argv: list[str]) -> None:
             value = delay_cost()
         elif case in ("delays1", "delays2"):
             value = delay_margins(int(case[-1]))
+        elif case == "delayfigure":
+            delay_figure(res, out)
+            continue
         else:
             raise SystemExit(
-                f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2"
+                f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
+                "delayfigure"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value

@@ -458,20 +458,24 @@ def test_link_failures_slow_synchronization_and_come_from_the_seed():
     np.testing.assert_array_equal(lossy.x, again.x)
 
 
-def test_measurement_noise_gives_a_band_proportional_to_its_intensity():
+@pytest.mark.parametrize("kind", ["measurement", "process"])
+def test_noise_gives_a_band_proportional_to_its_intensity(kind):
     """Past the transient the loop is linear, so the band the error settles in scales
-    with the noise: doubling the standard deviation doubles the band's level and mean
-    (the same seed draws the same normal numbers; the transient's remainder is far
-    below them by t = 225). The band-based settling time is finite and near 120."""
+    with the noise, measurement or process: doubling the standard deviation doubles the
+    band's level and mean (the same seed draws the same normal numbers; the transient's
+    remainder is far below them by t = 225). The band-based settling time is finite and
+    near 120; both noises together give a wider band than one."""
     d = ss.design(ss.example(1).agent)
     net = ss.networks.paper_network(1)
     kw = dict(t_final=300, seed=0, progress=False, sampling=ss.Sampling(period=0.1))
-    bands = [ss.simulate(d, net, noise=ss.Noise(measurement=s), **kw).noise_band()
+    bands = [ss.simulate(d, net, noise=ss.Noise(**{kind: s}), **kw).noise_band()
              for s in (1e-4, 2e-4)]  # fmt: skip
     assert bands[1].level == pytest.approx(2 * bands[0].level, rel=1e-3)
     assert bands[1].mean == pytest.approx(2 * bands[0].mean, rel=1e-3)
     assert 0 < bands[0].p95 <= bands[0].level and bands[0].std > 0
     assert 50 < bands[0].entered < 200
+    both = ss.simulate(d, net, noise=ss.Noise(measurement=1e-4, process=1e-4), **kw)
+    assert both.noise_band().level > bands[0].level
     quiet = ss.simulate(d, net, **kw).noise_band()
     assert quiet.level < 1e-3 * bands[0].level  # without noise the error keeps falling
 
@@ -509,20 +513,6 @@ def test_process_noise_enters_the_plants_through_B_alone(kind):
     values = drawn.ravel()
     assert values.std() == pytest.approx(sigma, rel=0.1)
     assert abs(values.mean()) < 5 * sigma / np.sqrt(values.size)
-
-
-def test_process_noise_gives_a_band_proportional_to_its_intensity():
-    """As for measurement noise: past the transient the loop is linear, so doubling the
-    disturbance doubles the band (the same seed draws the same numbers)."""
-    d = ss.design(ss.example(1).agent)
-    net = ss.networks.paper_network(1)
-    kw = dict(t_final=300, seed=0, progress=False, sampling=ss.Sampling(period=0.1))
-    bands = [ss.simulate(d, net, noise=ss.Noise(process=s), **kw).noise_band()
-             for s in (1e-4, 2e-4)]  # fmt: skip
-    assert bands[1].level == pytest.approx(2 * bands[0].level, rel=1e-3)
-    assert bands[1].mean == pytest.approx(2 * bands[0].mean, rel=1e-3)
-    both = ss.simulate(d, net, noise=ss.Noise(measurement=1e-4, process=1e-4), **kw)
-    assert both.noise_band().level > bands[0].level
 
 
 @pytest.mark.parametrize(

@@ -8,17 +8,24 @@ all publish before any of them reads. What an agent reads comes from the schedul
 active at its sample (:class:`scalesync.Switching`), without the links that are down at
 that sample, and with its measurement noise (:class:`scalesync.Noise`); each agent draws
 its jitter, noise and link failures from its own three streams of Park-Miller's
-generator, seeded by the host. Between samples every agent is linear with a held
-input, so its state is advanced exactly, ``x̃(t + τ) = exp(A τ) x̃(t) + ∫_0^τ exp(A s) ds
-B σ``: one small matrix exponential per distinct interval, nothing integrated.
+generator, seeded by the host (:mod:`._streams`). Between samples every agent is
+linear with a held input, so its state is advanced exactly, ``x̃(t + τ) = exp(A τ) x̃(t)
++ ∫_0^τ exp(A s) ds B σ`` (:mod:`._hold`), nothing integrated.
 
-A step of the shared loop runs from one sample instant to the next (of any agent): with a
-common clock that is one period, and every agent samples in it; with offsets or jitter
-each distinct instant is a step, which costs ``O(N)`` like a period does. Records between
-samples are exact too (the controllers hold their state between samples). Nothing is
-rejected: the error norm is 0. States are kept as ``x̃ = x - x_r`` and ``x_c`` per agent,
-and turned into the engine's error-coordinate rows for records. Everything after the
-``kernel`` line is kernel code (see :mod:`._cache`).
+A step of the shared loop is a period less the jitter, so that each agent samples at most
+once in it. The step's samples run in time order, each agent advanced to its own sample
+only, and what it reads of a neighbour is that neighbour's state at the instant (from the
+neighbour's own sample in the step, or from the step's start) and its latest message; at
+the step's end every agent is advanced to it. With a common clock every agent samples at
+the step's end; with fixed offsets the intervals repeat every period and their maps are
+computed once per run (per agent, and per edge for the gap between two neighbours'
+samples); with jitter they are summed by Taylor's series. A step costs ``O(N)`` (and a
+sort of the samples when they fall at different instants), whatever the offsets: the
+agents are kept in the order of their offsets. Records between samples are exact too
+(the controllers hold their state between samples). Nothing is rejected: the error norm
+is 0. States are kept as ``x̃ = x - x_r`` and ``x_c`` per agent, and turned into the
+engine's error-coordinate rows for records. Everything after the ``kernel`` line is
+kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
