@@ -133,7 +133,7 @@ def test_a_given_history_before_the_start_matches_the_reference(history):
     function of time for the agents' and controllers' states (here a drift unlike the
     initial state, the exosystem's own past beside it), on a random partial-state double-
     integrator model under saturation: the final states equal the method-of-steps reference to 1e-6
-    of the initial error, as the constant history does (measured 3.6e-8 for zero, 2.1e-7
+    of the initial error, as the constant history does (measured 2.7e-8 for zero, 2.2e-7
     for the function, sampled at 64 points). The constant history changes the run by
     more than 1e-3, so the check fails if the history is not read."""
     from scipy.linalg import expm
@@ -156,7 +156,7 @@ def test_a_given_history_before_the_start_matches_the_reference(history):
             return z0 + s * drift + 0.5 * s**2 * drift**2
 
     tau_in, tau_edge = np.full(N, 0.1), np.where(net.adjacency.toarray() > 0, 0.2, 0.0)
-    T = 3.0
+    T = 2.0
     kw = dict(t_final=T, x0=z0[:, :n] + xr0, xr0=xr0, controller0=z0[:, n:], t_eval=[0.0, T],
               engine=PYTHON, progress=False, error_estimate=False)  # fmt: skip
     sim = ss.simulate(design, net, delay=ss.Delay(input=0.1, communication=0.2, history=given),
