@@ -69,13 +69,8 @@ class Delayed(
         csr = setup.csr
         z0 = np.ascontiguousarray(np.hstack(natural_states(setup)))
         S = z0.shape[1]
-        ctrl = [design.controller(root=r) for r in (False, True)]
-        stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
-                 for k in ("A_c", "B_c", "C_c", "D_c")]  # fmt: skip
-        c0 = ctrl[0]
-        mats = (design.agent.A.copy(), design.agent.B.copy(), design.agent.C.copy(), *stack,
-                c0.F_c.copy(), c0.H_c.copy(), c0.E_c.copy(),
-                np.asarray(setup.levels, dtype=np.float64))  # fmt: skip
+        c0 = design.controller()
+        mats = (design.agent.A.copy(),)  # its size n; the matrices are in the generated rows
         adj = sparse.csr_array(delay.adjacency)
         iota = np.asarray(setup.iota, dtype=np.float64)
         net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),

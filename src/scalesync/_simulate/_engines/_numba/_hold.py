@@ -3,10 +3,10 @@
 Between samples an agent is linear with a constant input, ``x̃(t + τ) = exp(A τ) x̃(t) +
 Γ(τ) u`` with ``Γ(τ) = ∫_0^τ exp(A s) ds B``. The maps of the intervals a clock repeats
 (the period; with fixed offsets, each agent's offset and the rest of its period, and the
-gap between two neighbours' samples) are computed once (:func:`hold_maps`,
-:func:`fixed_maps`; in the kernel :func:`zoh_into`); any other interval is summed by
-Taylor's series to rounding. Everything after the ``kernel`` line is kernel code (see
-:mod:`._cache`).
+gap between two neighbours' samples) are computed once on the host (the period's by
+:func:`scalesync._linalg.zoh`, the others by :func:`hold_maps` and :func:`fixed_maps`);
+any other interval is summed by Taylor's series to rounding. Everything after the
+``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
@@ -61,58 +61,6 @@ def fixed_maps(aug: Any, n: int, C: Any, h: float, sampling: Any, graphs: list) 
 
 
 # --- kernel ---
-
-
-@njit(cache=True)
-def matmul_into(P, Q, out):
-    """out = P @ Q for small square matrices, written out."""
-    k = P.shape[0]
-    for r in range(k):
-        for c in range(k):
-            acc = 0.0
-            for q in range(k):
-                acc += P[r, q] * Q[q, c]
-            out[r, c] = acc
-
-
-@njit(cache=True)
-def zoh_into(aug, tau, phi, gam, E, T1, T2):
-    """phi = exp(A tau) and gam = (integral of exp(A s) over [0, tau]) B, from the
-    exponential of aug = [[A, B], [0, 0]] times tau: Taylor's series of degree 18 on a
-    scaled matrix of norm at most 1/2 (its remainder is below 1e-22), then squarings."""
-    k = aug.shape[0]
-    n = phi.shape[0]
-    norm = 0.0
-    for r in range(k):
-        acc = 0.0
-        for c in range(k):
-            acc += abs(aug[r, c])
-        norm = max(norm, acc * tau)
-    squarings = 0
-    while norm > 0.5:
-        norm *= 0.5
-        squarings += 1
-    scale = tau / 2.0**squarings
-    for r in range(k):  # E = I, T1 = the current term
-        for c in range(k):
-            E[r, c] = 1.0 if r == c else 0.0
-            T1[r, c] = E[r, c]
-    for j in range(1, 19):
-        matmul_into(T1, aug, T2)
-        for r in range(k):
-            for c in range(k):
-                T1[r, c] = T2[r, c] * (scale / j)
-                E[r, c] += T1[r, c]
-    for _ in range(squarings):
-        matmul_into(E, E, T2)
-        for r in range(k):
-            for c in range(k):
-                E[r, c] = T2[r, c]
-    for r in range(n):
-        for c in range(n):
-            phi[r, c] = E[r, c]
-        for c in range(k - n):
-            gam[r, c] = E[r, n + c]
 
 
 @njit(cache=True, inline="always")

@@ -38,6 +38,7 @@ from numba import njit
 from scipy import sparse
 
 from ...._design._discrete import discretize
+from ...._linalg import zoh
 from ._hold import fixed_maps, held_k, plant_at
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
@@ -66,9 +67,7 @@ class Sampled(
         g = ctrl[0].H_c.shape[0]
         aug = np.zeros((n + m, n + m))
         aug[:n, :n], aug[:n, n:] = A, B
-        phi, gam = np.empty((n, n)), np.empty((n, m))
-        scratch = (np.empty((n + m, n + m)), np.empty((n + m, n + m)), np.empty((n + m, n + m)))
-        module.zoh_into(aug, h, phi, gam, *scratch)
+        phi, gam = zoh(A, B, h)
 
         def two(a: Any) -> Any:
             return np.ascontiguousarray(np.stack([a, a]))
@@ -79,17 +78,17 @@ class Sampled(
         rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
         state = (two(x0), two(xc0), two(xc0), two(S0), two(G0),
                  two(np.zeros(N)), two(np.zeros(N)), two(rng), two(np.zeros((N, m))))  # fmt: skip
-        maps = (phi, gam, aug, np.empty((n, n)), np.empty((n, m)), *scratch)
+        maps = (phi, gam, aug)
         stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
                  for k in ("A_d", "B_d", "C_d", "D_d")]  # fmt: skip
         gains = (*stack, ctrl[0].F_c.copy(), ctrl[0].H_c.copy(), ctrl[0].E_c.copy(), C.copy(), lev)
         net = (csr.indptr, csr.indices, csr.data, np.asarray(setup.iota, dtype=np.float64),
                np.asarray(sampling.offsets, dtype=np.float64))  # fmt: skip
-        # period, jitter, partial, and [A, B]'s norm (Taylor's series where it times the
-        # interval is at most 1)
+        # period, jitter, partial, and [A, B]'s norm (Taylor's series on parts of an
+        # interval where it times the part is at most 1/2)
         prm = np.array([h, float(sampling.jitter), float(setup.partial),
                         float(np.abs(aug).sum(axis=1).max())])  # fmt: skip
-        clock = np.array([0.0, 0.0, -1.0])
+        clock = np.zeros(1)  # the step's start
         nc = xc0.shape[1]
         # each agent's sample time in the step (inf: none), the samples' order, its state
         # and output there, Taylor's terms, ζ̄, ζ̂, a neighbour's state, records' scratch
