@@ -13,15 +13,16 @@ linear with a held input, so its state is advanced exactly, ``x̃(t + τ) = exp(
 + ∫_0^τ exp(A s) ds B σ`` (:mod:`._hold`), nothing integrated.
 
 A step of the shared loop is a period less the jitter, so that each agent samples at most
-once in it. The step's samples run in time order, each agent advanced to its own sample
-only, and what it reads of a neighbour is that neighbour's state at the instant (from the
-neighbour's own sample in the step, or from the step's start) and its latest message; at
-the step's end every agent is advanced to it. With a common clock every agent samples at
-the step's end; with fixed offsets the intervals repeat every period and their maps are
-computed once per run (per agent, and per edge for the gap between two neighbours'
-samples); with jitter they are summed by Taylor's series. A step costs ``O(N)`` (and a
-sort of the samples when they fall at different instants), whatever the offsets: the
-agents are kept in the order of their offsets. Records between samples are exact too
+once in it. Each agent due in the step is advanced to its own sample only, and publishes;
+then each reads, at its instant, every neighbour's state (from the neighbour's own sample
+in the step where that came first, else from the step's start) and latest message; at
+the step's end every agent is advanced to it. Since every sample time in the step is
+known at its start, neither pass needs the samples in time order. With a common clock
+every agent samples at the step's end; with fixed offsets the intervals repeat every
+period and their maps are computed once per run (per agent, and per edge for the gap
+between two neighbours' samples); with jitter they are summed by Taylor's series. A step
+costs ``O(N)``, whatever the offsets; the agents are kept in the order of their offsets,
+so that neighbours' samples are near in memory. Records between samples are exact too
 (the controllers hold their state between samples). Nothing is rejected: the error norm
 is 0. States are kept as ``x̃ = x - x_r`` and ``x_c`` per agent, and turned into the
 engine's error-coordinate rows for records. Everything after the ``kernel`` line is
@@ -30,7 +31,7 @@ kernel code (see :mod:`._cache`).
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,75 +40,102 @@ from scipy import sparse
 
 from ...._design._discrete import discretize
 from ...._linalg import zoh
+from ._clocked import active_graph, due
 from ._hold import fixed_maps, held_k, plant_at
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
 from ._streams import draw, normal, uniform
 
-__all__ = ["Sampled"]
+__all__ = ["ClockedParts", "Sampled", "clocked_parts"]
+
+
+def two(a: Any) -> Any:
+    """``a`` in two buffers (the current point, and the step's end)."""
+    return np.ascontiguousarray(np.stack([a, a]))
+
+
+@dataclass(frozen=True, eq=False)
+class ClockedParts:
+    """What every sampled loop's ``work`` holds: each agent's ``x̃`` and ``x_c`` at the
+    start, its first input ``σ(F_c x_c)`` and message, its streams' seeds, the period's
+    maps, the discrete controllers' gains, the network and clocks, the loop's numbers
+    and the schedule's graphs as read at the samples."""
+
+    x0: Any
+    xc0: Any
+    S0: Any
+    G0: Any
+    rng: Any
+    maps: tuple  # exp(A h), Γ(h), [[A, B], [0, 0]]
+    gains: tuple  # A_d, B_d, C_d, D_d (non-root, root), F_c, H_c, E_c, C, levels
+    net: tuple  # L̄ (CSR), ι, the clocks' offsets
+    prm: Any  # period, jitter, partial, ||[A, B]||
+    graphs: list
+    reads: tuple  # the graphs' CSR (rows offset per graph), starts, [cycle, links, noise]
+
+
+def clocked_parts(setup: Setup) -> ClockedParts:
+    """The parts of ``work`` every sampled loop shares, from ``setup``."""
+    sampling, design = setup.sampling, setup.design
+    assert sampling is not None and design is not None and setup.iota is not None
+    n, m = setup.n, setup.m
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    csr = setup.csr
+    x0, xc0 = natural_states(setup)
+    h = float(sampling.period)
+    ctrl = [discretize(design.controller(root=r), h) for r in (False, True)]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = A, B
+    lev = np.asarray(setup.levels, dtype=np.float64)
+    S0 = np.clip(xc0 @ ctrl[0].F_c.T, -lev, lev)
+    G0 = xc0 @ ctrl[0].H_c.T + S0 @ ctrl[0].E_c.T
+    stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
+             for k in ("A_d", "B_d", "C_d", "D_d")]  # fmt: skip
+    gains = (*stack, ctrl[0].F_c.copy(), ctrl[0].H_c.copy(), ctrl[0].E_c.copy(), C.copy(), lev)
+    net = (csr.indptr, csr.indices, csr.data, np.asarray(setup.iota, dtype=np.float64),
+           np.asarray(sampling.offsets, dtype=np.float64))  # fmt: skip
+    # Taylor's series runs on parts of an interval where ||[A, B]|| times the part is <= 1/2
+    prm = np.array([h, float(sampling.jitter), float(setup.partial),
+                    float(np.abs(aug).sum(axis=1).max())])  # fmt: skip
+    graphs = [sparse.csr_array(a) for a in sampling.graphs]
+    for a in graphs:
+        a.sort_indices()
+    ptr = np.ascontiguousarray(np.stack([a.indptr.astype(np.int64) for a in graphs]))
+    ptr += np.cumsum([0] + [a.nnz for a in graphs])[:-1].astype(np.int64)[:, None]
+    reads = (ptr, np.concatenate([a.indices for a in graphs]).astype(np.int64),
+             np.concatenate([a.data for a in graphs]).astype(np.float64),
+             np.asarray(sampling.starts, dtype=np.float64),
+             np.array([sampling.cycle, sampling.link_failure, sampling.noise,
+                       sampling.process]))  # fmt: skip
+    rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
+    return ClockedParts(x0, xc0, S0, G0, rng, (*zoh(A, B, h), aug), gains, net, prm, graphs,
+                        reads)  # fmt: skip
 
 
 class Sampled(
-    CompiledMethod, name="ZOH", generated=(), kernels=("_natural", "_hold", "_streams", "_sampled")
+    CompiledMethod,
+    name="ZOH",
+    generated=(),
+    kernels=("_natural", "_hold", "_streams", "_clocked", "_sampled"),
 ):
     """The sampled-data loop with zero-order holds, exactly."""
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:
-        sampling, design = setup.sampling, setup.design
-        assert sampling is not None and design is not None and setup.iota is not None
-        n, m = setup.n, setup.m
-        N = setup.rows.shape[0]
-        A, B, C = design.agent.A, design.agent.B, design.agent.C
-        p = C.shape[0]
-        csr = setup.csr
-        x0, xc0 = natural_states(setup)
-        h = float(sampling.period)
-        ctrl = [discretize(design.controller(root=r), h) for r in (False, True)]
-        g = ctrl[0].H_c.shape[0]
-        aug = np.zeros((n + m, n + m))
-        aug[:n, :n], aug[:n, n:] = A, B
-        phi, gam = zoh(A, B, h)
-
-        def two(a: Any) -> Any:
-            return np.ascontiguousarray(np.stack([a, a]))
-
-        lev = np.asarray(setup.levels, dtype=np.float64)
-        S0 = np.clip(xc0 @ ctrl[0].F_c.T, -lev, lev)
-        G0 = xc0 @ ctrl[0].H_c.T + S0 @ ctrl[0].E_c.T
-        rng = np.ascontiguousarray(sampling.seeds, dtype=np.float64)  # (N, 3)
-        state = (two(x0), two(xc0), two(xc0), two(S0), two(G0),
-                 two(np.zeros(N)), two(np.zeros(N)), two(rng), two(np.zeros((N, m))))  # fmt: skip
-        maps = (phi, gam, aug)
-        stack = [np.ascontiguousarray(np.stack([getattr(c, k) for c in ctrl]))
-                 for k in ("A_d", "B_d", "C_d", "D_d")]  # fmt: skip
-        gains = (*stack, ctrl[0].F_c.copy(), ctrl[0].H_c.copy(), ctrl[0].E_c.copy(), C.copy(), lev)
-        net = (csr.indptr, csr.indices, csr.data, np.asarray(setup.iota, dtype=np.float64),
-               np.asarray(sampling.offsets, dtype=np.float64))  # fmt: skip
-        # period, jitter, partial, and [A, B]'s norm (Taylor's series on parts of an
-        # interval where it times the part is at most 1/2)
-        prm = np.array([h, float(sampling.jitter), float(setup.partial),
-                        float(np.abs(aug).sum(axis=1).max())])  # fmt: skip
-        clock = np.zeros(1)  # the step's start
-        nc = xc0.shape[1]
+        k = clocked_parts(setup)
+        N, n, m = k.x0.shape[0], setup.n, setup.m
+        p, g, nc = k.gains[7].shape[0], k.G0.shape[1], k.xc0.shape[1]
+        zero = np.zeros(N)
+        state = (two(k.x0), two(k.xc0), two(k.xc0), two(k.S0), two(k.G0),
+                 two(zero), two(zero), two(k.rng), two(np.zeros((N, m))))  # fmt: skip
         # each agent's sample time in the step (inf: none), the samples' order, its state
-        # and output there, Taylor's terms, ζ̄, ζ̂, a neighbour's state, records' scratch
+        # and output there, Taylor's terms, ζ̄, ζ̂, a neighbour's state, records' scratch,
+        # each agent's measurement noise at its sample
         scr = (np.full(N, np.inf), np.zeros(N, dtype=np.int64), np.zeros((1, N, n)),
                np.zeros((N, p)), np.zeros((3, n)), np.zeros(p), np.zeros(g), np.zeros((1, n)),
-               np.zeros((N, nc)), np.zeros((N, n)))  # fmt: skip
-        graphs = [sparse.csr_array(a) for a in sampling.graphs]
-        for a in graphs:
-            a.sort_indices()
-        ptr = np.ascontiguousarray(np.stack([a.indptr.astype(np.int64) for a in graphs]))
-        base = np.cumsum([0] + [a.nnz for a in graphs])[:-1].astype(np.int64)
-        ptr += base[:, None]
-        fixed = fixed_maps(aug, n, C, h, sampling, graphs)
-        reads = (ptr, np.concatenate([a.indices for a in graphs]).astype(np.int64),
-                 np.concatenate([a.data for a in graphs]).astype(np.float64),
-                 np.asarray(sampling.starts, dtype=np.float64),
-                 np.array([sampling.cycle, sampling.link_failure, sampling.noise,
-                           sampling.process]))  # fmt: skip
-        work = (state, maps, gains, net, prm, clock, scr, reads, fixed)
+               np.zeros((N, nc)), np.zeros((N, n)), np.zeros((N, p)))  # fmt: skip
+        fixed = fixed_maps(k.maps[2], n, k.gains[7], k.prm[0], setup.sampling, k.graphs)
+        work = (state, k.maps, k.gains, k.net, k.prm, np.zeros(1), scr, k.reads, fixed)
         module.first_samples(work)
         return work, float(setup.t_final)
 
@@ -138,24 +166,6 @@ class Sampled(
 
 # --- kernel ---
 
-LANDS_ON_RECORDS = False
-
-
-@njit(cache=True, inline="always")
-def active_graph(starts, cycle, t):
-    """The schedule's graph at time t (pieces from ``starts``, cycling when cycle > 0)."""
-    tau = t
-    if cycle > 0.0:
-        tau = t - cycle * math.floor(t / cycle)
-        if cycle - tau <= 1e-12 * max(1.0, abs(t)):
-            tau = 0.0
-    k = 0
-    slack = 1e-12 * max(1.0, abs(t))
-    for q in range(starts.size):
-        if starts[q] <= tau + slack:
-            k = q
-    return k
-
 
 @njit(cache=True, inline="always")
 def full_period(prm, t, t_end):
@@ -169,18 +179,20 @@ def full_period(prm, t, t_end):
 
 @njit(cache=True)
 def sample_window(work, c, d, t, t_end):
-    """Every sample in (t, t_end] (from t = 0: in [0, 0]), in time order: the agents due
-    at one instant all publish (into buffer d), then read and update. Reads see every
-    neighbour at that instant: the state from its own sample in the step where it had one
-    (the ``Xe`` row), else from the step's start in buffer c; its latest message. Each
-    agent's disturbance (process noise) is drawn for the interval that starts."""
+    """Every sample in (t, t_end] (from t = 0: in [0, 0]), in two passes over the agents
+    due, in any order. First each is advanced to its own sample and publishes (into
+    buffer d), and draws its noise there and its disturbance (process noise) for the
+    interval that starts. Then each reads and updates: it sees every neighbour at its
+    own instant, from the neighbour's sample where that came before it (the ``Xe`` row,
+    and its new message; agents sampling at one instant all publish before any of them
+    reads), else from the step's start in buffer c (and its old message)."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
     iota, offs = work[3][3], work[3][4]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
     period, jitter = work[4][0], work[4][1]
-    ev, order, _, Ye, term, zb, zh, xj, _, _ = work[6]
+    ev, order, _, Ye, term, zb, zh, xj, _, _, Nz = work[6]
     Xe = work[6][2][0]
     mp, prm = work[1], work[4]
     phi, gam, aug = mp[0], mp[1], mp[2]
@@ -191,115 +203,104 @@ def sample_window(work, c, d, t, t_end):
     n, nc, m, g, p = X.shape[2], Cx.shape[2], S.shape[2], G.shape[2], Cout.shape[0]
     slack = 1e-12 * max(1.0, abs(t_end))
     count = 0
-    lo, hi = np.inf, -np.inf
     for i in range(N):
-        ev[i] = np.inf
-        if tn[c, i] <= t_end + slack:
+        ev[i] = due(tn, c, i, t_end, slack)
+        if ev[i] < np.inf:
             order[count] = i
             count += 1
-            lo, hi = min(lo, tn[c, i]), max(hi, tn[c, i])
-    if count == 0:
-        return
-    if hi - lo > slack:  # several instants: in time order
-        keys = np.empty(count)
-        for a in range(count):
-            keys[a] = tn[c, order[a]]
-        perm = np.argsort(keys, kind="mergesort")
-        picked = order[:count].copy()
-        for a in range(count):
-            order[a] = picked[perm[a]]
-    g1 = 0
-    while g1 < count:
-        g0 = g1
-        s = tn[c, order[g0]]
-        while g1 < count and tn[c, order[g1]] <= s + 1e-12 * max(1.0, abs(s)):
-            g1 += 1
-        if s >= t_end - slack:
-            s = t_end
-        for a in range(g0, g1):
-            i = order[a]
-            if fixed:
-                held_k(Po, Go, i, S, Wd, X, c, i, c, Xe, i)
-            else:
-                plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, s - t, c, Xe, i)
-            ev[i] = s
-            for r in range(p):
-                v = 0.0
-                for q in range(n):
-                    v += Cout[r, q] * Xe[i, q]
-                Ye[i, r] = v
+    for a in range(count):  # each at its sample: its state, output and message
+        i = order[a]
+        s = ev[i]
+        if fixed:
+            held_k(Po, Go, i, S, Wd, X, c, i, c, Xe, i)
+        else:
+            plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, s - t, c, Xe, i)
+        for r in range(p):
+            v = 0.0
+            for q in range(n):
+                v += Cout[r, q] * Xe[i, q]
+            Ye[i, r] = v
+        for q in range(nc):
+            Cx[d, i, q] = Q[d, i, q]
+        for r in range(m):
+            u = 0.0
             for q in range(nc):
-                Cx[d, i, q] = Q[d, i, q]
-            for r in range(m):
-                u = 0.0
-                for q in range(nc):
-                    u += Fc[r, q] * Cx[d, i, q]
-                S[d, i, r] = min(max(u, -lev[r]), lev[r])
-            for r in range(g):
-                v = 0.0
-                for q in range(nc):
-                    v += Hc[r, q] * Cx[d, i, q]
-                for q in range(m):
-                    v += Ec[r, q] * S[d, i, q]
-                G[d, i, r] = v
-        graph = active_graph(starts, rd[0], s)
-        for a in range(g0, g1):
-            i = order[a]
-            # zeta_bar = iota y_i + sum_j a_ij (y_i - y_j), zeta_hat = sum_j a_ij (xi_i - xi_j)
+                u += Fc[r, q] * Cx[d, i, q]
+            S[d, i, r] = min(max(u, -lev[r]), lev[r])
+        for r in range(g):
+            v = 0.0
+            for q in range(nc):
+                v += Hc[r, q] * Cx[d, i, q]
+            for q in range(m):
+                v += Ec[r, q] * S[d, i, q]
+            G[d, i, r] = v
+        if sigma > 0.0:
             for r in range(p):
-                zb[r] = iota[i] * Ye[i, r]
-            for r in range(g):
-                zh[r] = 0.0
-            for e in range(ptr[graph, i], ptr[graph, i + 1]):
-                if failing > 0.0 and uniform(rng[d], i, 2) < failing:
-                    continue  # the link is down at this sample
-                j = indices[e]
-                w = data[e]
-                if ev[j] == s:
-                    for r in range(p):
-                        zb[r] += w * (Ye[i, r] - Ye[j, r])
-                elif fixed and ev[j] < s:  # y_j = C (P x_j + G u_j) after j's sample
-                    for r in range(p):
-                        v = 0.0
-                        for q in range(n):
-                            v += CPe[e, r, q] * Xe[j, q]
-                        for q in range(m):
-                            v += CGe[e, r, q] * (S[d, j, q] + Wd[d, j, q])
-                        zb[r] += w * (Ye[i, r] - v)
-                else:
-                    if fixed:  # j samples later: from the period's start, as agent i
+                Nz[i, r] = sigma * normal(rng[d], i)
+        if process > 0.0:
+            for r in range(m):
+                Wd[d, i, r] = process * normal(rng[d], i)
+    for a in range(count):  # each reads its neighbours at its sample, and updates
+        i = order[a]
+        s = ev[i]
+        tie = 1e-12 * max(1.0, abs(s))
+        graph = active_graph(starts, rd[0], s)
+        # zeta_bar = iota y_i + sum_j a_ij (y_i - y_j), zeta_hat = sum_j a_ij (xi_i - xi_j)
+        for r in range(p):
+            zb[r] = iota[i] * Ye[i, r]
+        for r in range(g):
+            zh[r] = 0.0
+        for e in range(ptr[graph, i], ptr[graph, i + 1]):
+            if failing > 0.0 and uniform(rng[d], i, 2) < failing:
+                continue  # the link is down at this sample
+            j = indices[e]
+            w = data[e]
+            sj = ev[j]
+            b = d
+            if abs(sj - s) <= tie:
+                for r in range(p):
+                    zb[r] += w * (Ye[i, r] - Ye[j, r])
+            elif fixed and sj < s:  # y_j = C (P x_j + G u_j) after j's sample
+                for r in range(p):
+                    v = 0.0
+                    for q in range(n):
+                        v += CPe[e, r, q] * Xe[j, q]
+                    for q in range(m):
+                        v += CGe[e, r, q] * (S[d, j, q] + Wd[d, j, q])
+                    zb[r] += w * (Ye[i, r] - v)
+            else:
+                if sj < s:
+                    plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, j, s - sj, d, xj, 0)
+                else:  # j samples later: from the step's start
+                    b = c
+                    if fixed:  # as agent i
                         held_k(Po, Go, i, S, Wd, X, c, j, c, xj, 0)
-                    elif ev[j] < s:
-                        plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, j, s - ev[j], d, xj, 0)
                     else:
                         plant_at(phi, gam, aug, prm, S, Wd, term, X, c, j, s - t, c, xj, 0)
-                    for r in range(p):
-                        v = 0.0
-                        for q in range(n):
-                            v += Cout[r, q] * xj[0, q]
-                        zb[r] += w * (Ye[i, r] - v)
-                for r in range(g):
-                    zh[r] += w * (G[d, i, r] - G[d, j, r])
-            if sigma > 0.0:
                 for r in range(p):
-                    zb[r] += sigma * normal(rng[d], i)
-            if process > 0.0:
-                for r in range(m):
-                    Wd[d, i, r] = process * normal(rng[d], i)
-            k = 1 if iota[i] > 0.0 else 0
-            for r in range(nc):
-                v = 0.0
-                for q in range(nc):
-                    v += Ad[k, r, q] * Cx[d, i, q]
-                for q in range(m):
-                    v += Bd[k, r, q] * S[d, i, q]
-                for q in range(p):
-                    v += Cd[k, r, q] * zb[q]
-                for q in range(g):
-                    v += Dd[k, r, q] * zh[q]
-                Q[d, i, r] = v
-            kc[d, i] += 1.0
-            tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
+                    v = 0.0
+                    for q in range(n):
+                        v += Cout[r, q] * xj[0, q]
+                    zb[r] += w * (Ye[i, r] - v)
+            for r in range(g):
+                zh[r] += w * (G[d, i, r] - G[b, j, r])
+        if sigma > 0.0:
+            for r in range(p):
+                zb[r] += Nz[i, r]
+        k = 1 if iota[i] > 0.0 else 0
+        for r in range(nc):
+            v = 0.0
+            for q in range(nc):
+                v += Ad[k, r, q] * Cx[d, i, q]
+            for q in range(m):
+                v += Bd[k, r, q] * S[d, i, q]
+            for q in range(p):
+                v += Cd[k, r, q] * zb[q]
+            for q in range(g):
+                v += Dd[k, r, q] * zh[q]
+            Q[d, i, r] = v
+        kc[d, i] += 1.0
+        tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
 
 
 @njit(cache=True)
@@ -311,15 +312,6 @@ def first_samples(work):
     for i in range(tn.shape[1]):
         tn[0, i] = offs[i] + draw(rng[0], i, jitter)
     sample_window(work, 0, 0, 0.0, 0.0)
-
-
-@njit(cache=True)
-def fit(work, t, h):
-    """At most the shortest time between two samples of one agent (period - jitter), so
-    that each agent samples at most once in a step."""
-    clock = work[5]
-    clock[0] = t
-    return min(h, work[4][0] - work[4][1])
 
 
 @njit(cache=True)
@@ -367,12 +359,6 @@ def attempt(work, st, ctl, h, PR):
     return (0.0 if big < 1e300 else np.inf), big
 
 
-@njit(cache=True, inline="always")
-def accept(work, st, ctl, h, PR):
-    """Nothing to add: the step was exact."""
-    return 0.0
-
-
 @njit(cache=True)
 def rows_at(work, st, x, h, out, PR):
     """The rows at fraction x of the step: each agent exact from its last sample (in the
@@ -403,35 +389,3 @@ def rows_at(work, st, x, h, out, PR):
         for q in range(Cx.shape[2]):
             Cs[i, q] = Cx[b, i, q]
     to_rows(Xs, Cs, partial, indptr, indices, data, out)
-
-
-@njit(cache=True)
-def new_error(work, st):
-    """max_i ||x̃_i|| at the step's end."""
-    X = work[0][0]
-    d = 1 - int(st[CUR])
-    worst = 0.0
-    for i in range(X.shape[1]):
-        acc = 0.0
-        for q in range(X.shape[2]):
-            acc += X[d, i, q] * X[d, i, q]
-        worst = max(worst, acc)
-    return math.sqrt(worst)
-
-
-@njit(cache=True)
-def commit(work, st):
-    """The step's end becomes the current point."""
-    st[CUR] = 1 - int(st[CUR])
-
-
-@njit(cache=True, inline="always")
-def grow(err, rejected):
-    """Steps are set by the clocks, not by an error norm."""
-    return 1.0
-
-
-@njit(cache=True, inline="always")
-def shrink(err):
-    """Never rejected."""
-    return 0.5
