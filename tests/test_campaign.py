@@ -438,8 +438,9 @@ def test_a_sampled_campaign_reports_its_margin(tmp_path):
 
 
 def test_delay_and_link_failure_axes_parse_and_run():
-    """The delay axes (continuous controllers) and link failures (with sampling periods)
-    are axes too; a run of each records its values (one run each, compiled, no cluster)."""
+    """The delay axes (continuous controllers, or sampled ones with sampling periods) and
+    link failures (with sampling periods) are axes too; a run of each records its values
+    (one run each, compiled, no cluster)."""
     delayed = SMALL.replace("rho = [1.0]", "rho = [1.0]\ninput_delay = [0.05]\n"
                             "communication_delay = [0.02, 0.1]")  # fmt: skip
     spec = parse_campaign(delayed, "delayed.toml")
@@ -464,6 +465,7 @@ def test_delay_and_link_failure_axes_parse_and_run():
     ):
         with pytest.raises(ScenarioError, match=match):
             parse_campaign(SMALL.replace("rho = [1.0]", f"rho = [1.0]\n{bad}"), "bad.toml")
-    with pytest.raises(ScenarioError, match="with delays is not simulated yet"):
-        parse_campaign(SAMPLED.replace("sampling_period", "input_delay = [0.1]\nsampling_period"),
-                       "bad.toml")  # fmt: skip
+    both = parse_campaign(SAMPLED.replace("sampling_period = [0.2, 0.9]",
+                                          "sampling_period = [0.2]\ninput_delay = [0.1]"),
+                          "both.toml")  # fmt: skip
+    assert both.tasks()[0].deployment == {"sampling_period": 0.2, "input_delay": 0.1}

@@ -255,11 +255,9 @@ def test_bad_delayed_runs_are_refused_before_any_work():
     off = sparse.csr_array(np.array([[0, 0.1, 0], [0, 0, 0], [0, 0, 0]]))  # no link 1 -> 0
     with pytest.raises(ValueError, match="an entry where the network has no link"):
         ss.simulate(d, net, seed=0, delay=ss.Delay(communication=off))
-    with pytest.raises(ValueError, match="`sampling` and `delay` together"):
-        ss.simulate(d, net, seed=0, delay=ss.Delay(input=0.1), sampling=ss.Sampling(period=0.1))
     with pytest.raises(ValueError, match="method 'DDE' runs loops with delays"):
         ss.simulate(d, net, seed=0, method="DDE")
-    with pytest.raises(ValueError, match="does not run loops with delays"):
+    with pytest.raises(ValueError, match="'MR' runs loops without sampling or delays: drop"):
         ss.simulate(d, net, seed=0, delay=ss.Delay(input=0.1), method="MR")
     with pytest.raises(TypeError, match=r"`delay` must be a scalesync\.Delay"):
         ss.simulate(d, net, seed=0, delay=0.1)

@@ -334,12 +334,13 @@ def test_bad_sampled_runs_are_refused_before_any_work():
         ss.simulate(d, net, x0=np.ones((3, 2)), xr0=np.zeros(2), controller0=np.zeros((3, 4)),
                     sampling=ss.Sampling(period=0.1, jitter=0.01))  # fmt: skip
     with pytest.raises(
-        ValueError, match="does not run sampled-data loops; `sampling` needs a method"
+        ValueError, match="method 'MR' runs loops without sampling or delays: drop `sampling`"
     ):
         ss.simulate(d, net, seed=0, sampling=clocks, method="MR")
     with pytest.raises(
-        ValueError, match="does not run sampled-data loops; `sampling` needs a method"
-    ):
+        ValueError, match="does not run sampled-data loops; they need a method that does: "
+        "engine='numba', method='ZOH'"
+    ):  # fmt: skip
         ss.simulate(d, net, seed=0, sampling=clocks, engine="scipy")
     with pytest.raises(ValueError, match="runs sampled-data loops: pass sampling="):
         ss.simulate(d, net, seed=0, method="ZOH")

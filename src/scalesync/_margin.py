@@ -27,8 +27,8 @@ __all__ = ["PARAMETERS", "Margin", "MarginRow", "margin"]
 PARAMETERS: dict[str, str] = {
     "sampling_period": "the period of every agent's digital clock (zero-order hold)",
     "link_failure": "the probability that a link is down at a sample (with `sampling`)",
-    "input_delay": "every agent's input delay (continuous-time controllers)",
-    "communication_delay": "every link's delay (continuous-time controllers)",
+    "input_delay": "every agent's input delay (of sampled controllers with `sampling`)",
+    "communication_delay": "every link's delay (of sampled controllers with `sampling`)",
 }
 #: Each parameter's search limits (floor, ceiling) when not given.
 _LIMITS: dict[str, tuple[float, float]] = {
@@ -219,9 +219,9 @@ def _failure(
     elif parameter == "link_failure":
         clocks, switching = sampling, Switching(link_failure=value)
     elif parameter == "input_delay":
-        delay = Delay(input=value)
+        clocks, delay = sampling, Delay(input=value)
     else:
-        delay = Delay(communication=value)
+        clocks, delay = sampling, Delay(communication=value)
     for net, run_seed, horizon in cases:
         count[0] += 1
         sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
@@ -267,7 +267,8 @@ def margin(
     parameter : {"sampling_period", "link_failure", "input_delay", "communication_delay"}
         What to search (see :data:`PARAMETERS`). ``"link_failure"``: the probability that
         each link is down at each sample, with the clocks of ``sampling``; the delays:
-        the same delay on every agent's input, or on every link.
+        the same delay on every agent's input, or on every link (of sampled-data
+        controllers when ``sampling`` is given, else of the continuous ones).
     families : sequence of str
         Network families (:data:`scalesync.campaigns.FAMILIES`).
     sizes : sequence of int
@@ -286,7 +287,8 @@ def margin(
         ``0.99`` for link failures): a margin below ``floor`` is reported as ``nan``, one
         at ``ceiling`` as ``ceiling`` with ``failing = inf``.
     sampling : Sampling, optional
-        The clocks of a ``"link_failure"`` search (required there).
+        The clocks of a ``"link_failure"`` search (required there), or of a delay search
+        on sampled-data controllers; not with ``"sampling_period"``.
     horizon : float, default 10
         A run synchronizes when it reaches 1e-3 within this many times the time its
         continuous loop takes to (near a margin convergence slows down).
@@ -341,6 +343,8 @@ def margin(
             raise ValueError(
                 f"`ceiling` is a probability for 'link_failure': below 1; got {ceiling}"
             )
+    if parameter == "sampling_period" and sampling is not None:
+        raise ValueError("parameter 'sampling_period' sets the clocks itself: drop `sampling`")
     if floor >= ceiling:
         raise ValueError(f"`floor` ({floor:g}) must be below `ceiling` ({ceiling:g})")
     params = dict(family_params or {})

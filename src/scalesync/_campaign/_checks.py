@@ -142,8 +142,4 @@ def deployment_axes(
         out[axis] = tuple(float(v) for v in value)
     if "link_failure" in out and "sampling_period" not in out:
         raise src.error("sweep", "link_failure", "acts at the samples: give `sampling_period` too")
-    if "sampling_period" in out and ({"input_delay", "communication_delay"} & set(out)):
-        raise src.error(
-            "sweep", "sampling_period", "with delays is not simulated yet: sweep one of them"
-        )
     return out

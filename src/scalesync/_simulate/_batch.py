@@ -16,6 +16,7 @@ from .._design import Design
 from .._network import Network
 from .._saturation import saturation_levels
 from .._validation import as_positive_float, check_option
+from ._choices import special_method
 from ._coords import from_error, to_error
 from ._delay import Delay
 from ._initial import draw_entries
@@ -214,8 +215,8 @@ def simulate_batch(
         sampled loop, one call each (its random clocks drawn as ``simulate`` draws them
         from the network's seed).
     delay : Delay, optional
-        Input and communication delays (method ``"DDE"``, as ``simulate(delay=...)``),
-        each network on its own in the same way.
+        Input and communication delays (method ``"DDE"``, as ``simulate(delay=...)``;
+        with ``sampling``, ``"ZOHD"``), each network on its own in the same way.
 
     Returns
     -------
@@ -249,8 +250,6 @@ def simulate_batch(
     seed = check_seed(seed)
     sampling = check_option(sampling, Sampling, "sampling", "ss.Sampling(period=...)")
     delay = check_option(delay, Delay, "delay", "ss.Delay(input=..., communication=...)")
-    if sampling is not None and delay is not None:
-        raise ValueError("`sampling` and `delay` together are not simulated yet: pass one")
     if delay is not None and callable(delay.history):
         raise ValueError(
             "a callable `delay.history` is one run's past: give it to `simulate`, or use "
@@ -328,7 +327,9 @@ def simulate_batch(
 
     options = RunOptions(
         t_final=t_final,
-        method="ZOH" if sampling is not None else "DDE" if delay is not None else "RK45",
+        method=special_method("numba", "auto", sampling=sampling, delay=delay)[1]
+        if sampling is not None or delay is not None
+        else "RK45",
         rtol=rtol,
         atol=atol,
         t_eval=grid,

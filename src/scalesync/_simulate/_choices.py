@@ -66,14 +66,23 @@ def check_method(engine: str, method: Any) -> None:
     )
 
 
-#: The loops that need a method of their own: the keyword that asks for one, the
-#: registry's capability, what it is and why such a method is chosen.
-_SPECIAL = {
-    "sampling": ("sampling", "sampled-data loops", "sampling=ss.Sampling(period=...)",
-                 "a sampled-data loop: the exact zero-order-hold method"),
-    "delay": ("delay", "loops with delays", "delay=ss.Delay(...)",
-              "a loop with delays: the method of steps on a history buffer"),
-}  # fmt: skip
+#: The loops that need a method of their own: the keyword that asks for one, and the
+#: option that gives it.
+_SPECIAL = {"sampling": "sampling=ss.Sampling(period=...)", "delay": "delay=ss.Delay(...)"}
+#: What a method with these capabilities runs.
+_RUNS = {
+    (): "loops without sampling or delays",
+    ("sampling",): "sampled-data loops",
+    ("delay",): "loops with delays",
+    ("sampling", "delay"): "sampled-data loops with delays",
+}
+#: Why such a method is chosen, by the loop's features.
+_WHY = {
+    ("sampling",): "a sampled-data loop: the exact zero-order-hold method",
+    ("delay",): "a loop with delays: the method of steps on a history buffer",
+    ("sampling", "delay"): "a sampled-data loop with delays: the exact zero-order-hold "
+    "method with each agent's samples kept over the largest delay",
+}
 
 
 def special_method(
@@ -82,37 +91,48 @@ def special_method(
     """The engine and method of a sampled-data or delayed run (from the registry's
     capabilities), and why; any other run's are returned as they are, with no reason.
 
-    A method with one of these capabilities runs only such loops, and such a loop needs
-    one of them.
+    A method runs exactly the loops of its capabilities (``sampling``, ``delay``, or
+    both): a sampled loop with delays needs a method with both, and such a method runs
+    nothing else.
     """
     given = {"sampling": sampling is not None, "delay": delay is not None}
-    if all(given.values()):
+    if all(given.values()) and callable(delay.history):
         raise ValueError(
-            "`sampling` and `delay` together are not simulated yet: a sampled loop's delays "
-            "would be its clocks' (pass one of them)"
+            "a sampled loop with delays starts from history='constant' or 'zero': a "
+            "callable `delay.history` is read by the continuous loop (drop `sampling`)"
         )
+    wanted = tuple(k for k, v in given.items() if v)
+
+    def features(info: Any) -> tuple[str, ...]:
+        return tuple(k for k in _SPECIAL if getattr(info, k))
+
     owners = [engine] if engine != "auto" else list(ENGINES)
-    for key, (flag, what, fix, why) in _SPECIAL.items():
-        capable = [
-            (e, m)
-            for e, info in ENGINES.items()
-            for m, i in info.methods.items()
-            if getattr(i, flag)
-        ]
-        if not given[key]:
-            if any(getattr(ENGINES[e].methods[method], flag) for e in owners
-                   if method in ENGINES[e].methods):  # fmt: skip
-                raise ValueError(f"method {method!r} runs {what}: pass {fix}, or another method")
-            continue
-        fits = [(e, m) for e, m in capable if engine in ("auto", e) and method in ("auto", m)]
-        if not fits:
-            names = ", ".join(f"engine={e!r}, method={m!r}" for e, m in capable)
+    if method != "auto":
+        for e in owners:
+            info = ENGINES[e].methods.get(method)
+            if info is None or features(info) == wanted:
+                continue
+            runs = _RUNS[features(info)]
+            needs = [_SPECIAL[k] for k in features(info) if not given[k]]
+            extra = [f"`{k}`" for k in wanted if k not in features(info)]
+            fix = (f"pass {' and '.join(needs)}" if needs else
+                   f"drop {' and '.join(extra)}")  # fmt: skip
             raise ValueError(
-                f"engine={engine!r}, method={method!r} does not run {what}; `{key}` needs a "
-                f"method that does: {names} (or 'auto')"
+                f"method {method!r} runs {runs}: {fix}, or pick another method (or 'auto')"
             )
-        return fits[0][0], fits[0][1], why
-    return engine, method, ""
+    if not wanted:
+        return engine, method, ""
+    capable = [(e, m) for e, info in ENGINES.items() for m, i in info.methods.items()
+               if features(i) == wanted]  # fmt: skip
+    fits = [(e, m) for e, m in capable if engine in ("auto", e) and method in ("auto", m)]
+    if not fits:
+        what = _RUNS[wanted]
+        names = ", ".join(f"engine={e!r}, method={m!r}" for e, m in capable)
+        raise ValueError(
+            f"engine={engine!r}, method={method!r} does not run {what}; they need a method "
+            f"that does: {names} (or 'auto')"
+        )
+    return fits[0][0], fits[0][1], _WHY[wanted]
 
 
 def check_threads(value: Any) -> int:

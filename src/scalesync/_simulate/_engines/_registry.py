@@ -42,7 +42,8 @@ class MethodInfo:
     sampling : bool
         Runs sampled-data loops (``simulate(sampling=...)``), and only those.
     delay : bool
-        Runs loops with delays (``simulate(delay=...)``), and only those.
+        Runs loops with delays (``simulate(delay=...)``), and only those. A method with
+        both runs sampled-data loops with delays, and only those.
     summary : str
     target : str
         The import path (``"module:Class"``) of a compiled method's host side (see
@@ -117,6 +118,11 @@ _ENGINES = [
                        "holds, exactly: each agent's exact discretization at its samples, "
                        "matrix exponentials between them", sampling=True,
                        target=f"{_N}._sampled:Sampled"),
+            MethodInfo("ZOHD", "numba", 1e-8, "sampled-data controllers with zero-order "
+                       "holds and input and communication delays, exactly: each agent's "
+                       "samples, inputs and messages in rings over the largest delay",
+                       sampling=True, delay=True,
+                       target=f"{_N}._sampled_delayed:SampledDelayed"),
             MethodInfo("DDE", "numba", 1e-10, "input and communication delays: Dormand-Prince "
                        "by the method of steps on a history buffer (cubic Hermite), steps at "
                        "most the smallest delay", delay=True,
