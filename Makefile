@@ -59,12 +59,14 @@ browser:
 docs: $(STAMP)
 	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
+# On every core (pytest-xdist); the tests that share the session's compiled designs run
+# on one worker, which compiles each of their kernels once (see tests/conftest.py).
 test: $(STAMP) browser lint typecheck docs
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup
 
 # The suite without the tests marked slow (each over about 20 s): a few minutes.
 test-quick: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup -m "not slow"
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache \

@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
-                                        [delays1] [delays2] [delayfigure]
+                                        [delays1] [delays2] [sampleddelays1] [delayfigure]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -26,6 +26,9 @@ continuous run (default method and rtol) in the same session.
 (or 2), the same families and sizes as the sampling margins, three seeds, bisection to
 2 %, the runs at rtol 1e-6 (a margin needs the verdict, not 1e-10).
 
+``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
+0.1, method ZOHD, exact) at N = 3, 10 and 100.
+
 ``delayfigure``: ``delays.png``, the delay margins against N from the stored results.
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
@@ -46,6 +49,10 @@ SIZES = (3, 10, 100, 1000)
 #: Example 2's fastest mode (about -143) holds its period near 0.01 while its loops settle
 #: in hundreds of time units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents.
 SIZES_2 = (3, 10, 30, 100)
+#: The sizes of the sampled controllers' delay margins, and their period (a fifth of
+#: Example 1's sampling margin on scale-free networks).
+SAMPLED_DELAY_SIZES = (3, 10, 100)
+SAMPLED_DELAY_PERIOD = 0.1
 #: The delay cost case's networks.
 DELAY_AGENTS = (10_000, 100_000)
 
@@ -128,15 +135,21 @@ def delay_cost() -> dict:
     return out
 
 
-def delay_margins(number: int) -> dict:
+def delay_margins(number: int, *, period: float | None = None) -> dict:
+    """The input- and communication-delay margins of Example ``number``: of the
+    continuous controllers, or of the sampled ones with ``period``."""
     import scalesync as ss
 
     d = ss.design(ss.example(number).agent)
     res = {}
     sizes = SIZES if number == 1 else SIZES_2
+    if period is not None:
+        sizes = SAMPLED_DELAY_SIZES
+        res["period"] = period
+    clocks = None if period is None else ss.Sampling(period=period)
     for parameter in ("input_delay", "communication_delay"):
         m = ss.margin(d, parameter, families=FAMILIES, sizes=sizes, seeds=3, rtol=0.02,
-                      options={"rtol": 1e-6})  # fmt: skip
+                      sampling=clocks, options={} if clocks else {"rtol": 1e-6})  # fmt: skip
         print(m.table(), f"\n{parameter}: {m.wall_time / 60:.1f} min", flush=True)
         res[parameter] = {"table": m.table(), "wall": m.wall_time,
                           "rows": [{"family": r.family, "n_agents": r.n_agents,
@@ -230,14 +243,15 @@ def _summary(res: dict) -> str:
                     lines.append(f"| {size} | {key} | {v['wall']:.1f} s | {v['steps']} | "
                                  f"{v['status']} | {ratio} |")  # fmt: skip
         lines.append("")
-    for number in (1, 2):
-        key = f"delays{number}"
+    for key, number in (("delays1", 1), ("delays2", 2), ("sampleddelays1", 1)):
         if key in res:
+            clocks = f", sampled at h = {res[key]['period']:g}" if "period" in res[key] else ""
             for parameter, r in res[key].items():
-                if parameter == "date":
+                if parameter in ("date", "period"):
                     continue
-                lines += [f"## {parameter} margins, Example {number} ({res[key]['date']})", "",
-                          f"{r['wall'] / 60:.1f} min.", "", r["table"], ""]  # fmt: skip
+                lines += [f"## {parameter} margins, Example {number}{clocks} "
+                          f"({res[key]['date']})", "", f"{r['wall'] / 60:.1f} min.", "",
+                          r["table"], ""]  # fmt: skip
     for number in (1, 2):
         key = f"margins{number}"
         if key in res:
@@ -301,13 +315,15 @@ def main(argv: list[str]) -> None:
             value = delay_cost()
         elif case in ("delays1", "delays2"):
             value = delay_margins(int(case[-1]))
+        elif case == "sampleddelays1":
+            value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
         elif case == "delayfigure":
             delay_figure(res, out)
             continue
         else:
             raise SystemExit(
                 f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
-                "delayfigure"
+                "sampleddelays1, delayfigure"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value

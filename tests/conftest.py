@@ -162,3 +162,12 @@ def saturated_case(d: ss.Design, number: int) -> tuple[ss.Network, dict, ss.Simu
         assert np.max(np.abs(ref.u)) > 1.0  # saturation is active
         _SATURATED[number] = (net, kw, ref)
     return _SATURATED[number]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (``make test``: ``-n auto --dist loadgroup``) the tests that use
+    the session's ``designs`` go to one worker: they compile the same kernels, which that
+    worker then compiles once."""
+    for item in items:
+        if "designs" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("designs"))

@@ -239,3 +239,26 @@ def test_bad_sampled_delayed_runs_are_refused_before_any_work():
                     delay=ss.Delay(communication=per_edge))  # fmt: skip
     with pytest.raises(ValueError, match="parameter 'sampling_period' sets the clocks itself"):
         ss.margin(d, "sampling_period", families=["path"], sizes=[3], sampling=clocks)
+
+
+def test_simulate_batch_runs_sampled_delayed_networks_as_simulate_does():
+    """Each network of a batch with sampling and delays equals its own ``simulate`` run
+    with the seed ``simulate_batch`` gives it (compiled: Example 1, as the guide's)."""
+    d = ss.design(ss.example(1).agent)
+    nets = [ss.networks.random_tree(N, extra_edges=2, seed=N) for N in (4, 7)]
+    clocks = ss.Sampling(period=0.2, offsets="random", jitter=0.02)
+    delay = ss.Delay(input=0.1, communication=0.3)
+    grid = np.linspace(0.0, 60.0, 7)
+    batch = ss.simulate_batch(d, nets, t_final=60.0, seed=4, t_eval=grid, until=1e-2,
+                              sampling=clocks, delay=delay)  # fmt: skip
+    assert batch.settings["method"] == "ZOHD" and batch.settings["delay"]["input"] == 0.1
+    children = np.random.SeedSequence(4).spawn(2)
+    for b, net in enumerate(nets):
+        one = ss.simulate(d, net, t_final=60.0, seed=children[b], t_eval=grid, until=1e-2,
+                          sampling=clocks, delay=delay, progress=False)  # fmt: skip
+        on_grid = np.isin(one.t, grid)
+        np.testing.assert_allclose(batch.sync_error[b, : on_grid.sum()],
+                                   one.sync_error(relative=True)[on_grid], rtol=1e-12,
+                                   atol=1e-15)  # fmt: skip
+        assert batch.statuses[b] == one.status
+        np.testing.assert_allclose(batch.x_final[b], one.x[-1], rtol=1e-10, atol=1e-10)

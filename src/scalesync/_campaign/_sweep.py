@@ -135,7 +135,9 @@ def _client(scheduler: str | None, n_workers: int | None, max_worker_deaths: int
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                # a free port: with None the scheduler's HTTP routes still take 8787, and a
+                # second campaign on the machine would warn that it is in use
+                dashboard_address=":0",
                 silence_logs=40,
             ) as cluster,
             Client(cluster) as client,

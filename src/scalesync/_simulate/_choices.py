@@ -115,8 +115,8 @@ def special_method(
             runs = _RUNS[features(info)]
             needs = [_SPECIAL[k] for k in features(info) if not given[k]]
             extra = [f"`{k}`" for k in wanted if k not in features(info)]
-            fix = (f"pass {' and '.join(needs)}" if needs else
-                   f"drop {' and '.join(extra)}")  # fmt: skip
+            fix = " and ".join(([f"pass {' and '.join(needs)}"] if needs else [])
+                               + ([f"drop {' and '.join(extra)}"] if extra else []))  # fmt: skip
             raise ValueError(
                 f"method {method!r} runs {runs}: {fix}, or pick another method (or 'auto')"
             )

@@ -135,9 +135,10 @@ class Delay:
     Notes
     -----
     The run uses method ``"DDE"`` (Dormand-Prince on a history buffer, by the method of
-    steps). A callable history is sampled at up to 64 points of ``[-τ_max, 0]`` and
-    interpolated by a cubic spline: give a smooth one (a kink between samples is
-    smoothed).
+    steps); with ``simulate(sampling=...)``, method ``"ZOHD"``, where the delays act on
+    the sampled signals (history ``"constant"`` or ``"zero"``). A callable history is
+    sampled at up to 64 points of ``[-τ_max, 0]`` and interpolated by a cubic spline:
+    give a smooth one (a kink between samples is smoothed).
 
     Examples
     --------
