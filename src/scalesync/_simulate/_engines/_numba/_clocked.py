@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from ._loop import CUR
+from ._streams import draw
 
 __all__: list[str] = []
 
@@ -94,3 +95,60 @@ def due(tn, c, i, t_end, slack):
     if tn[c, i] > t_end + slack:
         return np.inf
     return t_end if tn[c, i] >= t_end - slack else tn[c, i]
+
+
+@njit(cache=True, inline="always")
+def publish(Fc, Hc, Ec, lev, Q, Cx, S, G, d, i, slot):
+    """Agent i samples: the controller state its last read computed (``Q``) becomes its
+    ``x_c[k]``, with its input ``σ(F_c x_c[k])`` and its message ``H_c x_c[k] + E_c σ``
+    (into ``G[slot, i]``)."""
+    nc, m, g = Cx.shape[2], S.shape[2], Hc.shape[0]
+    for q in range(nc):
+        Cx[d, i, q] = Q[d, i, q]
+    for r in range(m):
+        u = 0.0
+        for q in range(nc):
+            u += Fc[r, q] * Cx[d, i, q]
+        S[d, i, r] = min(max(u, -lev[r]), lev[r])
+    for r in range(g):
+        v = 0.0
+        for q in range(nc):
+            v += Hc[r, q] * Cx[d, i, q]
+        for q in range(m):
+            v += Ec[r, q] * S[d, i, q]
+        G[slot, i, r] = v
+
+
+@njit(cache=True, inline="always")
+def update(gains, Cx, S, zb, zh, Q, d, i, root):
+    """Agent i's ``x_c[k+1]`` (into ``Q``) from what it read, by its exact discretization
+    (``gains``: A_d, B_d, C_d, D_d of the non-root and root controllers, ...)."""
+    Ad, Bd, Cd, Dd = gains[0], gains[1], gains[2], gains[3]
+    k = 1 if root else 0
+    nc, m = Cx.shape[2], S.shape[2]
+    for r in range(nc):
+        v = 0.0
+        for q in range(nc):
+            v += Ad[k, r, q] * Cx[d, i, q]
+        for q in range(m):
+            v += Bd[k, r, q] * S[d, i, q]
+        for q in range(zb.size):
+            v += Cd[k, r, q] * zb[q]
+        for q in range(zh.size):
+            v += Dd[k, r, q] * zh[q]
+        Q[d, i, r] = v
+
+
+@njit(cache=True)
+def first_times(tn, rng, offs, jitter):
+    """Each agent's first sample time: its offset and its first jitter."""
+    for i in range(tn.shape[1]):
+        tn[0, i] = offs[i] + draw(rng[0], i, jitter)
+
+
+@njit(cache=True)
+def carry(a, c, d):
+    """a[d] = a[c] for a state kept in two buffers (written out: see ``put``)."""
+    b = a.reshape((2, a.size // 2))
+    for q in range(b.shape[1]):
+        b[d, q] = b[c, q]

@@ -40,7 +40,7 @@ from scipy import sparse
 
 from ...._design._discrete import discretize
 from ...._linalg import zoh
-from ._clocked import active_graph, due
+from ._clocked import active_graph, carry, due, first_times, publish, update
 from ._hold import fixed_maps, held_k, plant_at
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
@@ -187,7 +187,7 @@ def sample_window(work, c, d, t, t_end):
     and its new message; agents sampling at one instant all publish before any of them
     reads), else from the step's start in buffer c (and its old message)."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
-    Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
+    Fc, Hc, Ec, Cout, lev = work[2][4:]
     iota, offs = work[3][3], work[3][4]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
@@ -200,7 +200,7 @@ def sample_window(work, c, d, t, t_end):
     E3 = work[6][2]
     N = X.shape[1]
     fixed = full_period(prm, t, t_end)
-    n, nc, m, g, p = X.shape[2], Cx.shape[2], S.shape[2], G.shape[2], Cout.shape[0]
+    n, m, g, p = X.shape[2], S.shape[2], G.shape[2], Cout.shape[0]
     slack = 1e-12 * max(1.0, abs(t_end))
     count = 0
     for i in range(N):
@@ -220,20 +220,7 @@ def sample_window(work, c, d, t, t_end):
             for q in range(n):
                 v += Cout[r, q] * Xe[i, q]
             Ye[i, r] = v
-        for q in range(nc):
-            Cx[d, i, q] = Q[d, i, q]
-        for r in range(m):
-            u = 0.0
-            for q in range(nc):
-                u += Fc[r, q] * Cx[d, i, q]
-            S[d, i, r] = min(max(u, -lev[r]), lev[r])
-        for r in range(g):
-            v = 0.0
-            for q in range(nc):
-                v += Hc[r, q] * Cx[d, i, q]
-            for q in range(m):
-                v += Ec[r, q] * S[d, i, q]
-            G[d, i, r] = v
+        publish(Fc, Hc, Ec, lev, Q, Cx, S, G, d, i, d)
         if sigma > 0.0:
             for r in range(p):
                 Nz[i, r] = sigma * normal(rng[d], i)
@@ -287,18 +274,7 @@ def sample_window(work, c, d, t, t_end):
         if sigma > 0.0:
             for r in range(p):
                 zb[r] += Nz[i, r]
-        k = 1 if iota[i] > 0.0 else 0
-        for r in range(nc):
-            v = 0.0
-            for q in range(nc):
-                v += Ad[k, r, q] * Cx[d, i, q]
-            for q in range(m):
-                v += Bd[k, r, q] * S[d, i, q]
-            for q in range(p):
-                v += Cd[k, r, q] * zb[q]
-            for q in range(g):
-                v += Dd[k, r, q] * zh[q]
-            Q[d, i, r] = v
+        update(work[2], Cx, S, zb, zh, Q, d, i, iota[i] > 0.0)
         kc[d, i] += 1.0
         tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
 
@@ -306,11 +282,7 @@ def sample_window(work, c, d, t, t_end):
 @njit(cache=True)
 def first_samples(work):
     """The first sample times (offsets and jitter) and the samples at t = 0."""
-    tn, rng = work[0][5], work[0][7]
-    offs = work[3][4]
-    jitter = work[4][1]
-    for i in range(tn.shape[1]):
-        tn[0, i] = offs[i] + draw(rng[0], i, jitter)
+    first_times(work[0][5], work[0][7], work[3][4], work[4][1])
     sample_window(work, 0, 0, 0.0, 0.0)
 
 
@@ -326,19 +298,10 @@ def attempt(work, st, ctl, h, PR):
     d = 1 - c
     t = work[5][0]
     N = X.shape[1]
-    for i in range(N):
-        for q in range(Cx.shape[2]):
-            Cx[d, i, q] = Cx[c, i, q]
-            Q[d, i, q] = Q[c, i, q]
-        for q in range(S.shape[2]):
-            S[d, i, q] = S[c, i, q]
-            Wd[d, i, q] = Wd[c, i, q]
-        for q in range(G.shape[2]):
-            G[d, i, q] = G[c, i, q]
-        tn[d, i] = tn[c, i]
-        kc[d, i] = kc[c, i]
-        for q in range(rng.shape[2]):
-            rng[d, i, q] = rng[c, i, q]
+    for a in (Cx, Q, S, G, Wd, rng):
+        carry(a, c, d)
+    carry(tn, c, d)
+    carry(kc, c, d)
     sample_window(work, c, d, t, t + h)
     E3 = work[6][2]
     Xd = X[d]

@@ -38,7 +38,7 @@ from numba import njit
 from scipy import sparse
 
 from ...._memory import require_memory
-from ._clocked import active_graph, due
+from ._clocked import active_graph, carry, due, first_times, publish, update
 from ._hold import plant_at
 from ._loop import CUR
 from ._method import Setup
@@ -197,7 +197,7 @@ def sample_window(work, c, d, t, t_end):
     to t_end, and each due agent's own output at its sample is kept. Then each due agent
     reads its links as they were its delay before its sample, and updates."""
     X, Cx, Q, S, tn, kc, rng, cnt = work[0]
-    Ad, Bd, Cd, Dd, Fc, Hc, Ec, Cout, lev = work[2]
+    Fc, Hc, Ec, Cout, lev = work[2][4:]
     iota, offs = work[3][3], work[3][4]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
@@ -209,7 +209,7 @@ def sample_window(work, c, d, t, t_end):
     tau_in, tau_e = work[9][0], work[9][1]
     K = tb.shape[0]
     N = X.shape[1]
-    nc, m, g, p = Cx.shape[2], S.shape[2], Gs.shape[2], Cout.shape[0]
+    m, g, p = S.shape[2], Gs.shape[2], Cout.shape[0]
     slack = 1e-12 * max(1.0, abs(t_end))
     Xd = X[d]
     count = 0
@@ -220,21 +220,9 @@ def sample_window(work, c, d, t, t_end):
             count += 1
             ks = int(cnt[d, i, 0]) % K
             ts[ks, i] = ev[i]
-            for q in range(nc):
-                Cx[d, i, q] = Q[d, i, q]
+            publish(Fc, Hc, Ec, lev, Q, Cx, S, Gs, d, i, ks)
             for r in range(m):
-                u = 0.0
-                for q in range(nc):
-                    u += Fc[r, q] * Cx[d, i, q]
-                S[d, i, r] = min(max(u, -lev[r]), lev[r])
                 Us[ks, i, r] = S[d, i, r]
-            for r in range(g):
-                v = 0.0
-                for q in range(nc):
-                    v += Hc[r, q] * Cx[d, i, q]
-                for q in range(m):
-                    v += Ec[r, q] * S[d, i, q]
-                Gs[ks, i, r] = v
             if sigma > 0.0:
                 for r in range(p):
                     Nz[i, r] = sigma * normal(rng[d], i)
@@ -292,18 +280,7 @@ def sample_window(work, c, d, t, t_end):
         if sigma > 0.0:
             for r in range(p):
                 zb[r] += Nz[i, r]
-        k = 1 if iota[i] > 0.0 else 0
-        for r in range(nc):
-            v = 0.0
-            for q in range(nc):
-                v += Ad[k, r, q] * Cx[d, i, q]
-            for q in range(m):
-                v += Bd[k, r, q] * S[d, i, q]
-            for q in range(p):
-                v += Cd[k, r, q] * zb[q]
-            for q in range(g):
-                v += Dd[k, r, q] * zh[q]
-            Q[d, i, r] = v
+        update(work[2], Cx, S, zb, zh, Q, d, i, iota[i] > 0.0)
         kc[d, i] += 1.0
         tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
 
@@ -311,11 +288,7 @@ def sample_window(work, c, d, t, t_end):
 @njit(cache=True)
 def first_samples(work):
     """The first sample times (offsets and jitter) and the samples at t = 0."""
-    tn, rng = work[0][4], work[0][6]
-    offs = work[3][4]
-    jitter = work[4][1]
-    for i in range(tn.shape[1]):
-        tn[0, i] = offs[i] + draw(rng[0], i, jitter)
+    first_times(work[0][4], work[0][6], work[3][4], work[4][1])
     sample_window(work, 0, 0, 0.0, 0.0)
 
 
@@ -326,18 +299,10 @@ def attempt(work, st, ctl, h, PR):
     c = int(st[CUR])
     d = 1 - c
     t = work[5][0]
-    for i in range(X.shape[1]):
-        for q in range(Cx.shape[2]):
-            Cx[d, i, q] = Cx[c, i, q]
-            Q[d, i, q] = Q[c, i, q]
-        for q in range(S.shape[2]):
-            S[d, i, q] = S[c, i, q]
-        tn[d, i] = tn[c, i]
-        kc[d, i] = kc[c, i]
-        for q in range(rng.shape[2]):
-            rng[d, i, q] = rng[c, i, q]
-        for q in range(3):
-            cnt[d, i, q] = cnt[c, i, q]
+    for a in (Cx, Q, S, rng, cnt):
+        carry(a, c, d)
+    carry(tn, c, d)
+    carry(kc, c, d)
     sample_window(work, c, d, t, t + h)
     big = 0.0
     for i in range(X.shape[1]):
