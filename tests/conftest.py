@@ -139,6 +139,16 @@ def designs() -> dict[int, ss.Design]:
     }
 
 
+def hold_maps(A: np.ndarray, B: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """``exp(A τ)`` and ``∫_0^τ exp(A s) ds B`` (a held input's map), from SciPy's expm of
+    the block matrix ``[[A, B], [0, 0]] τ``."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = linalg.expm(M * tau)
+    return E[:n, :n], E[:n, n:]
+
+
 def rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
     """Largest state deviation over the records, relative to the initial sync error."""
     scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()

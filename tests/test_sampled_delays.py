@@ -15,23 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import linalg, sparse
+from scipy import sparse
 
 import scalesync as ss
-from conftest import random_design
+from conftest import hold_maps, random_design
 from scalesync.engines import NumbaEngine
 
 PYTHON = NumbaEngine(jit=False)
 TIE = 1e-12
-
-
-def _hold(A, B, tau):
-    """exp(A tau) and its integral times B, from SciPy's expm of the block matrix."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = linalg.expm(M * tau)
-    return E[:n, :n], E[:n, n:]
 
 
 def _samples(clocks, h, t_final):
@@ -74,7 +65,7 @@ def _wired(design, net, h, t_final, start, samples, tau_in, tau, history):
         if r < -TIE:
             return np.zeros(p) if zero else C @ xt0[i]
         tb, xb, ub = [b for b in bases[i] if b[0] <= max(r, 0.0)][-1]
-        P, G = _hold(A, B, max(r, 0.0) - tb)
+        P, G = hold_maps(A, B, max(r, 0.0) - tb)
         return C @ (P @ xb + G @ ub)
 
     def message(i, r):
@@ -90,7 +81,7 @@ def _wired(design, net, h, t_final, start, samples, tau_in, tau, history):
             merged.append(te)
     t = 0.0
     for te in merged:
-        P, G = _hold(A, B, te - t)
+        P, G = hold_maps(A, B, te - t)
         xt, t = xt @ P.T + held @ G.T, te
         due = [i for i in range(N) if any(abs(te - s) <= TIE for s in samples[i])]
         for i in due:  # every agent due publishes; its input leaves
@@ -109,7 +100,7 @@ def _wired(design, net, h, t_final, start, samples, tau_in, tau, history):
                 zeta_bar = zeta_bar + adj[i, j] * (output(i, r) - output(j, r))
                 zeta_hat = zeta_hat + adj[i, j] * (message(i, r) - message(j, r))
             nxt[i] = ctrl[i].step(cur[i], zeta_bar, zeta_hat)
-    P, G = _hold(A, B, t_final - t)
+    P, G = hold_maps(A, B, t_final - t)
     return xt @ P.T + held @ G.T, cur
 
 

@@ -19,20 +19,11 @@ import pytest
 from scipy import linalg
 
 import scalesync as ss
-from conftest import random_design
+from conftest import hold_maps, random_design
 from scalesync.engines import NumbaEngine
 
 KINDS = ["neutrally_stable", "double_integrator", "mixed"]
 PYTHON = NumbaEngine(jit=False)
-
-
-def _hold(A, B, tau):
-    """exp(A tau) and its integral times B, from SciPy's expm of the block matrix."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = linalg.expm(M * tau)
-    return E[:n, :n], E[:n, n:]
 
 
 def _schedule(clocks, h, t_final, seeds=None):
@@ -71,7 +62,7 @@ def _wired(design, net, h, t_final, x0, xr0, xc0, schedule):
     times = sorted({te for agent in schedule for te in agent})
     t = 0.0
     for te in times:
-        P, G = _hold(A, B, te - t)
+        P, G = hold_maps(A, B, te - t)
         xt, t = xt @ P.T + held @ G.T, te
         due = [i for i in range(N) if te in schedule[i]]
         for i in due:  # every agent due publishes first
@@ -82,7 +73,7 @@ def _wired(design, net, h, t_final, x0, xr0, xc0, schedule):
         for i in due:
             zeta_hat = sum(adj[i, j] * (xi[i] - xi[j]) for j in range(N))
             nxt[i] = ctrl[i].step(cur[i], Lbar[i] @ y, zeta_hat)
-    P, G = _hold(A, B, t_final - t)
+    P, G = hold_maps(A, B, t_final - t)
     return xt @ P.T + held @ G.T, cur
 
 
@@ -179,7 +170,7 @@ def _lifted(design, net, h):
     N, n = net.n_agents, design.agent.n
     ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
     nc = ctrl[0].n_c
-    P, G = _hold(A, B, h)
+    P, G = hold_maps(A, B, h)
     Lbar = net.expanded_laplacian().toarray()
     L = Lbar - np.diag(net.iota)
     w = n + nc
@@ -234,7 +225,7 @@ def test_records_between_samples_are_exact():
     A, B = d.agent.A, d.agent.B
     xt = sim.x - sim.xr[:, None, :]
     for inside, at_sample in ((1, 0), (3, 2), (5, 4)):
-        P, G = _hold(A, B, t_eval[inside] - t_eval[at_sample])
+        P, G = hold_maps(A, B, t_eval[inside] - t_eval[at_sample])
         expected = xt[at_sample] @ P.T + sim.sat_u[at_sample] @ G.T
         np.testing.assert_allclose(xt[inside], expected, atol=1e-12 * np.abs(xt).max())
         # held; equal up to the rounding of the records' coordinates (ξ = x̂ - L̄ χ and back)
@@ -502,7 +493,7 @@ def test_process_noise_enters_the_plants_through_B_alone(kind):
     assert sim.settings["noise"] == {"measurement": 0.0, "process": sigma}
     z = np.concatenate([sim.x - sim.xr[:, None, :], sim.controller], axis=2).reshape(K + 1, -1)
     M = _lifted(d, net, h)
-    _, G = _hold(d.agent.A, d.agent.B, h)
+    _, G = hold_maps(d.agent.A, d.agent.B, h)
     w = z.shape[1] // N
     Dmap = np.zeros((z.shape[1], N * m))
     for i in range(N):
