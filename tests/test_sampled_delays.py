@@ -114,7 +114,7 @@ def _case(name):
     per_edge = sparse.csr_array(np.where(adj != 0, rng.uniform(0.02, 0.27, (N, N)), 0.0))
     if name == "example1":
         d = ss.design(ss.example(1).agent)
-        clocks = ss.Sampling(period=0.1, offsets=np.array([0.0, 0.03, 0.07]))
+        clocks = ss.Sampling(period=0.1, offsets=np.array([0.07, 0.0, 0.03]))  # kept by offset
         return d, net, clocks, ss.Delay(input=[0.05, 0.13, 0.0], communication=per_edge), 3.05
     if name == "example2":
         ex = ss.example(2)
