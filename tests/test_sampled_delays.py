@@ -53,6 +53,7 @@ def _wired(design, net, h, t_final, start, samples, tau_in, tau, history):
     ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
     zero = history == "zero"
     xt = x0 - xr0
+    xt0 = xt.copy()
     cur, nxt = xc0.copy(), xc0.copy()
     first_msg = [np.zeros(c.message(v).size) if zero else c.message(v)
                  for c, v in zip(ctrl, cur, strict=True)]  # fmt: skip
@@ -72,7 +73,6 @@ def _wired(design, net, h, t_final, start, samples, tau_in, tau, history):
         sent = [g for (ts, g) in msgs[i] if ts <= r + TIE * max(1.0, abs(r))]
         return sent[-1] if sent else first_msg[i]
 
-    xt0 = xt.copy()
     arrivals = [[te + tau_in[i] for te in samples[i]] for i in range(N)]
     events = sorted({te for s in samples + arrivals for te in s if te <= t_final})
     merged = []
