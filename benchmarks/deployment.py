@@ -3,8 +3,7 @@
 Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
-                                        [delays1] [delays2] [delays1k] [sampleddelays1]
-                                        [delayfigure]
+                                        [delays1] [delays2] [sampleddelays1] [delayfigure]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -26,9 +25,6 @@ continuous run (default method and rtol) in the same session.
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families and sizes as the sampling margins, three seeds, bisection to
 2 %, the runs at rtol 1e-6 (a margin needs the verdict, not 1e-10).
-
-``delays1k``: Example 1's input-delay margin at N = 1000 (the three families, as
-``delays1``); the figure adds it to Example 1's rows.
 
 ``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
 0.1, method ZOHD, exact) at N = 3, 10 and 100.
@@ -162,21 +158,6 @@ def delay_margins(number: int, *, period: float | None = None) -> dict:
     return res
 
 
-def input_delays_1000() -> dict:
-    """Example 1's input-delay margin at N = 1000 on the three families, as ``delays1``
-    searches it (the figure adds these rows to Example 1's)."""
-    import scalesync as ss
-
-    d = ss.design(ss.example(1).agent)
-    m = ss.margin(d, "input_delay", families=FAMILIES, sizes=[1000], seeds=3, rtol=0.02,
-                  options={"rtol": 1e-6})  # fmt: skip
-    print(m.table(), f"\ninput_delay at N = 1000: {m.wall_time / 60:.1f} min", flush=True)
-    return {"input_delay": {"table": m.table(), "wall": m.wall_time,
-                            "rows": [{"family": r.family, "n_agents": r.n_agents,
-                                      "value": r.value, "failing": r.failing,
-                                      "beyond": r.beyond} for r in m.rows]}}  # fmt: skip
-
-
 def margins(number: int, folder: Path) -> dict:
     import scalesync as ss
 
@@ -262,7 +243,7 @@ def _summary(res: dict) -> str:
                     lines.append(f"| {size} | {key} | {v['wall']:.1f} s | {v['steps']} | "
                                  f"{v['status']} | {ratio} |")  # fmt: skip
         lines.append("")
-    for key, number in (("delays1", 1), ("delays1k", 1), ("delays2", 2), ("sampleddelays1", 1)):
+    for key, number in (("delays1", 1), ("delays2", 2), ("sampleddelays1", 1)):
         if key in res:
             clocks = f", sampled at h = {res[key]['period']:g}" if "period" in res[key] else ""
             for parameter, r in res[key].items():
@@ -304,9 +285,7 @@ def delay_figure(res: dict, folder: Path) -> None:
     fig, axes = plt.subplots(len(numbers), 2, figsize=(10, 3.6 * len(numbers)), squeeze=False)
     for row, number in zip(axes, numbers, strict=True):
         for ax, parameter in zip(row, ("input_delay", "communication_delay"), strict=True):
-            rows = list(res[f"delays{number}"][parameter]["rows"])
-            if number == 1 and parameter in res.get("delays1k", {}):
-                rows += res["delays1k"][parameter]["rows"]
+            rows = res[f"delays{number}"][parameter]["rows"]
             for family in FAMILIES:
                 pts = sorted((r["n_agents"], r["value"]) for r in rows if r["family"] == family)
                 ax.plot(*zip(*pts, strict=True), marker="o", label=family.replace("_", " "))
@@ -336,8 +315,6 @@ def main(argv: list[str]) -> None:
             value = delay_cost()
         elif case in ("delays1", "delays2"):
             value = delay_margins(int(case[-1]))
-        elif case == "delays1k":
-            value = input_delays_1000()
         elif case == "sampleddelays1":
             value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
         elif case == "delayfigure":
@@ -346,7 +323,7 @@ def main(argv: list[str]) -> None:
         else:
             raise SystemExit(
                 f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
-                "delays1k, sampleddelays1, delayfigure"
+                "sampleddelays1, delayfigure"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value
