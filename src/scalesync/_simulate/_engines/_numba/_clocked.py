@@ -139,6 +139,19 @@ def update(gains, Cx, S, zb, zh, Q, d, i, root):
         Q[d, i, r] = v
 
 
+@njit(cache=True, inline="always")
+def read_done(work, Cx, S, Q, Nz, kc, tn, rng, zb, zh, d, i):
+    """Agent i has read its links (``ζ̄`` in zb, ``ζ̂`` in zh): its measurement noise is
+    added, its ``x_c[k+1]`` computed, and its next sample time drawn (``work``'s gains,
+    network, numbers and reads at the places every sampled loop keeps them)."""
+    if work[7][4][2] > 0.0:
+        for r in range(zb.size):
+            zb[r] += Nz[i, r]
+    update(work[2], Cx, S, zb, zh, Q, d, i, work[3][3][i] > 0.0)
+    kc[d, i] += 1.0
+    tn[d, i] = work[3][4][i] + kc[d, i] * work[4][0] + draw(rng[d], i, work[4][1])
+
+
 @njit(cache=True)
 def first_times(tn, rng, offs, jitter):
     """Each agent's first sample time: its offset and its first jitter."""

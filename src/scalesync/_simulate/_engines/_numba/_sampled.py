@@ -40,12 +40,12 @@ from scipy import sparse
 
 from ...._design._discrete import discretize
 from ...._linalg import zoh
-from ._clocked import active_graph, carry, due, first_times, publish, update
+from ._clocked import active_graph, carry, due, first_times, publish, read_done
 from ._hold import fixed_maps, held_k, plant_at
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
-from ._streams import draw, normal, uniform
+from ._streams import normal, uniform
 
 __all__ = ["ClockedParts", "Sampled", "clocked_parts"]
 
@@ -188,10 +188,9 @@ def sample_window(work, c, d, t, t_end):
     reads), else from the step's start in buffer c (and its old message)."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     Fc, Hc, Ec, Cout, lev = work[2][4:]
-    iota, offs = work[3][3], work[3][4]
+    iota = work[3][3]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
-    period, jitter = work[4][0], work[4][1]
     ev, order, _, Ye, term, zb, zh, xj, _, _, Nz = work[6]
     Xe = work[6][2][0]
     mp, prm = work[1], work[4]
@@ -271,12 +270,7 @@ def sample_window(work, c, d, t, t_end):
                     zb[r] += w * (Ye[i, r] - v)
             for r in range(g):
                 zh[r] += w * (G[d, i, r] - G[b, j, r])
-        if sigma > 0.0:
-            for r in range(p):
-                zb[r] += Nz[i, r]
-        update(work[2], Cx, S, zb, zh, Q, d, i, iota[i] > 0.0)
-        kc[d, i] += 1.0
-        tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
+        read_done(work, Cx, S, Q, Nz, kc, tn, rng, zb, zh, d, i)
 
 
 @njit(cache=True)
@@ -288,8 +282,8 @@ def first_samples(work):
 
 @njit(cache=True)
 def attempt(work, st, ctl, h, PR):
-    """The samples in the step, in time order, each agent advanced exactly to its own;
-    then every agent at the step's end."""
+    """The samples in the step, each agent advanced exactly to its own (two passes, see
+    :func:`sample_window`); then every agent at the step's end."""
     X, Cx, Q, S, G, tn, kc, rng, Wd = work[0]
     ev, term = work[6][0], work[6][4]
     mp, prm = work[1], work[4]

@@ -38,13 +38,13 @@ from numba import njit
 from scipy import sparse
 
 from ...._memory import require_memory
-from ._clocked import active_graph, carry, due, first_times, publish, update
+from ._clocked import active_graph, carry, due, first_times, publish, read_done
 from ._hold import plant_at
 from ._loop import CUR
 from ._method import Setup
 from ._natural import to_rows
 from ._sampled import Sampled, clocked_parts, two
-from ._streams import draw, normal, uniform
+from ._streams import normal, uniform
 
 __all__ = ["SampledDelayed", "edge_delays"]
 
@@ -198,10 +198,9 @@ def sample_window(work, c, d, t, t_end):
     reads its links as they were its delay before its sample, and updates."""
     X, Cx, Q, S, tn, kc, rng, cnt = work[0]
     Fc, Hc, Ec, Cout, lev = work[2][4:]
-    iota, offs = work[3][3], work[3][4]
+    iota = work[3][3]
     ptr, indices, data, starts, rd = work[7]
     failing, sigma, process = rd[1], rd[2], rd[3]
-    period, jitter = work[4][0], work[4][1]
     phi, gam, aug = work[1]
     prm = work[4]
     ev, order, Ye, Nz, term, zb, zh, _, yi, gi, yj, gj = work[6][:12]
@@ -277,12 +276,7 @@ def sample_window(work, c, d, t, t_end):
                 zb[r] += w * (yi[r] - yj[r])
             for r in range(g):
                 zh[r] += w * (gi[r] - gj[r])
-        if sigma > 0.0:
-            for r in range(p):
-                zb[r] += Nz[i, r]
-        update(work[2], Cx, S, zb, zh, Q, d, i, iota[i] > 0.0)
-        kc[d, i] += 1.0
-        tn[d, i] = offs[i] + kc[d, i] * period + draw(rng[d], i, jitter)
+        read_done(work, Cx, S, Q, Nz, kc, tn, rng, zb, zh, d, i)
 
 
 @njit(cache=True)
