@@ -127,13 +127,16 @@ def test_discrete_controller_exports(tmp_path):
     ("number", "coupling", "offsets"),
     [(1, "full", "common"), (1, "full", "staggered"), (1, "partial", "common"),
      (1, "partial", "staggered"), (2, "full", "common"), (2, "partial", "staggered"),
-     (1, "partial", "jittered"), (2, "full", "jittered")],
+     (1, "partial", "jittered"), (2, "full", "jittered"), (1, "partial", "slow jittered")],
 )  # fmt: skip
 def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, offsets):
     """The simulator equals the exported discrete controllers wired agent by agent, event
     by event (under saturation, |u| up to 40), to 1e-12 of the states: both are exact,
     so only rounding differs. A common clock, fixed staggered offsets, and random offsets
-    with jitter (the reference draws each agent's jitter from its own stream)."""
+    with jitter (the reference draws each agent's jitter from its own stream): at h = 0.1
+    each agent's state is one polynomial from its sample to the next; at h = 1.1 the
+    interval is too long for one (``||[A, B]|| (h + jitter) > 1``), and each read is
+    summed on its own."""
     ex = ss.example(number)
     agent = ex.agent if coupling == "partial" else ss.Agent(ex.agent.A, ex.agent.B)
     d = ss.design(agent, coupling=coupling)
@@ -145,6 +148,9 @@ def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, 
     h, T = 0.1, 3.05 if number == 1 else 1.05  # Example 2's Python run is slower
     if offsets == "jittered":
         clocks = ss.Sampling(period=h, offsets="random", jitter=0.04)
+    elif offsets == "slow jittered":
+        h = 1.1
+        clocks = ss.Sampling(period=h, offsets="random", jitter=0.2)
     else:
         offs = np.zeros(N) if offsets == "common" else np.array([0.0, 0.03, 0.07])
         clocks = ss.Sampling(period=h, offsets=offs)

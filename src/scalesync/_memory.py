@@ -14,7 +14,7 @@ from collections.abc import Iterator
 
 from ._errors import MemoryLimitError
 
-__all__ = ["available_bytes", "format_bytes", "memory_cap", "require_memory"]
+__all__ = ["available_bytes", "fits", "format_bytes", "memory_cap", "require_memory"]
 
 _CAP: contextvars.ContextVar[float | None] = contextvars.ContextVar("memory_cap", default=None)
 
@@ -57,13 +57,26 @@ def memory_cap(limit: float | None) -> Iterator[None]:
         _CAP.reset(token)
 
 
-def require_memory(needed: float, *, what: str, fix: str) -> None:
-    """Raise :class:`MemoryLimitError` when ``needed`` bytes exceed what can be had:
-    :data:`USABLE_FRACTION` of the memory available, capped by :func:`memory_cap`."""
+def _usable() -> float | None:
+    """The bytes that can be had: what is available, capped by :func:`memory_cap`
+    (None: unknown)."""
     have: float | None = available_bytes()
     limit = _CAP.get()
     if limit is not None:
         have = limit if have is None else min(have, limit)
+    return have
+
+
+def fits(needed: float) -> bool:
+    """Whether ``needed`` bytes can be had (see :func:`require_memory`)."""
+    have = _usable()
+    return have is None or needed <= USABLE_FRACTION * have
+
+
+def require_memory(needed: float, *, what: str, fix: str) -> None:
+    """Raise :class:`MemoryLimitError` when ``needed`` bytes exceed what can be had:
+    :data:`USABLE_FRACTION` of the memory available, capped by :func:`memory_cap`."""
+    have = _usable()
     if have is None or needed <= USABLE_FRACTION * have:
         return
     raise MemoryLimitError(

@@ -5,19 +5,29 @@ Between samples an agent is linear with a constant input, ``x̃(t + τ) = exp(A 
 (the period; with fixed offsets, each agent's offset and the rest of its period, and the
 gap between two neighbours' samples) are computed once on the host (the period's by
 :func:`scalesync._linalg.zoh`, the others by :func:`hold_maps` and :func:`fixed_maps`);
-any other interval is summed by Taylor's series to rounding. Everything after the
-``kernel`` line is kernel code (see :mod:`._cache`).
+any other interval is summed by Taylor's series to rounding. A jittered clock repeats no
+interval; there each agent keeps, from its last sample, the Taylor coefficients of its
+state and output in the time since (:func:`series_degree`, ``build_series``), valid until
+its next sample, so that every read of it in between is a polynomial's value. Everything
+after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["fixed_maps", "hold_maps"]
+__all__ = ["fixed_maps", "hold_maps", "series_degree"]
+
+#: The largest ``||[A, B]||`` times the longest interval between two samples for which an
+#: agent's state is kept as one polynomial in the time since its sample.
+SERIES_SPAN = 1.0
+#: A polynomial's terms stop where the rest of the series is below this, relatively.
+SERIES_TOL = 1e-17
 
 
 def hold_maps(aug: NDArray[np.float64], taus: NDArray[np.float64], n: int) -> tuple:
@@ -58,6 +68,27 @@ def fixed_maps(aug: Any, n: int, C: Any, h: float, sampling: Any, graphs: list) 
     Pe, Ge = hold_maps(aug, o[rows] - o[cols], n)
     return (*hold_maps(aug, o, n), *hold_maps(aug, h - o, n),
             np.ascontiguousarray(C @ Pe), np.ascontiguousarray(C @ Ge))  # fmt: skip
+
+
+def series_degree(A: NDArray[np.float64], norm: float, span: float) -> int:
+    """The degree ``K`` at which ``x̃(s + τ) = Σ_k τ^k T_k`` (``T_0 = x̃(s)``, ``T_1 = A x̃(s)
+    + B u``, ``T_k = A T_{k-1} / k``) is exact to rounding for every ``τ <= span``, or 0
+    when ``norm · span`` (``norm = ||[A, B]||``) exceeds :data:`SERIES_SPAN`. The rest
+    after ``K`` is at most ``e^x x^{K+1} / (K+1)!`` of the terms' scale (``x = norm ·
+    span``); when ``A^q = 0`` exactly, the terms after ``q`` vanish and ``K <= q``."""
+    x = float(norm) * float(span)
+    if not x <= SERIES_SPAN:
+        return 0
+    K, bound = 1, math.e * x * x / 2.0
+    while bound > SERIES_TOL and K < 40:
+        K += 1
+        bound *= x / (K + 1)
+    power = np.eye(A.shape[0])
+    for q in range(1, A.shape[0] + 1):
+        power = power @ A
+        if not power.any():
+            return min(K, q)
+    return K
 
 
 # --- kernel ---
@@ -139,3 +170,69 @@ def plant_at(phi, gam, aug, prm, S, Wd, term, X0, b, i, tau, ub, out, k):
                 break
         for r in range(n):
             out[k, r] = term[2, r]
+
+
+@njit(cache=True, inline="always")
+def build_series(aug, Cout, x0, S, Wd, ub, i, span, K, Zp, Yp, Dg, sl):
+    """Agent i's Taylor coefficients from the state ``x0`` (a row) with the input and
+    disturbance of buffer ub held: ``Zp[i, sl, k]`` the state's (``k <= K``), ``Yp[i, sl,
+    k]`` its output's, ``Dg[i, sl]`` the last term kept (the next is exactly 0, or below
+    rounding over ``span``, the longest interval it serves)."""
+    n, m, p = Zp.shape[3], S.shape[2], Yp.shape[3]
+    big = 0.0
+    for q in range(n):
+        Zp[i, sl, 0, q] = x0[q]
+        big = max(big, abs(x0[q]))
+    top = 0.0
+    for r in range(n):
+        v = 0.0
+        for q in range(n):
+            v += aug[r, q] * x0[q]
+        for q in range(m):
+            v += aug[r, n + q] * (S[ub, i, q] + Wd[ub, i, q])
+        Zp[i, sl, 1, r] = v
+        top = max(top, abs(v))
+    scale = span
+    big += top * span
+    deg = 1 if top > 0.0 else 0
+    for k in range(2, K + 1):
+        if top * scale <= 1e-17 * big:
+            break
+        top = 0.0
+        for r in range(n):
+            v = 0.0
+            for q in range(n):
+                v += aug[r, q] * Zp[i, sl, k - 1, q]
+            Zp[i, sl, k, r] = v / k
+            top = max(top, abs(v / k))
+        scale *= span
+        if top > 0.0:
+            deg = k
+    Dg[i, sl] = deg
+    for k in range(deg + 1):
+        for r in range(p):
+            v = 0.0
+            for q in range(n):
+                v += Cout[r, q] * Zp[i, sl, k, q]
+            Yp[i, sl, k, r] = v
+
+
+@njit(cache=True, inline="always")
+def state_series(Zp, Dg, i, sl, tau, out, k):
+    """out[k] = agent i's state a time tau after its coefficients' base (Horner)."""
+    deg = Dg[i, sl]
+    for r in range(Zp.shape[3]):
+        v = Zp[i, sl, deg, r]
+        for kk in range(deg - 1, -1, -1):
+            v = v * tau + Zp[i, sl, kk, r]
+        out[k, r] = v
+
+
+@njit(cache=True, inline="always")
+def output_series(Yp, Dg, j, sl, tau, r):
+    """Output r of agent j a time tau after its coefficients' base (Horner)."""
+    deg = Dg[j, sl]
+    v = Yp[j, sl, deg, r]
+    for kk in range(deg - 1, -1, -1):
+        v = v * tau + Yp[j, sl, kk, r]
+    return v

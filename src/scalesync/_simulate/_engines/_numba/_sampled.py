@@ -20,8 +20,11 @@ the step's end every agent is advanced to it. Since every sample time in the ste
 known at its start, neither pass needs the samples in time order. With a common clock
 every agent samples at the step's end; with fixed offsets the intervals repeat every
 period and their maps are computed once per run (per agent, and per edge for the gap
-between two neighbours' samples); with jitter they are summed by Taylor's series. A step
-costs ``O(N)``, whatever the offsets; the agents are kept in the order of their offsets,
+between two neighbours' samples); with jitter each agent keeps, from its sample, the
+Taylor coefficients of its state and output until its next one (:func:`series_parts`),
+so that every read of it is a short polynomial's value (where the interval is too long
+for one polynomial, each read is summed by Taylor's series on its own). A step costs
+``O(N)``, whatever the offsets; the agents are kept in the order of their offsets,
 so that neighbours' samples are near in memory. Records between samples are exact too
 (the controllers hold their state between samples). Nothing is rejected: the error norm
 is 0. States are kept as ``x̃ = x - x_r`` and ``x_c`` per agent, and turned into the
@@ -40,8 +43,17 @@ from scipy import sparse
 
 from ...._design._discrete import discretize
 from ...._linalg import zoh
+from ...._memory import fits
 from ._clocked import active_graph, carry, due, first_times, publish, read_done
-from ._hold import fixed_maps, held_k, plant_at
+from ._hold import (
+    build_series,
+    fixed_maps,
+    held_k,
+    output_series,
+    plant_at,
+    series_degree,
+    state_series,
+)
 from ._loop import CUR
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
@@ -113,6 +125,24 @@ def clocked_parts(setup: Setup) -> ClockedParts:
                         reads)  # fmt: skip
 
 
+def series_parts(k: ClockedParts, N: int, n: int, p: int) -> tuple:
+    """With jitter, each agent's Taylor coefficients since its last sample (state and
+    output, in two slots: before and after its sample in a step), their base times,
+    degrees and current slot (in two buffers), and ``[span, K]``: the longest interval
+    between two samples, and the degree (:func:`._hold.series_degree`). Without jitter,
+    or where the series would not be short or its arrays not fit in memory: placeholders
+    and ``K = 0``, and each read is summed by Taylor's series on its own."""
+    h, jitter, norm = float(k.prm[0]), float(k.prm[1]), float(k.prm[3])
+    span = h + jitter
+    K = series_degree(k.maps[2][:n, :n], norm, span) if jitter > 0.0 else 0
+    if K and not fits(8.0 * N * 2 * (K + 1) * (n + p)):
+        K = 0
+    rows = N if K else 1
+    return (np.zeros((rows, 2, K + 1, n)), np.zeros((rows, 2, K + 1, p)),
+            np.zeros((rows, 2)), np.zeros((rows, 2), dtype=np.int64),
+            np.zeros((2, rows), dtype=np.int64), np.array([span, float(K)]))  # fmt: skip
+
+
 class Sampled(
     CompiledMethod,
     name="ZOH",
@@ -135,7 +165,8 @@ class Sampled(
                np.zeros((N, p)), np.zeros((3, n)), np.zeros(p), np.zeros(g), np.zeros((1, n)),
                np.zeros((N, nc)), np.zeros((N, n)), np.zeros((N, p)))  # fmt: skip
         fixed = fixed_maps(k.maps[2], n, k.gains[7], k.prm[0], setup.sampling, k.graphs)
-        work = (state, k.maps, k.gains, k.net, k.prm, np.zeros(1), scr, k.reads, fixed)
+        work = (state, k.maps, k.gains, k.net, k.prm, np.zeros(1), scr, k.reads, fixed,
+                series_parts(k, N, n, p))  # fmt: skip
         module.first_samples(work)
         return work, float(setup.t_final)
 
@@ -196,6 +227,8 @@ def sample_window(work, c, d, t, t_end):
     mp, prm = work[1], work[4]
     phi, gam, aug = mp[0], mp[1], mp[2]
     Po, Go, _, _, CPe, CGe = work[8]
+    Zp, Yp, Tb, Dg, slot, sp = work[9]
+    series = sp[1] > 0.0
     E3 = work[6][2]
     N = X.shape[1]
     fixed = full_period(prm, t, t_end)
@@ -212,6 +245,9 @@ def sample_window(work, c, d, t, t_end):
         s = ev[i]
         if fixed:
             held_k(Po, Go, i, S, Wd, X, c, i, c, Xe, i)
+        elif series:
+            sl = slot[c, i]
+            state_series(Zp, Dg, i, sl, s - Tb[i, sl], Xe, i)
         else:
             plant_at(phi, gam, aug, prm, S, Wd, term, X, c, i, s - t, c, Xe, i)
         for r in range(p):
@@ -226,6 +262,11 @@ def sample_window(work, c, d, t, t_end):
         if process > 0.0:
             for r in range(m):
                 Wd[d, i, r] = process * normal(rng[d], i)
+        if series:  # its coefficients from this sample, in its other slot
+            sl = 1 - slot[c, i]
+            build_series(aug, Cout, Xe[i], S, Wd, d, i, sp[0], Zp.shape[2] - 1, Zp, Yp, Dg, sl)
+            Tb[i, sl] = s
+            slot[d, i] = sl
     for a in range(count):  # each reads its neighbours at its sample, and updates
         i = order[a]
         s = ev[i]
@@ -254,6 +295,11 @@ def sample_window(work, c, d, t, t_end):
                     for q in range(m):
                         v += CGe[e, r, q] * (S[d, j, q] + Wd[d, j, q])
                     zb[r] += w * (Ye[i, r] - v)
+            elif series:  # from j's sample where it came first, else from its last
+                sl = slot[d, j] if sj < s else slot[c, j]
+                b = d if sj < s else c
+                for r in range(p):
+                    zb[r] += w * (Ye[i, r] - output_series(Yp, Dg, j, sl, s - Tb[j, sl], r))
             else:
                 if sj < s:
                     plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, j, s - sj, d, xj, 0)
@@ -277,6 +323,12 @@ def sample_window(work, c, d, t, t_end):
 def first_samples(work):
     """The first sample times (offsets and jitter) and the samples at t = 0."""
     first_times(work[0][5], work[0][7], work[3][4], work[4][1])
+    Zp, Yp, _, Dg, _, sp = work[9]  # base times and slots start at 0
+    if sp[1] > 0.0:  # every agent's coefficients from t = 0, its first input held
+        X, S, Wd = work[0][0], work[0][3], work[0][8]
+        aug, Cout, K = work[1][2], work[2][7], Zp.shape[2] - 1
+        for i in range(X.shape[1]):
+            build_series(aug, Cout, X[0, i], S, Wd, 0, i, sp[0], K, Zp, Yp, Dg, 0)
     sample_window(work, 0, 0, 0.0, 0.0)
 
 
@@ -296,6 +348,9 @@ def attempt(work, st, ctl, h, PR):
         carry(a, c, d)
     carry(tn, c, d)
     carry(kc, c, d)
+    Zp, Tb, Dg, slot, series = work[9][0], work[9][2], work[9][3], work[9][4], work[9][5][1] > 0
+    if series:
+        carry(slot, c, d)
     sample_window(work, c, d, t, t + h)
     E3 = work[6][2]
     Xd = X[d]
@@ -305,6 +360,9 @@ def attempt(work, st, ctl, h, PR):
     for i in range(N):
         if fixed:  # every agent sampled, o_i before the end
             held_k(Pend, Gend, i, S, Wd, E3, 0, i, d, Xd, i)
+        elif series:
+            sl = slot[d, i]
+            state_series(Zp, Dg, i, sl, t + h - Tb[i, sl], Xd, i)
         elif ev[i] <= t + h:
             plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, i, t + h - ev[i], d, Xd, i)
         else:
@@ -336,8 +394,13 @@ def rows_at(work, st, x, h, out, PR):
     tm = t + x * h
     slack = 1e-12 * max(1.0, abs(tm))
     E3 = work[6][2]
+    Zp, Tb, Dg, slot, series = work[9][0], work[9][2], work[9][3], work[9][4], work[9][5][1] > 0
     for i in range(X.shape[1]):
-        if ev[i] <= tm + slack:
+        if series:
+            b = d if ev[i] <= tm + slack else c
+            sl = slot[b, i]
+            state_series(Zp, Dg, i, sl, max(tm - Tb[i, sl], 0.0), Xs, i)
+        elif ev[i] <= tm + slack:
             plant_at(phi, gam, aug, prm, S, Wd, term, E3, 0, i, max(tm - ev[i], 0.0), d, Xs, i)
             b = d
         else:
