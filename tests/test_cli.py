@@ -180,3 +180,84 @@ def test_scenario_with_explicit_initial_conditions(tmp_path):
     path.write_text(bad)
     with pytest.raises(ScenarioError, match=r":10: \[simulation\] xr0: `xr0` must have shape"):
         load_scenario(path).run(progress=False)
+
+
+DEPLOYED = """\
+[agent]
+example = 1
+[network]
+generator = "paper"
+number = 1
+[simulation]
+t_final = 1.0
+seed = 7
+[sampling]
+period = 0.1
+offsets = "random"
+jitter = 0.01
+[delay]
+input = [0.0, 0.05, 0.1]
+communication = 0.2
+history = "zero"
+[noise]
+measurement = 1e-3
+process = 1e-4
+[switching]
+networks = [{ generator = "paper", number = 1 }, { generator = "path", n_agents = 3 }]
+dwell = 0.5
+link_failure = 0.1
+"""
+
+
+def test_scenario_deployment_tables_are_simulate_options(tmp_path):
+    """[sampling], [delay], [noise] and [switching] become simulate's option objects, and
+    the scenario runs as simulate does with them (method ZOHD: sampled, with delays)."""
+    import numpy as np
+
+    from scalesync.engines import NumbaEngine
+
+    scenario = load_scenario(_write(tmp_path, DEPLOYED))
+    o = scenario.options
+    clocks, noise = o["sampling"], o["noise"]
+    assert (clocks.period, clocks.offsets, clocks.jitter) == (0.1, "random", 0.01)
+    assert (noise.measurement, noise.process) == (1e-3, 1e-4)
+    np.testing.assert_array_equal(o["delay"].input, [0.0, 0.05, 0.1])
+    assert o["delay"].communication == 0.2 and o["delay"].history == "zero"
+    sw = o["switching"]
+    assert (sw.dwell, sw.link_failure, len(sw.networks)) == (0.5, 0.1, 2)
+    assert sw.networks[1].expanded_laplacian().toarray().tolist() == (
+        ss.networks.path(3).expanded_laplacian().toarray().tolist()
+    )
+    python = NumbaEngine(jit=False)
+    a = ss.simulate(scenario.design, scenario.network, **o, engine=python, progress=False)
+    b = ss.simulate(scenario.design, ss.networks.paper_network(1), t_final=1.0, seed=7,
+                    sampling=ss.Sampling(period=0.1, offsets="random", jitter=0.01),
+                    delay=ss.Delay(input=np.array([0.0, 0.05, 0.1]), communication=0.2,
+                                   history="zero"),
+                    noise=ss.Noise(measurement=1e-3, process=1e-4),
+                    switching=ss.Switching([ss.networks.paper_network(1), ss.networks.path(3)],
+                                           dwell=0.5, link_failure=0.1),
+                    engine=python, progress=False)  # fmt: skip
+    assert a.settings["method"] == "ZOHD"
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+@pytest.mark.parametrize(
+    ("replace", "match"),
+    [
+        (("period = 0.1\n", ""), r"\[sampling\]: missing key `period`"),
+        (("period = 0.1", "period = -0.1"), r":10: \[sampling\] period: `period` must be"),
+        (("jitter = 0.01", "jitter = 0.01\ncolour = 1"), r":13: \[sampling\] colour: unknown"),
+        (("input = [0.0, 0.05, 0.1]", "input = -1.0"), r":14: \[delay\] input: `input` must"),
+        (("measurement = 1e-3", "measurement = -1.0"), r":18: \[noise\] measurement: `meas"),
+        (('{ generator = "path", n_agents = 3 }', '{ generator = "spiral", n_agents = 3 }'),
+         r":21: \[switching\] networks: network 1: generator: unknown generator 'spiral'"),
+        (("networks = [", "networks = 3\n# ["), r":21: \[switching\] networks: must be a list"),
+        (('offsets = "random"', "offsets = [0.0, 0.01]"),
+         r":11: \[sampling\] offsets: `sampling.offsets` has 2 entries"),
+    ],
+)  # fmt: skip
+def test_deployment_table_errors_name_the_key_and_line(tmp_path, replace, match):
+    path = _write(tmp_path, DEPLOYED.replace(*replace))
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(path).run(progress=False)

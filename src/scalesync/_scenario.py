@@ -18,6 +18,24 @@ A model file has ``[agent]`` and optionally ``[design]``; a scenario file adds
     seed = 7
     ic_size = [1.0, 10.0]
 
+The deployment tables are optional (each one keyword of :func:`scalesync.simulate`)::
+
+    [sampling]              # digital clocks with zero-order holds
+    period = 0.05
+    offsets = "random"      # a number (a common clock), "random", or one per agent
+    jitter = 0.005
+    [delay]                 # constant delays
+    input = 0.02            # one number, or one per agent
+    communication = 0.05    # one number, or one per receiving agent
+    history = "constant"    # or "zero"
+    [noise]
+    measurement = 1e-3
+    process = 0.0
+    [switching]             # with [sampling]
+    link_failure = 0.1
+    networks = [{ generator = "paper", number = 1 }, { generator = "path", n_agents = 3 }]
+    dwell = 2.0             # or times = [...]
+
 Every error names the file, the line, the table and the key.
 """
 
@@ -95,6 +113,15 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "controller0",
     ),
 }
+
+#: The deployment tables: each builds one option object of :func:`scalesync.simulate`.
+DEPLOYMENT: dict[str, tuple[str, ...]] = {
+    "sampling": ("period", "offsets", "jitter"),
+    "delay": ("input", "communication", "history"),
+    "noise": ("measurement", "process"),
+    "switching": ("networks", "dwell", "times", "link_failure"),
+}
+_KEYS.update(DEPLOYMENT)
 
 _GENERATORS: dict[str, tuple[Callable[..., Network], tuple[str, ...]]] = {
     "path": (networks.path, ("n_agents",)),
@@ -175,57 +202,114 @@ def _network(data: dict[str, Any], src: Source) -> Network:
     spec = data.get("network")
     if spec is None:
         raise ScenarioError(f"{src.path}: missing table [network]")
+    return network_from(spec, src)
+
+
+class _Entry:
+    """Where one entry of an array of tables is: its errors name the array's table, key
+    and line, and the entry."""
+
+    def __init__(self, src: Source, table: str, key: str, label: str) -> None:
+        self.src, self.table, self.key, self.label = src, table, key, label
+        self.path = src.path
+
+    def error(self, table: str, key: str | None, problem: str) -> ScenarioError:
+        inner = f"{key}: " if key else ""
+        return self.src.error(self.table, self.key, f"{self.label}: {inner}{problem}")
+
+
+def network_from(spec: dict[str, Any], src: Any, table: str = "network") -> Network:
+    """The network a ``[network]`` table (or one like it, in ``table``) describes;
+    ``src``: the :class:`Source`, or an :class:`_Entry` of one."""
     gen = spec.get("generator")
     if gen is None:
-        raise src.error("network", None, "missing key `generator`")
+        raise src.error(table, None, "missing key `generator`")
     if gen == "paper":
-        return call(src, "network", "number", networks.paper_network, spec.get("number", 1))
+        return call(src, table, "number", networks.paper_network, spec.get("number", 1))
     if gen in ("edges", "file"):
         for key in ("n_agents", "roots"):
             if key not in spec:
-                raise src.error("network", None, f"generator '{gen}' needs `{key}`")
+                raise src.error(table, None, f"generator '{gen}' needs `{key}`")
         if gen == "edges":
             if "edges" not in spec:
-                raise src.error(
-                    "network", None, "generator 'edges' needs `edges = [[j, i, w], ...]`"
-                )
+                raise src.error(table, None, "generator 'edges' needs `edges = [[j, i, w], ...]`")
             edges = spec["edges"]
             key = "edges"
         else:
             if "file" not in spec:
-                raise src.error("network", None, "generator 'file' needs `file = \"edges.csv\"`")
+                raise src.error(table, None, "generator 'file' needs `file = \"edges.csv\"`")
             path = (src.path.parent / spec["file"]).resolve()
             try:
                 edges = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
             except (OSError, ValueError) as exc:
-                raise src.error("network", "file", f"cannot read edge list {path}: {exc}") from exc
+                raise src.error(table, "file", f"cannot read edge list {path}: {exc}") from exc
             key = "file"
         return call(
-            src, "network", key, Network.from_edges, spec["n_agents"], edges, roots=spec["roots"]
+            src, table, key, Network.from_edges, spec["n_agents"], edges, roots=spec["roots"]
         )
     if gen not in _GENERATORS:
         valid = ", ".join(["paper", "edges", "file", *_GENERATORS])
-        raise src.error(
-            "network", "generator", f"unknown generator {gen!r}; choose one of {valid}"
-        )
+        raise src.error(table, "generator", f"unknown generator {gen!r}; choose one of {valid}")
     fn, params = _GENERATORS[gen]
     if "n_agents" not in spec:
-        raise src.error("network", None, f"generator '{gen}' needs `n_agents`")
+        raise src.error(table, None, f"generator '{gen}' needs `n_agents`")
     extra = [k for k in spec if k not in (*params, "generator")]
     if extra:
         raise src.error(
-            "network", extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})"
+            table, extra[0], f"not a parameter of '{gen}' (it takes {', '.join(params)})"
         )
     kwargs = {k: spec[k] for k in params if k in spec and k != "n_agents"}
     if "roots" in kwargs and not isinstance(kwargs["roots"], list):
-        raise src.error("network", "roots", f"must be a list of agents; got {kwargs['roots']!r}")
+        raise src.error(table, "roots", f"must be a list of agents; got {kwargs['roots']!r}")
     if "roots" in kwargs:
         kwargs["roots"] = tuple(kwargs["roots"])
     try:
         return fn(spec["n_agents"], **kwargs)
     except (ValueError, TypeError, MemoryLimitError) as exc:
         bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
-        raise src.error("network", bad, str(exc)) from exc
+        raise src.error(table, bad, str(exc)) from exc
+
+
+def _build(src: Source, table: str, cls: Any, spec: dict[str, Any]) -> Any:
+    """``cls(**spec)``; an error names the key it is about."""
+    try:
+        return cls(**spec)
+    except (ValueError, TypeError) as exc:
+        bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
+        raise src.error(table, bad, str(exc)) from exc
+
+
+def deployment(data: dict[str, Any], src: Source) -> dict[str, Any]:
+    """The options of :func:`scalesync.simulate` the deployment tables ask for
+    (``sampling``, ``delay``, ``noise``, ``switching``), each built and checked here."""
+    from ._simulate import Delay, Noise, Sampling, Switching
+
+    classes = {"sampling": Sampling, "delay": Delay, "noise": Noise, "switching": Switching}
+    out = {}
+    for table, cls in classes.items():
+        if table not in data:
+            continue
+        spec = dict(data[table])
+        for key in ("offsets", "input", "communication", "times"):
+            if isinstance(spec.get(key), list):
+                spec[key] = np.asarray(spec[key], dtype=float)
+        if table == "sampling" and "period" not in spec:
+            raise src.error("sampling", None, "missing key `period` (the clocks' period)")
+        if table == "switching" and "networks" in spec:
+            graphs = spec["networks"]
+            if not isinstance(graphs, list) or not all(isinstance(g, dict) for g in graphs):
+                raise src.error(
+                    "switching",
+                    "networks",
+                    "must be a list of tables like [network]'s: "
+                    '[{ generator = "paper", number = 1 }, ...]',
+                )
+            spec["networks"] = [
+                network_from(g, _Entry(src, "switching", "networks", f"network {k}"))
+                for k, g in enumerate(graphs)
+            ]
+        out[table] = _build(src, table, cls, spec)
+    return out
 
 
 @dataclass(frozen=True)
@@ -245,6 +329,12 @@ class Scenario:
         try:
             return simulate(self.design, self.network, progress=progress, **self.options)
         except (ValueError, TypeError) as exc:
+            text = str(exc)
+            for table, keys in DEPLOYMENT.items():
+                key = next((k for k in keys if f"`{k}`" in text or f"`{table}.{k}`" in text),
+                           None)  # fmt: skip
+                if table in self.options and (key or f"`{table}`" in text):
+                    raise self.source.error(table, key, str(exc)) from exc
             bad = next((k for k in self.options if f"`{k}`" in str(exc)), None)
             raise self.source.error("simulation", bad, str(exc)) from exc
 
@@ -276,6 +366,7 @@ def load_scenario(path: str | Path) -> Scenario:
     _check_options(options, src)
     if "ic_size" in options:
         options["ic_size"] = tuple(options["ic_size"])
+    options |= deployment(data, src)
     return Scenario(d, net, options, Path(path), src)
 
 

@@ -80,9 +80,8 @@ class Sampling:
 
     Notes
     -----
-    With a common clock a run costs one step per period. With offsets or jitter every
-    distinct sample instant is a step, each ``O(N)``: about ``N`` times as many steps on
-    a network of ``N`` agents with random offsets.
+    A run costs one step per period (per period less the jitter), each ``O(N)``,
+    whatever the offsets: each agent is advanced exactly to its own sample.
 
     Examples
     --------
