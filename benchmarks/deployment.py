@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
-                                        [delays1] [delays2] [sampleddelays1] [delayfigure]
+                                        [delays1] [delays2] [sampleddelays1] [large]
+                                        [figures]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -29,7 +30,14 @@ continuous run (default method and rtol) in the same session.
 ``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
 0.1, method ZOHD, exact) at N = 3, 10 and 100.
 
-``delayfigure``: ``delays.png``, the delay margins against N from the stored results.
+``large``: the rows at N = 1000 that the cases above leave out and this machine can run
+in a session: Example 2's sampling margins, Example 1's input-delay margins and its
+communication-delay margin on directed paths. Each family is searched alone
+(``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
+time in separate processes; each row is stored when it is found.
+
+``figures``: ``margins1.png``, ``margins2.png`` and ``delays.png``, the margins against N
+per family from the stored results (every case that stores margins draws them too).
 
 Writes ``OUT/results.json`` (merged with what is there) and ``OUT/summary.md``.
 """
@@ -53,6 +61,17 @@ SIZES_2 = (3, 10, 30, 100)
 #: Example 1's sampling margin on scale-free networks).
 SAMPLED_DELAY_SIZES = (3, 10, 100)
 SAMPLED_DELAY_PERIOD = 0.1
+#: The ``large`` case's rows at N = 1000: (example, parameter, family, stored case of its
+#: N = 100 row), longest first.
+LARGE = (
+    (1, "communication_delay", "path", "delays1"),
+    (1, "input_delay", "path", "delays1"),
+    (1, "input_delay", "random_tree", "delays1"),
+    (1, "input_delay", "scale_free", "delays1"),
+    (2, "sampling_period", "path", "margins2"),
+    (2, "sampling_period", "random_tree", "margins2"),
+    (2, "sampling_period", "scale_free", "margins2"),
+)
 #: The delay cost case's networks.
 DELAY_AGENTS = (10_000, 100_000)
 
@@ -158,15 +177,53 @@ def delay_margins(number: int, *, period: float | None = None) -> dict:
     return res
 
 
-def margins(number: int, folder: Path) -> dict:
+def _row(m) -> dict:
+    r = m.rows[0]
+    return {"family": r.family, "n_agents": r.n_agents, "value": r.value, "failing": r.failing,
+            "beyond": r.beyond, "runs": r.runs, "max_in_degree": r.max_in_degree,
+            "wall": m.wall_time}  # fmt: skip
+
+
+def large_row(number: int, parameter: str, family: str, start: float) -> dict:
+    """One family's margin at N = 1000, searched from ``start`` (its margin at N = 100)."""
+    import scalesync as ss
+
+    d = ss.design(ss.example(number).agent)
+    options = {} if parameter == "sampling_period" else {"rtol": 1e-6}
+    m = ss.margin(d, parameter, families=[family], sizes=[1000], seeds=3, rtol=0.02,
+                  start=start, options=options, progress=False)  # fmt: skip
+    return _row(m)
+
+
+def large(res: dict, path: Path) -> None:
+    """The ``large`` rows, two processes at a time; each stored in ``res["large"]`` as it
+    is found (a row already there is not searched again)."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    found = res.setdefault("large", {})
+    jobs = {}
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        for number, parameter, family, case in LARGE:
+            key = f"{number}/{parameter}/{family}"
+            if key in found:
+                continue
+            table = res[case] if parameter == "sampling_period" else res[case][parameter]
+            start = next(r["value"] for r in table["rows"]
+                         if r["family"] == family and r["n_agents"] == 100)  # fmt: skip
+            jobs[pool.submit(large_row, number, parameter, family, start)] = key
+        for job in as_completed(jobs):
+            key = jobs[job]
+            found[key] = job.result() | {"date": time.strftime("%Y-%m-%d")}
+            print(f"{key}: {found[key]}", flush=True)
+            path.write_text(json.dumps(res, indent=2))
+
+
+def margins(number: int) -> dict:
     import scalesync as ss
 
     d = ss.design(ss.example(number).agent)
     sizes = SIZES if number == 1 else SIZES_2
     m = ss.margin(d, "sampling_period", families=FAMILIES, sizes=sizes, seeds=3, rtol=0.02)
-    ax = m.plot()
-    ax.set_title(f"Example {number}: sampling-period margin (every run synchronizes)")
-    ax.figure.savefig(folder / f"margins{number}.png", dpi=120, bbox_inches="tight")
     return {
         "table": m.table(),
         "wall": m.wall_time,
@@ -252,6 +309,24 @@ def _summary(res: dict) -> str:
                 lines += [f"## {parameter} margins, Example {number}{clocks} "
                           f"({res[key]['date']})", "", f"{r['wall'] / 60:.1f} min.", "",
                           r["table"], ""]  # fmt: skip
+    if res.get("large"):
+        lines += [
+            "## Margins at N = 1000 (`large`)",
+            "",
+            "Each family searched alone from its margin at N = 100; 3 seeds, bisection to 2 %.",
+            "",
+            "| example | parameter | family | max ℓ̄_ii | margin | fails at | past it | runs | "
+            "time |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for key, r in res["large"].items():
+            number, parameter, family = key.split("/")
+            lines.append(
+                f"| {number} | {parameter} | {family} | {r['max_in_degree']:g} | "
+                f"{r['value']:.4g} | {r['failing']:.4g} | {r['beyond']} | {r['runs']} | "
+                f"{r['wall'] / 60:.1f} min ({r['date']}) |"
+            )
+        lines.append("")
     for number in (1, 2):
         key = f"margins{number}"
         if key in res:
@@ -273,31 +348,63 @@ def _summary(res: dict) -> str:
     return "\n".join(lines)
 
 
-def delay_figure(res: dict, folder: Path) -> None:
-    """``delays.png``: the input- and communication-delay margins against N per family,
-    for each example measured, from the stored results (no new runs)."""
+def stored_rows(res: dict, number: int, parameter: str) -> list[dict]:
+    """Example ``number``'s stored margins of ``parameter`` (its sampling-period or delay
+    case, and the ``large`` rows), by family and size."""
+    case = res.get(f"margins{number}" if parameter == "sampling_period" else f"delays{number}")
+    rows = [] if case is None else list((case if parameter == "sampling_period" else
+                                         case[parameter])["rows"])  # fmt: skip
+    for key, row in res.get("large", {}).items():
+        if key.startswith(f"{number}/{parameter}/"):
+            rows.append(row)
+    return sorted(rows, key=lambda r: (FAMILIES.index(r["family"]), r["n_agents"]))
+
+
+def figures(res: dict, folder: Path) -> None:
+    """``margins1.png``, ``margins2.png`` (the sampling-period margins) and ``delays.png``
+    (the input- and communication-delay margins of both examples) against N per family,
+    from the stored results (no new runs)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    def draw(ax, rows, title, ylabel, log):
+        for family in FAMILIES:
+            pts = [(r["n_agents"], r["value"]) for r in rows if r["family"] == family]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), marker="o", label=family.replace("_", " "))
+        ax.set_xscale("log")
+        if log:
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(bottom=0)
+        ax.set_xlabel("N (agents)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+
+    for number in (1, 2):
+        rows = stored_rows(res, number, "sampling_period")
+        if rows:
+            fig, ax = plt.subplots(figsize=(6, 4))
+            draw(ax, rows, f"Example {number}: sampling-period margin (every run synchronizes)",
+                 "sampling_period margin", True)  # fmt: skip
+            fig.savefig(folder / f"margins{number}.png", dpi=120, bbox_inches="tight")
+            plt.close(fig)
     numbers = [k for k in (1, 2) if f"delays{k}" in res]
+    if not numbers:
+        return
     fig, axes = plt.subplots(len(numbers), 2, figsize=(10, 3.6 * len(numbers)), squeeze=False)
     for row, number in zip(axes, numbers, strict=True):
         for ax, parameter in zip(row, ("input_delay", "communication_delay"), strict=True):
-            rows = res[f"delays{number}"][parameter]["rows"]
-            for family in FAMILIES:
-                pts = sorted((r["n_agents"], r["value"]) for r in rows if r["family"] == family)
-                ax.plot(*zip(*pts, strict=True), marker="o", label=family.replace("_", " "))
-            ax.set_xscale("log")
-            ax.set_xlabel("N (agents)")
-            ax.set_ylabel(parameter.replace("_", " ") + " margin")
-            ax.set_title(f"Example {number}: {parameter.replace('_', ' ')}")
-            ax.set_ylim(bottom=0)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
+            name = parameter.replace("_", " ")
+            draw(ax, stored_rows(res, number, parameter), f"Example {number}: {name}",
+                 f"{name} margin", False)  # fmt: skip
     fig.tight_layout()
     fig.savefig(folder / "delays.png", dpi=110)
+    plt.close(fig)
 
 
 def main(argv: list[str]) -> None:
@@ -310,25 +417,33 @@ def main(argv: list[str]) -> None:
         if case == "cost":
             value = cost()
         elif case in ("margins1", "margins2"):
-            value = margins(int(case[-1]), out)
+            value = margins(int(case[-1]))
         elif case == "delaycost":
             value = delay_cost()
         elif case in ("delays1", "delays2"):
             value = delay_margins(int(case[-1]))
         elif case == "sampleddelays1":
             value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
-        elif case == "delayfigure":
-            delay_figure(res, out)
+        elif case == "large":
+            large(res, path)
+            (out / "summary.md").write_text(_summary(res))
+            figures(res, out)
+            continue
+        elif case == "figures":
+            figures(res, out)
+            (out / "summary.md").write_text(_summary(res))
             continue
         else:
             raise SystemExit(
                 f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
-                "sampleddelays1, delayfigure"
+                "sampleddelays1, large, figures"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value
         path.write_text(json.dumps(res, indent=2))
         (out / "summary.md").write_text(_summary(res))
+        if case.startswith(("margins", "delays")):
+            figures(res, out)
     print((out / "summary.md").read_text())
 
 
