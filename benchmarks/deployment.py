@@ -30,9 +30,9 @@ continuous run (default method and rtol) in the same session.
 ``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
 0.1, method ZOHD, exact) at N = 3, 10 and 100.
 
-``large``: the rows at N = 1000 that the cases above leave out and this machine can run
-in a session: Example 2's sampling margins, Example 1's input-delay margins and its
-communication-delay margin on directed paths. Each family is searched alone
+``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
+delay margins, Example 1's input-delay margins and its communication-delay margin on
+directed paths (``LARGE``). Each family is searched alone
 (``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
 time in separate processes; each row is stored when it is found.
 
@@ -71,6 +71,12 @@ LARGE = (
     (2, "sampling_period", "path", "margins2"),
     (2, "sampling_period", "random_tree", "margins2"),
     (2, "sampling_period", "scale_free", "margins2"),
+    (2, "input_delay", "path", "delays2"),
+    (2, "input_delay", "random_tree", "delays2"),
+    (2, "input_delay", "scale_free", "delays2"),
+    (2, "communication_delay", "path", "delays2"),
+    (2, "communication_delay", "random_tree", "delays2"),
+    (2, "communication_delay", "scale_free", "delays2"),
 )
 #: The delay cost case's networks.
 DELAY_AGENTS = (10_000, 100_000)
