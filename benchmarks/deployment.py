@@ -62,21 +62,22 @@ SIZES_2 = (3, 10, 30, 100)
 SAMPLED_DELAY_SIZES = (3, 10, 100)
 SAMPLED_DELAY_PERIOD = 0.1
 #: The ``large`` case's rows at N = 1000: (example, parameter, family, stored case of its
-#: N = 100 row), longest first.
+#: N = 100 row). Paths come last: Example 1's continuous loop on a 1000-agent path takes
+#: 5197 time units to reach 1e-3 (seed 0), and each failing run ten times that.
 LARGE = (
-    (1, "communication_delay", "path", "delays1"),
-    (1, "input_delay", "path", "delays1"),
     (1, "input_delay", "random_tree", "delays1"),
     (1, "input_delay", "scale_free", "delays1"),
-    (2, "sampling_period", "path", "margins2"),
     (2, "sampling_period", "random_tree", "margins2"),
     (2, "sampling_period", "scale_free", "margins2"),
-    (2, "input_delay", "path", "delays2"),
+    (2, "communication_delay", "random_tree", "delays2"),
+    (2, "communication_delay", "scale_free", "delays2"),
+    (2, "sampling_period", "path", "margins2"),
+    (1, "input_delay", "path", "delays1"),
+    (1, "communication_delay", "path", "delays1"),
     (2, "input_delay", "random_tree", "delays2"),
     (2, "input_delay", "scale_free", "delays2"),
     (2, "communication_delay", "path", "delays2"),
-    (2, "communication_delay", "random_tree", "delays2"),
-    (2, "communication_delay", "scale_free", "delays2"),
+    (2, "input_delay", "path", "delays2"),
 )
 #: The delay cost case's networks.
 DELAY_AGENTS = (10_000, 100_000)
