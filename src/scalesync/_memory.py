@@ -76,9 +76,10 @@ def fits(needed: float) -> bool:
 def require_memory(needed: float, *, what: str, fix: str) -> None:
     """Raise :class:`MemoryLimitError` when ``needed`` bytes exceed what can be had:
     :data:`USABLE_FRACTION` of the memory available, capped by :func:`memory_cap`."""
-    have = _usable()
-    if have is None or needed <= USABLE_FRACTION * have:
+    if fits(needed):
         return
+    have = _usable()
+    assert have is not None  # fits() holds when it is unknown
     raise MemoryLimitError(
         f"{what} needs about {format_bytes(needed)} of memory and this machine has "
         f"{format_bytes(have)} available: {fix}",

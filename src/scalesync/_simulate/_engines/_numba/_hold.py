@@ -26,8 +26,6 @@ __all__ = ["fixed_maps", "hold_maps", "series_degree"]
 #: The largest ``||[A, B]||`` times the longest interval between two samples for which an
 #: agent's state is kept as one polynomial in the time since its sample.
 SERIES_SPAN = 1.0
-#: A polynomial's terms stop where the rest of the series is below this, relatively.
-SERIES_TOL = 1e-17
 
 
 def hold_maps(aug: NDArray[np.float64], taus: NDArray[np.float64], n: int) -> tuple:
@@ -92,6 +90,10 @@ def series_degree(A: NDArray[np.float64], norm: float, span: float) -> int:
 
 
 # --- kernel ---
+
+#: A polynomial's terms stop where the rest of the series is below this, relatively
+#: (kernel code: the host's :func:`series_degree` and the kernel's ``build_series``).
+SERIES_TOL = 1e-17
 
 
 @njit(cache=True, inline="always")
@@ -196,7 +198,7 @@ def build_series(aug, Cout, x0, S, Wd, ub, i, span, K, Zp, Yp, Dg, sl):
     big += top * span
     deg = 1 if top > 0.0 else 0
     for k in range(2, K + 1):
-        if top * scale <= 1e-17 * big:
+        if top * scale <= SERIES_TOL * big:
             break
         top = 0.0
         for r in range(n):

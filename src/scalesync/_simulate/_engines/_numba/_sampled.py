@@ -296,8 +296,8 @@ def sample_window(work, c, d, t, t_end):
                         v += CGe[e, r, q] * (S[d, j, q] + Wd[d, j, q])
                     zb[r] += w * (Ye[i, r] - v)
             elif series:  # from j's sample where it came first, else from its last
-                sl = slot[d, j] if sj < s else slot[c, j]
                 b = d if sj < s else c
+                sl = slot[b, j]
                 for r in range(p):
                     zb[r] += w * (Ye[i, r] - output_series(Yp, Dg, j, sl, s - Tb[j, sl], r))
             else:
