@@ -198,6 +198,13 @@ def _design(data: dict[str, Any], src: Source, agent: Agent, number: int | None)
         raise src.error("design", bad, str(exc)) from exc
 
 
+def _named(exc: BaseException, keys: Any, table: str = "") -> str | None:
+    """The first of ``keys`` an error message names (as `key`, or `table.key`)."""
+    text = str(exc)
+    return next((k for k in keys if f"`{k}`" in text or (table and f"`{table}.{k}`" in text)),
+                None)  # fmt: skip
+
+
 def _network(data: dict[str, Any], src: Source) -> Network:
     spec = data.get("network")
     if spec is None:
@@ -266,8 +273,7 @@ def network_from(spec: dict[str, Any], src: Any, table: str = "network") -> Netw
     try:
         return fn(spec["n_agents"], **kwargs)
     except (ValueError, TypeError, MemoryLimitError) as exc:
-        bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
-        raise src.error(table, bad, str(exc)) from exc
+        raise src.error(table, _named(exc, spec), str(exc)) from exc
 
 
 def _build(src: Source, table: str, cls: Any, spec: dict[str, Any]) -> Any:
@@ -275,8 +281,7 @@ def _build(src: Source, table: str, cls: Any, spec: dict[str, Any]) -> Any:
     try:
         return cls(**spec)
     except (ValueError, TypeError) as exc:
-        bad = next((k for k in spec if f"`{k}`" in str(exc)), None)
-        raise src.error(table, bad, str(exc)) from exc
+        raise src.error(table, _named(exc, spec), str(exc)) from exc
 
 
 def deployment(data: dict[str, Any], src: Source) -> dict[str, Any]:
@@ -329,14 +334,11 @@ class Scenario:
         try:
             return simulate(self.design, self.network, progress=progress, **self.options)
         except (ValueError, TypeError) as exc:
-            text = str(exc)
             for table, keys in DEPLOYMENT.items():
-                key = next((k for k in keys if f"`{k}`" in text or f"`{table}.{k}`" in text),
-                           None)  # fmt: skip
-                if table in self.options and (key or f"`{table}`" in text):
+                key = _named(exc, keys, table)
+                if table in self.options and (key or f"`{table}`" in str(exc)):
                     raise self.source.error(table, key, str(exc)) from exc
-            bad = next((k for k in self.options if f"`{k}`" in str(exc)), None)
-            raise self.source.error("simulation", bad, str(exc)) from exc
+            raise self.source.error("simulation", _named(exc, self.options), str(exc)) from exc
 
 
 def load_model(path: str | Path) -> Design:
