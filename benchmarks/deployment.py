@@ -178,17 +178,14 @@ def delay_margins(number: int, *, period: float | None = None) -> dict:
                       sampling=clocks, options={} if clocks else {"rtol": 1e-6})  # fmt: skip
         print(m.table(), f"\n{parameter}: {m.wall_time / 60:.1f} min", flush=True)
         res[parameter] = {"table": m.table(), "wall": m.wall_time,
-                          "rows": [{"family": r.family, "n_agents": r.n_agents,
-                                    "value": r.value, "failing": r.failing,
-                                    "beyond": r.beyond} for r in m.rows]}  # fmt: skip
+                          "rows": [_row(r) for r in m.rows]}  # fmt: skip
     return res
 
 
-def _row(m) -> dict:
-    r = m.rows[0]
+def _row(r) -> dict:
+    """What is stored of one :class:`scalesync.MarginRow`."""
     return {"family": r.family, "n_agents": r.n_agents, "value": r.value, "failing": r.failing,
-            "beyond": r.beyond, "runs": r.runs, "max_in_degree": r.max_in_degree,
-            "wall": m.wall_time}  # fmt: skip
+            "beyond": r.beyond, "runs": r.runs, "max_in_degree": r.max_in_degree}  # fmt: skip
 
 
 def large_row(number: int, parameter: str, family: str, start: float) -> dict:
@@ -199,7 +196,7 @@ def large_row(number: int, parameter: str, family: str, start: float) -> dict:
     options = {} if parameter == "sampling_period" else {"rtol": 1e-6}
     m = ss.margin(d, parameter, families=[family], sizes=[1000], seeds=3, rtol=0.02,
                   start=start, options=options, progress=False)  # fmt: skip
-    return _row(m)
+    return _row(m.rows[0]) | {"wall": m.wall_time}
 
 
 def large(res: dict, path: Path) -> None:
@@ -234,18 +231,7 @@ def margins(number: int) -> dict:
     return {
         "table": m.table(),
         "wall": m.wall_time,
-        "rows": [
-            {
-                "family": r.family,
-                "n_agents": r.n_agents,
-                "value": r.value,
-                "failing": r.failing,
-                "beyond": r.beyond,
-                "runs": r.runs,
-                "max_in_degree": r.max_in_degree,
-            }
-            for r in m.rows
-        ],
+        "rows": [_row(r) for r in m.rows],
         "flatness": {f: m.flatness(f) for f in m.families},
     }
 
