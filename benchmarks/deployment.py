@@ -54,8 +54,9 @@ import numpy as np
 
 FAMILIES = ("random_tree", "scale_free", "path")
 SIZES = (3, 10, 100, 1000)
-#: Example 2's fastest mode (about -143) holds its period near 0.01 while its loops settle
-#: in hundreds of time units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents.
+#: Example 2's sampling margin is near 0.06 while its loops settle in hundreds of time
+#: units: 10⁵-10⁶ samples a run, so its margins stop at 100 agents (the ``large`` case
+#: adds N = 1000).
 SIZES_2 = (3, 10, 30, 100)
 #: The sizes of the sampled controllers' delay margins, and their period (a fifth of
 #: Example 1's sampling margin on scale-free networks).
@@ -72,10 +73,10 @@ LARGE = (
     (2, "communication_delay", "random_tree", "delays2"),
     (2, "communication_delay", "scale_free", "delays2"),
     (2, "sampling_period", "path", "margins2"),
-    (1, "input_delay", "path", "delays1"),
-    (1, "communication_delay", "path", "delays1"),
     (2, "input_delay", "random_tree", "delays2"),
     (2, "input_delay", "scale_free", "delays2"),
+    (1, "input_delay", "path", "delays1"),
+    (1, "communication_delay", "path", "delays1"),
     (2, "communication_delay", "path", "delays2"),
     (2, "input_delay", "path", "delays2"),
 )
@@ -199,8 +200,9 @@ def large_row(number: int, parameter: str, family: str, start: float) -> dict:
     return _row(m.rows[0]) | {"wall": m.wall_time}
 
 
-def large(res: dict, path: Path) -> None:
-    """The ``large`` rows, two processes at a time; each stored in ``res["large"]`` as it
+def large(res: dict, path: Path, only: tuple[str, ...] = ()) -> None:
+    """The ``large`` rows (those whose key ``example/parameter/family`` starts with one of
+    ``only``, when given), two processes at a time; each stored in ``res["large"]`` as it
     is found (a row already there is not searched again)."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -209,7 +211,7 @@ def large(res: dict, path: Path) -> None:
     with ProcessPoolExecutor(max_workers=2) as pool:
         for number, parameter, family, case in LARGE:
             key = f"{number}/{parameter}/{family}"
-            if key in found:
+            if key in found or (only and not key.startswith(only)):
                 continue
             table = res[case] if parameter == "sampling_period" else res[case][parameter]
             start = next(r["value"] for r in table["rows"]
@@ -220,6 +222,38 @@ def large(res: dict, path: Path) -> None:
             found[key] = job.result() | {"date": time.strftime("%Y-%m-%d")}
             print(f"{key}: {found[key]}", flush=True)
             path.write_text(json.dumps(res, indent=2))
+
+
+def linear() -> dict:
+    """:func:`scalesync.linear_sampling_margin` of Examples 1 and 2 (default designs): for a
+    root alone, for one agent fed by ``d`` roots (in-degree ``d`` = 1-7, unit weights), and
+    on each family's network of seed 0 at N = 10, 100 and 1000."""
+    import scalesync as ss
+    from scalesync._campaign._families import FAMILIES as BUILDERS
+
+    out = {}
+    for number in (1, 2):
+        d = ss.design(ss.example(number).agent)
+        rows = {"root": ss.linear_sampling_margin(
+            d, ss.Network.from_adjacency(np.zeros((1, 1)), roots=[0])).period}  # fmt: skip
+        for degree in range(1, 8):
+            W = np.zeros((degree + 1, degree + 1))
+            W[degree, :degree] = 1.0
+            net = ss.Network.from_adjacency(W, roots=range(degree))
+            rows[f"in-degree {degree}"] = ss.linear_sampling_margin(d, net).period
+        for family in FAMILIES:
+            for size in (10, 100, 1000):
+                net = BUILDERS[family].build(size, 0, {})
+                began = time.perf_counter()
+                try:
+                    value = ss.linear_sampling_margin(d, net).period
+                except ValueError:  # a component with cycles too large for it
+                    value = float("nan")
+                rows[f"{family} {size}"] = value
+                print(f"Example {number}, {family} N={size}: {value:.4g} "
+                      f"({time.perf_counter() - began:.1f} s)", flush=True)  # fmt: skip
+        out[str(number)] = rows
+    return out
 
 
 def margins(number: int) -> dict:
@@ -320,6 +354,18 @@ def _summary(res: dict) -> str:
                 f"{r['wall'] / 60:.1f} min ({r['date']}) |"
             )
         lines.append("")
+    if "linear" in res:
+        r = res["linear"]
+        lines += [
+            f"## Linear-regime sampling margins ({r['date']})",
+            "",
+            "`ss.linear_sampling_margin`, default designs.",
+            "",
+            "| case | Example 1 | Example 2 |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {case} | {r['1'][case]:.4g} | {r['2'][case]:.4g} |" for case in r["1"]]
+        lines.append("")
     for number in (1, 2):
         key = f"margins{number}"
         if key in res:
@@ -415,10 +461,12 @@ def main(argv: list[str]) -> None:
             value = delay_cost()
         elif case in ("delays1", "delays2"):
             value = delay_margins(int(case[-1]))
+        elif case == "linear":
+            value = linear()
         elif case == "sampleddelays1":
             value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
-        elif case == "large":
-            large(res, path)
+        elif case.partition("=")[0] == "large":
+            large(res, path, tuple(k for k in case.partition("=")[2].split(",") if k))
             (out / "summary.md").write_text(_summary(res))
             figures(res, out)
             continue
@@ -429,7 +477,7 @@ def main(argv: list[str]) -> None:
         else:
             raise SystemExit(
                 f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
-                "sampleddelays1, large, figures"
+                "sampleddelays1, linear, large[=KEY,...], figures"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value

@@ -149,6 +149,31 @@ def hold_maps(A: np.ndarray, B: np.ndarray, tau: float) -> tuple[np.ndarray, np.
     return E[:n, :n], E[:n, n:]
 
 
+def lifted_loop(design: ss.Design, net: ss.Network, h: float) -> np.ndarray:
+    """The linear-regime sampled loop over one period: z[k+1] = M z[k] with z the agents'
+    (x - x_r, x_c), built from the exported discrete controllers."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    N, n = net.n_agents, design.agent.n
+    ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
+    nc = ctrl[0].n_c
+    P, G = hold_maps(A, B, h)
+    Lbar = net.expanded_laplacian().toarray()
+    L = Lbar - np.diag(net.iota)
+    w = n + nc
+    M = np.zeros((N * w, N * w))
+    for i, c in enumerate(ctrl):
+        xi_of = c.H_c + c.E_c @ c.F_c  # ξ = (H_c + E_c F_c) x_c without saturation
+        r = slice(i * w, i * w + n)
+        rc = slice(i * w + n, (i + 1) * w)
+        M[r, r] = P
+        M[r, rc] = G @ c.F_c
+        M[rc, rc] += c.A_d + c.B_d @ c.F_c
+        for j in range(N):
+            M[rc, j * w : j * w + n] += Lbar[i, j] * c.C_d @ C
+            M[rc, j * w + n : (j + 1) * w] += L[i, j] * c.D_d @ xi_of
+    return M
+
+
 def rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
     """Largest state deviation over the records, relative to the initial sync error."""
     scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()

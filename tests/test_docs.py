@@ -40,3 +40,13 @@ def test_demo_writes_the_four_runs(tmp_path, capsys):
         ):
             assert (tmp_path / f"{prefix}{name}").exists()
     assert "figures and data written to" in capsys.readouterr().out
+
+
+def test_every_public_class_and_function_is_in_the_api_reference():
+    """Each class and function of ``scalesync.__all__`` has an entry in docs/api.rst (the
+    constants and the two submodules are described in its text)."""
+    text = (ROOT / "docs" / "api.rst").read_text()
+    listed = set(re.findall(r"^   ([\w.]+)\s*$", text, re.M))
+    public = [name for name in ss.__all__ if callable(getattr(ss, name))]
+    assert "linear_sampling_margin" in public
+    assert [name for name in public if name not in listed] == []

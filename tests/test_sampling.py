@@ -19,7 +19,7 @@ import pytest
 from scipy import linalg
 
 import scalesync as ss
-from conftest import hold_maps, random_design
+from conftest import hold_maps, lifted_loop, random_design
 from scalesync.engines import NumbaEngine
 
 KINDS = ["neutrally_stable", "double_integrator", "mixed"]
@@ -169,31 +169,6 @@ def test_simulator_is_the_exported_discrete_controllers_wired(number, coupling, 
     assert sim.stats["n_steps"] == int(np.ceil(T / (h - clocks.jitter)))
 
 
-def _lifted(design, net, h):
-    """The linear-regime sampled loop over one period: z[k+1] = M z[k] with z the agents'
-    (x - x_r, x_c), built from the exported discrete controllers."""
-    A, B, C = design.agent.A, design.agent.B, design.agent.C
-    N, n = net.n_agents, design.agent.n
-    ctrl = [design.controller(root=bool(net.iota[i])).discretize(h) for i in range(N)]
-    nc = ctrl[0].n_c
-    P, G = hold_maps(A, B, h)
-    Lbar = net.expanded_laplacian().toarray()
-    L = Lbar - np.diag(net.iota)
-    w = n + nc
-    M = np.zeros((N * w, N * w))
-    for i, c in enumerate(ctrl):
-        xi_of = c.H_c + c.E_c @ c.F_c  # ξ = (H_c + E_c F_c) x_c without saturation
-        r = slice(i * w, i * w + n)
-        rc = slice(i * w + n, (i + 1) * w)
-        M[r, r] = P
-        M[r, rc] = G @ c.F_c
-        M[rc, rc] += c.A_d + c.B_d @ c.F_c
-        for j in range(N):
-            M[rc, j * w : j * w + n] += Lbar[i, j] * c.C_d @ C
-            M[rc, j * w + n : (j + 1) * w] += L[i, j] * c.D_d @ xi_of
-    return M
-
-
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("coupling", ["full", "partial"])
 def test_linear_regime_is_the_lifted_discrete_loop(kind, coupling):
@@ -210,7 +185,7 @@ def test_linear_regime_is_the_lifted_discrete_loop(kind, coupling):
     assert sim.success and np.abs(sim.u).max() < 1.0  # never saturated: linear
     z = np.concatenate([sim.x - sim.xr[:, None, :], sim.controller], axis=2)
     z = z.reshape(K + 1, -1)
-    M = _lifted(d, net, h)
+    M = lifted_loop(d, net, h)
     scale = np.abs(z[0]).max()
     expected = z[0]
     for k in range(1, K + 1):
@@ -357,7 +332,7 @@ def test_margin_finds_the_lifted_loops_stability_boundary():
     net = ss.networks.paper_network(1)
 
     def radius(h):
-        return np.abs(np.linalg.eigvals(_lifted(d, net, h))).max() - 1.0
+        return np.abs(np.linalg.eigvals(lifted_loop(d, net, h))).max() - 1.0
 
     boundary = optimize.brentq(radius, 0.3, 0.7, xtol=1e-10)
     m = ss.margin(d, "sampling_period", families=["paper"], sizes=[3], seeds=2,
@@ -367,6 +342,7 @@ def test_margin_finds_the_lifted_loops_stability_boundary():
     assert abs(row.value - boundary) <= 0.01 * boundary
     assert abs(row.failing - boundary) <= 0.01 * boundary
     assert row.beyond in ("oscillates", "stalls", "diverged")
+    assert row.linear == pytest.approx(boundary, rel=1e-8)  # the bound it reaches here
     assert m.families == ["paper"] and "| paper | 3 | 2 |" in m.table()
 
 
@@ -498,7 +474,7 @@ def test_process_noise_enters_the_plants_through_B_alone(kind):
     assert sim.success and np.abs(sim.u).max() < 1.0  # never saturated: linear
     assert sim.settings["noise"] == {"measurement": 0.0, "process": sigma}
     z = np.concatenate([sim.x - sim.xr[:, None, :], sim.controller], axis=2).reshape(K + 1, -1)
-    M = _lifted(d, net, h)
+    M = lifted_loop(d, net, h)
     _, G = hold_maps(d.agent.A, d.agent.B, h)
     w = z.shape[1] // N
     Dmap = np.zeros((z.shape[1], N * m))

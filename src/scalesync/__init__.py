@@ -24,7 +24,8 @@ Deployment
     :class:`Sampling`, :class:`Noise`, :class:`Switching`, :class:`Delay`
     (``simulate(sampling=..., noise=..., switching=..., delay=...)``), :class:`Band`,
     :class:`DiscreteController`
-    (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`
+    (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`,
+    :func:`linear_sampling_margin`, :class:`LinearMargin`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -55,6 +56,7 @@ from ._errors import (
 from ._examples import PaperExample, example
 from ._files import package_version
 from ._floor import input_floor
+from ._linear_margin import LinearMargin, linear_sampling_margin
 from ._margin import Margin, MarginRow, margin
 from ._network import Network
 from ._saturation import saturate
@@ -94,6 +96,7 @@ __all__ = [
     "DiscreteController",
     "GainError",
     "Gains",
+    "LinearMargin",
     "Margin",
     "MarginRow",
     "MemoryLimitError",
@@ -114,6 +117,7 @@ __all__ = [
     "engines",
     "example",
     "input_floor",
+    "linear_sampling_margin",
     "margin",
     "networks",
     "saturate",

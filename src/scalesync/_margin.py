@@ -68,6 +68,11 @@ class MarginRow:
     max_in_degree : float
         The largest ``ℓ̄_ii`` (weighted in-degree plus ``ι_i``) over the seeds' networks:
         what sets a sampling-period margin (see docs/deployment.md).
+    linear : float
+        For the sampling period: the smallest :func:`scalesync.linear_sampling_margin`
+        over the seeds' networks, the margin of the loop while nothing saturates (``nan``
+        for the other parameters, and where a network's cycles join too many agents for
+        it). ``value`` is at most about this; below it, the saturation sets the margin.
     """
 
     family: str
@@ -78,6 +83,7 @@ class MarginRow:
     horizons: tuple[float, ...]
     runs: int
     max_in_degree: float = float("nan")
+    linear: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -118,14 +124,16 @@ class Margin:
 
     def table(self) -> str:
         """The margins as a Markdown table."""
+        linear = self.parameter == "sampling_period"
         lines = [
-            f"| family | N | max ℓ̄_ii | {self.parameter} margin | fails at | past it |",
-            "|---|---|---|---|---|---|",
+            f"| family | N | max ℓ̄_ii | {self.parameter} margin | fails at | past it |"
+            + (" linear regime |" if linear else ""),
+            "|---|---|---|---|---|---|" + ("---|" if linear else ""),
         ]
         for r in self.rows:
             lines.append(
                 f"| {r.family} | {r.n_agents} | {r.max_in_degree:g} | {r.value:.4g} | "
-                f"{r.failing:.4g} | {r.beyond} |"
+                f"{r.failing:.4g} | {r.beyond} |" + (f" {r.linear:.4g} |" if linear else "")
             )
         return "\n".join(lines)
 
@@ -159,6 +167,16 @@ def _outcome(sim: Any) -> str:
     if late.size and middle.size and late.max() < 0.5 * middle.min():
         return "stalls"
     return "oscillates"
+
+
+def _linear(design: Design, networks: list[Any]) -> float:
+    """The smallest linear-regime sampling margin over ``networks`` (``nan`` when one's
+    cycles join too many agents for it, see :func:`._linear_margin.too_large`)."""
+    from ._linear_margin import diagonal_blocks, linear_sampling_margin, too_large
+
+    if any(too_large(design, diagonal_blocks(net)) for net in networks):
+        return math.nan
+    return min(linear_sampling_margin(design, net).period for net in networks)
 
 
 def _search(
@@ -358,6 +376,7 @@ def margin(
         fastest = float(np.abs(design.linear_loop_eigenvalues).max())
         start = 1.0 / max(1.0, fastest)
     start = min(max(as_positive_float(start, "start"), floor), ceiling)
+    clocks_free = parameter == "sampling_period"  # a common clock of the searched period
     began = time.perf_counter()
     rows = []
     for f_index, fam in enumerate(families):
@@ -376,7 +395,9 @@ def margin(
                             ic_size=ic_size, count=count, options=extra)  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
-            row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0], degree)
+            linear = _linear(design, [c[0] for c in cases]) if clocks_free else math.nan
+            row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0],
+                            degree, linear)  # fmt: skip
             rows.append(row)
             if progress:
                 past = beyond or "-"
