@@ -126,3 +126,17 @@ def test_margin_rows_carry_the_linear_bound_only_for_the_period():
     (row,) = p.rows
     expected = ss.linear_sampling_margin(d, ss.networks.path(2)).period
     assert row.linear == expected and f" {expected:.4g} |" in p.table()
+
+
+def test_a_hub_that_listens_to_many_is_found_at_its_short_period():
+    """One agent fed by 400 roots (in-degree 400): its block crosses far below the
+    agent's own time scale, and the margin is that block's first crossing."""
+    d = ss.design(ss.example(1).agent)
+    W = np.zeros((401, 401))
+    W[400, :400] = 1.0
+    m = ss.linear_sampling_margin(d, ss.Network.from_adjacency(W, roots=range(400)))
+    assert m.agents == (400,) and m.in_degree == 400.0 and m.blocks == 2
+    assert 0.0 < m.period < 0.682 / 100  # the in-degree-1 margin over 100 at least
+    assert m.radius(m.period) == pytest.approx(1.0, abs=1e-7)
+    for h in np.geomspace(1e-3 * m.period, m.period * (1 - 1e-4), 40):
+        assert m.radius(h) < 1.0, f"h = {h}"

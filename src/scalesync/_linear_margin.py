@@ -37,7 +37,11 @@ __all__ = ["LinearMargin", "linear_sampling_margin"]
 #: (about a second an eigenvalue problem on this size, and some 40 of them a search).
 MAX_BLOCK_ROWS = 4000
 #: The first crossing is looked for on a geometric grid of this ratio, then refined.
-GRID_RATIO = 1.1
+GRID_RATIO = 1.25
+#: The grid starts at a hundredth of the loop's fastest time scale (its agents' fastest
+#: eigenvalue times the largest in-degree), halved while the radius is not below 1, down
+#: to this period.
+SHORTEST = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,8 +140,7 @@ class LinearMargin:
     period : float
         ``h*``: the smallest period at which the spectral radius of the sampled loop's
         one-period matrix reaches 1 (``inf`` when it stays below 1 up to ``ceiling``; 0
-        when it is not below 1 even at the shortest period searched, a hundredth of the
-        linear loop's fastest time scale). Below it, small disagreements die out; the
+        when it is not below 1 even at 1e-9). Below it, small disagreements die out; the
         saturated loop may need a shorter period from large ones (see
         :func:`scalesync.margin`).
     agents : tuple of int
@@ -200,9 +203,11 @@ def linear_sampling_margin(
 
     Notes
     -----
-    The crossing is the first one on a geometric grid of ratio 1.1 from a hundredth of
-    the linear loop's fastest time scale, refined by Brent's method: an excursion of the
-    radius above 1 narrower than the grid's spacing can be missed.
+    The crossing is the first one on a geometric grid of ratio 1.25, refined by Brent's
+    method. The grid starts at a hundredth of the loop's fastest time scale (the largest
+    ``|λ|`` of :attr:`Design.linear_loop_eigenvalues` times the largest in-degree),
+    halved until the radius is below 1. An excursion of the radius above 1 narrower than
+    the grid's spacing can be missed.
 
     Examples
     --------
@@ -222,7 +227,8 @@ def linear_sampling_margin(
     if why:
         raise ValueError(why)
     fastest = float(np.abs(design.linear_loop_eigenvalues).max())
-    h = min(1e-2 / max(1.0, fastest), ceiling)
+    degree = max(float(np.max(b.iota + b.in_degree)) for b in blocks)
+    h = min(1e-2 / max(1.0, fastest * max(1.0, degree)), ceiling)
 
     def result(period: float, block: _Block | None) -> LinearMargin:
         if block is None:
@@ -232,6 +238,9 @@ def linear_sampling_margin(
                             tuple(blocks))  # fmt: skip
 
     over = np.flatnonzero(_radii(design, blocks, h) >= 1.0)
+    while over.size and h > SHORTEST:  # a stable loop is stable at short enough periods
+        h /= 2.0
+        over = np.flatnonzero(_radii(design, blocks, h) >= 1.0)
     if over.size:  # not stable even at the shortest period searched
         return result(0.0, blocks[over[0]])
     while h < ceiling:
