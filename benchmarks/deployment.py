@@ -3,8 +3,8 @@
 Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
-                                        [delays1] [delays2] [sampleddelays1] [large]
-                                        [figures]
+                                        [delays1] [delays2] [sampleddelays1] [linear]
+                                        [large[=KEY,...]] [figures]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -30,11 +30,17 @@ continuous run (default method and rtol) in the same session.
 ``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
 0.1, method ZOHD, exact) at N = 3, 10 and 100.
 
+``linear``: :func:`scalesync.linear_sampling_margin` of Examples 1 and 2 for one agent of
+each in-degree 1-7 (and a root alone), and on each family's network of seed 0 at N = 10,
+100 and 1000; and Example 2 sampled at h = 0.08, past its margin and below its linear one,
+from small and from large initial states.
+
 ``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
 delay margins, Example 1's input-delay margins and its communication-delay margin on
 directed paths (``LARGE``). Each family is searched alone
 (``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
-time in separate processes; each row is stored when it is found.
+time in separate processes; each row is stored when it is found. ``large=KEY,...``
+searches only the rows whose key (``example/parameter/family``) starts with one of them.
 
 ``figures``: ``margins1.png``, ``margins2.png`` and ``delays.png``, the margins against N
 per family from the stored results (every case that stores margins draws them too).
@@ -253,6 +259,28 @@ def linear() -> dict:
                 print(f"Example {number}, {family} N={size}: {value:.4g} "
                       f"({time.perf_counter() - began:.1f} s)", flush=True)  # fmt: skip
         out[str(number)] = rows
+    out["saturated"] = _saturated_past_the_margin()
+    return out
+
+
+def _saturated_past_the_margin() -> dict:
+    """Example 2 on the 10-agent scale-free network (seed 0), clocks of period 0.08: past
+    its margin (0.06), below its linear margin (0.104); from initial entries of size
+    1e-4-1e-3 and of 1-10, t in [0, 3000]."""
+    import scalesync as ss
+
+    d = ss.design(ss.example(2).agent)
+    net = ss.networks.scale_free(10, seed=0)
+    out = {}
+    for low, high in ((1e-4, 1e-3), (1.0, 10.0)):
+        sim = ss.simulate(d, net, t_final=3000.0, seed=0, until=1e-3 * low, ic_size=(low, high),
+                          sampling=ss.Sampling(period=0.08), progress=False,
+                          error_estimate=False)  # fmt: skip
+        err = sim.sync_error()
+        out[f"{low:g}-{high:g}"] = {"status": sim.status, "t": float(sim.t[-1]),
+                                    "error0": float(err[0]), "error": float(err[-1]),
+                                    "max_u": float(np.abs(sim.u).max())}  # fmt: skip
+        print(f"h = 0.08, initial entries {low:g}-{high:g}: {out[f'{low:g}-{high:g}']}")
     return out
 
 
@@ -365,6 +393,11 @@ def _summary(res: dict) -> str:
             "|---|---|---|",
         ]
         lines += [f"| {case} | {r['1'][case]:.4g} | {r['2'][case]:.4g} |" for case in r["1"]]
+        lines += ["", "Example 2, 10-agent scale-free network, h = 0.08 (past its margin, below "
+                  "its linear one):", ""]  # fmt: skip
+        lines += [f"- initial entries {size}: {v['status']} at t = {v['t']:.0f}, error "
+                  f"{v['error0']:.3g} → {v['error']:.3g}, max |u| {v['max_u']:.3g}"
+                  for size, v in r["saturated"].items()]  # fmt: skip
         lines.append("")
     for number in (1, 2):
         key = f"margins{number}"
