@@ -24,8 +24,9 @@ time it took, and ``margins{k}.png`` (margin against N per family).
 continuous run (default method and rtol) in the same session.
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
-(or 2), the same families and sizes as the sampling margins, three seeds, bisection to
-2 %, the runs at rtol 1e-6 (a margin needs the verdict, not 1e-10).
+(or 2), the same families as the sampling margins at N = 3, 10 and 100 (Example 2: and
+30), three seeds, bisection to 2 %, the runs at rtol 1e-6 (a margin needs the verdict,
+not 1e-10).
 
 ``sampleddelays1``: the same delay margins of Example 1's sampled controllers (period
 0.1, method ZOHD, exact) at N = 3, 10 and 100.
@@ -36,8 +37,7 @@ each in-degree 1-7 (and a root alone), and on each family's network of seed 0 at
 from small and from large initial states.
 
 ``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
-delay margins, Example 1's input-delay margins and its communication-delay margin on
-directed paths (``LARGE``). Each family is searched alone
+delay margins, and Example 1's delay margins (``LARGE``). Each family is searched alone
 (``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
 time in separate processes; each row is stored when it is found. ``large=KEY,...``
 searches only the rows whose key (``example/parameter/family``) starts with one of them.
@@ -67,6 +67,9 @@ SIZES_2 = (3, 10, 30, 100)
 #: The sizes of the sampled controllers' delay margins, and their period (a fifth of
 #: Example 1's sampling margin on scale-free networks).
 SAMPLED_DELAY_SIZES = (3, 10, 100)
+#: The sizes of Example 1's delay margins; N = 1000 comes from the ``large`` case, a
+#: family at a time (a 1000-agent path settles in about 5200 time units).
+DELAY_SIZES_1 = (3, 10, 100)
 SAMPLED_DELAY_PERIOD = 0.1
 #: The ``large`` case's rows at N = 1000: (example, parameter, family, stored case of its
 #: N = 100 row). Paths come last: Example 1's continuous loop on a 1000-agent path takes
@@ -81,6 +84,8 @@ LARGE = (
     (2, "sampling_period", "path", "margins2"),
     (2, "input_delay", "random_tree", "delays2"),
     (2, "input_delay", "scale_free", "delays2"),
+    (1, "communication_delay", "random_tree", "delays1"),
+    (1, "communication_delay", "scale_free", "delays1"),
     (1, "input_delay", "path", "delays1"),
     (1, "communication_delay", "path", "delays1"),
     (2, "communication_delay", "path", "delays2"),
@@ -175,7 +180,7 @@ def delay_margins(number: int, *, period: float | None = None) -> dict:
 
     d = ss.design(ss.example(number).agent)
     res = {}
-    sizes = SIZES if number == 1 else SIZES_2
+    sizes = DELAY_SIZES_1 if number == 1 else SIZES_2
     if period is not None:
         sizes = SAMPLED_DELAY_SIZES
         res["period"] = period
