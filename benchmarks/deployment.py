@@ -197,7 +197,8 @@ def delay_margins(number: int, *, period: float | None = None) -> dict:
 def _row(r) -> dict:
     """What is stored of one :class:`scalesync.MarginRow`."""
     return {"family": r.family, "n_agents": r.n_agents, "value": r.value, "failing": r.failing,
-            "beyond": r.beyond, "runs": r.runs, "max_in_degree": r.max_in_degree}  # fmt: skip
+            "beyond": r.beyond, "runs": r.runs, "max_in_degree": r.max_in_degree,
+            "linear": r.linear}  # fmt: skip
 
 
 def large_row(number: int, parameter: str, family: str, start: float) -> dict:
