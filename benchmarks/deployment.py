@@ -39,7 +39,8 @@ from small and from large initial states.
 ``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
 delay margins, and Example 1's delay margins (``LARGE``). Each family is searched alone
 (``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
-time in separate processes; each row is stored when it is found. ``large=KEY,...``
+time in separate processes; each row is stored when it is found, and each run's verdict
+as it finishes (``OUT/runs/``, so that a search stopped part-way resumes). ``large=KEY,...``
 searches only the rows whose key (``example/parameter/family``) starts with one of them.
 
 ``figures``: ``margins1.png``, ``margins2.png`` and ``delays.png``, the margins against N
@@ -201,14 +202,15 @@ def _row(r) -> dict:
             "linear": r.linear}  # fmt: skip
 
 
-def large_row(number: int, parameter: str, family: str, start: float) -> dict:
-    """One family's margin at N = 1000, searched from ``start`` (its margin at N = 100)."""
+def large_row(number: int, parameter: str, family: str, start: float, store: Path) -> dict:
+    """One family's margin at N = 1000, searched from ``start`` (its margin at N = 100),
+    each run's verdict kept in ``store`` (a search stopped part-way resumes from it)."""
     import scalesync as ss
 
     d = ss.design(ss.example(number).agent)
     options = {} if parameter == "sampling_period" else {"rtol": 1e-6}
     m = ss.margin(d, parameter, families=[family], sizes=[1000], seeds=3, rtol=0.02,
-                  start=start, options=options, progress=False)  # fmt: skip
+                  start=start, options=options, progress=False, store=store)  # fmt: skip
     return _row(m.rows[0]) | {"wall": m.wall_time}
 
 
@@ -228,7 +230,8 @@ def large(res: dict, path: Path, only: tuple[str, ...] = ()) -> None:
             table = res[case] if parameter == "sampling_period" else res[case][parameter]
             start = next(r["value"] for r in table["rows"]
                          if r["family"] == family and r["n_agents"] == 100)  # fmt: skip
-            jobs[pool.submit(large_row, number, parameter, family, start)] = key
+            runs = path.parent / "runs" / f"{key.replace('/', '-')}.jsonl"
+            jobs[pool.submit(large_row, number, parameter, family, start, runs)] = key
         for job in as_completed(jobs):
             key = jobs[job]
             found[key] = job.result() | {"date": time.strftime("%Y-%m-%d")}

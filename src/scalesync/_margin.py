@@ -10,6 +10,7 @@ depend on the agent alone.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ._design import Design
+from ._margin_store import RunStore, identity
 from ._validation import as_count, as_positive_float
 
 __all__ = ["PARAMETERS", "Margin", "MarginRow", "margin"]
@@ -226,9 +228,12 @@ def _failure(
     ic_size: Sequence[float],
     count: list[int],
     options: dict[str, Any],
+    store: RunStore | None,
+    where: tuple[int, str, int],
 ) -> str:
     """``""`` when every case synchronizes with ``parameter`` at ``value``, else what the
-    first one that did not did instead; ``count[0]`` counts the runs."""
+    first one that did not did instead; ``count[0]`` counts the runs (those read back
+    from ``store`` too). ``where``: the family's index and name, and the size."""
     from ._simulate import Delay, Sampling, Switching, simulate
 
     clocks, switching, delay = None, None, None
@@ -240,13 +245,17 @@ def _failure(
         clocks, delay = sampling, Delay(input=value)
     else:
         clocks, delay = sampling, Delay(communication=value)
-    for net, run_seed, horizon in cases:
+    for s, (net, run_seed, horizon) in enumerate(cases):
         count[0] += 1
-        sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
-                       ic_size=ic_size, progress=False, error_estimate=False,
-                       sampling=clocks, switching=switching, delay=delay,
-                       **options)  # fmt: skip
-        what = _outcome(sim)
+        what = None if store is None else store.get(*where, s, value)
+        if what is None:
+            sim = simulate(design, net, t_final=horizon, seed=run_seed, until=LEVEL,
+                           ic_size=ic_size, progress=False, error_estimate=False,
+                           sampling=clocks, switching=switching, delay=delay,
+                           **options)  # fmt: skip
+            what = _outcome(sim)
+            if store is not None:
+                store.put(*where, s, value, what)
         if what:
             return what
     return ""
@@ -269,6 +278,7 @@ def margin(
     options: dict[str, Any] | None = None,
     ic_size: Sequence[float] = (1.0, 10.0),
     family_params: dict[str, dict[str, Any]] | None = None,
+    store: str | os.PathLike[str] | None = None,
     progress: bool = True,
 ) -> Margin:
     """The largest value of ``parameter`` at which every run synchronizes, per family and N.
@@ -317,6 +327,12 @@ def margin(
         Size range of the drawn initial entries (as :func:`scalesync.simulate`'s).
     family_params : dict, optional
         Parameters per family (as in a campaign's ``[families]`` table).
+    store : path, optional
+        A file (JSON lines) that keeps each run's verdict as it finishes. Searching
+        again with the same settings reads them back instead of simulating, so a search
+        that was stopped or died resumes where it was (``rtol``, ``start``, ``floor`` and
+        ``ceiling`` may differ: they choose values, not verdicts). Other searches' lines
+        in the file are kept and ignored.
     progress : bool, default True
         Print one line per family and size.
 
@@ -376,6 +392,12 @@ def margin(
         fastest = float(np.abs(design.linear_loop_eigenvalues).max())
         start = 1.0 / max(1.0, fastest)
     start = min(max(as_positive_float(start, "start"), floor), ceiling)
+    runs = None
+    if store is not None:
+        search = identity(design, parameter=parameter, seed=seed, horizon=horizon,
+                          ic_size=list(ic_size), options=extra, sampling=sampling,
+                          family_params=params, level=LEVEL)  # fmt: skip
+        runs = RunStore(store, search)
     clocks_free = parameter == "sampling_period"  # a common clock of the searched period
     began = time.perf_counter()
     rows = []
@@ -392,7 +414,8 @@ def margin(
                 cases.append((net, run_seed, horizon * float(cont.t[-1])))
             count = [0]
             fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
-                            ic_size=ic_size, count=count, options=extra)  # fmt: skip
+                            ic_size=ic_size, count=count, options=extra, store=runs,
+                            where=(f_index, fam, N))  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
             linear = _linear(design, [c[0] for c in cases]) if clocks_free else math.nan

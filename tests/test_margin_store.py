@@ -1,0 +1,60 @@
+"""``margin(..., store=path)``: each run's verdict is on disk as soon as it is known, and a
+search that was stopped or died resumes from them, taking the same path."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import scalesync as ss
+
+SEARCH = {"families": ["paper"], "sizes": [3], "seeds": 2, "rtol": 0.05, "progress": False}
+
+
+def _fields(row):
+    return (row.value, row.failing, row.beyond, row.runs, row.horizons)
+
+
+def test_a_stored_search_resumes_without_running_again(tmp_path):
+    d = ss.design(ss.example(1).agent)
+    path = tmp_path / "runs.jsonl"
+    first = ss.margin(d, "sampling_period", store=path, **SEARCH)
+    (row,) = first.rows
+    lines = path.read_text().splitlines()
+    assert len(lines) == row.runs > 4  # one line per run, each its own verdict
+    recs = [json.loads(line) for line in lines]
+    assert {r["outcome"] for r in recs} >= {"", row.beyond}
+    assert {(r["family"], r["n_agents"]) for r in recs} == {("paper", 3)}
+
+    again = ss.margin(d, "sampling_period", store=path, **SEARCH)
+    assert path.read_text().splitlines() == lines  # nothing was simulated again
+    assert _fields(again.rows[0]) == _fields(row)
+
+    # a crash: the file ends in the middle of a line, the last runs lost
+    keep = len(lines) // 2
+    path.write_text("\n".join(lines[:keep]) + "\n" + lines[keep][: len(lines[keep]) // 2])
+    resumed = ss.margin(d, "sampling_period", store=path, **SEARCH)
+    assert _fields(resumed.rows[0]) == _fields(row)
+    after = path.read_text().splitlines()
+    assert after[:keep] == lines[:keep]
+    assert [json.loads(line) for line in after[keep + 1 :]] == recs[keep:]  # redone, in order
+
+
+def test_a_search_with_other_settings_does_not_reuse_verdicts(tmp_path):
+    d = ss.design(ss.example(1).agent)
+    path = tmp_path / "runs.jsonl"
+    ss.margin(d, "sampling_period", store=path, **SEARCH)
+    before = path.read_text().splitlines()
+    other = ss.margin(d, "sampling_period", store=path, ic_size=(1e-6, 1e-5), **SEARCH)
+    after = path.read_text().splitlines()
+    assert after[: len(before)] == before
+    assert len(after) - len(before) == other.rows[0].runs  # all simulated, none read back
+    searches = {json.loads(line)["search"] for line in after}
+    assert len(searches) == 2
+
+
+def test_a_store_that_is_a_folder_is_refused_before_any_run(tmp_path):
+    d = ss.design(ss.example(1).agent)
+    with pytest.raises(ValueError, match="`store` .* is a folder: pass a file's path"):
+        ss.margin(d, "sampling_period", store=tmp_path, **SEARCH)
