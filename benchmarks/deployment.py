@@ -236,6 +236,10 @@ def large(res: dict, path: Path, only: tuple[str, ...] = ()) -> None:
             key = jobs[job]
             found[key] = job.result() | {"date": time.strftime("%Y-%m-%d")}
             print(f"{key}: {found[key]}", flush=True)
+            # another run of this case may have stored rows meanwhile: merge, not overwrite
+            latest = json.loads(path.read_text()) if path.exists() else {}
+            found.update({k: v for k, v in latest.get("large", {}).items() if k not in found})
+            res.update({k: v for k, v in latest.items() if k not in res})
             path.write_text(json.dumps(res, indent=2))
 
 
