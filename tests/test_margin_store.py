@@ -18,7 +18,7 @@ def _fields(row):
 
 def test_a_stored_search_resumes_without_running_again(tmp_path):
     d = ss.design(ss.example(1).agent)
-    path = tmp_path / "runs.jsonl"
+    path = tmp_path / "not" / "yet" / "runs.jsonl"  # its folders are made
     first = ss.margin(d, "sampling_period", store=path, **SEARCH)
     (row,) = first.rows
     lines = path.read_text().splitlines()

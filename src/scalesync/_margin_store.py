@@ -65,6 +65,7 @@ class RunStore:
         if self.path.is_dir():
             raise ValueError(f"`store` {self.path} is a folder: pass a file's path")
         check_writable_folder(self.path.parent, what="the folder of `store`")
+        self.path.parent.mkdir(parents=True, exist_ok=True)  # the probe leaves none
         self.search = search
         self.known: dict[tuple[int, str, int, int, str], str] = {}
         if self.path.exists():
