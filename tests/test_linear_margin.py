@@ -126,6 +126,12 @@ def test_margin_rows_carry_the_linear_bound_only_for_the_period():
     (row,) = p.rows
     expected = ss.linear_sampling_margin(d, ss.networks.path(2)).period
     assert row.linear == expected and f" {expected:.4g} |" in p.table()
+    pytest.importorskip("matplotlib")
+    lines = p.plot().lines  # the margin, and its linear bound dashed in the same colour
+    assert [ln.get_label() for ln in lines] == ["path", "path, linear regime"]
+    assert list(lines[1].get_ydata()) == [expected] and lines[1].get_linestyle() == "--"
+    assert lines[0].get_color() == lines[1].get_color()
+    assert [ln.get_label() for ln in m.plot().lines] == ["path"]  # no bound for a delay
 
 
 def test_a_hub_that_listens_to_many_is_found_at_its_short_period():

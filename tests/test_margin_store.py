@@ -56,5 +56,5 @@ def test_a_search_with_other_settings_does_not_reuse_verdicts(tmp_path):
 
 def test_a_store_that_is_a_folder_is_refused_before_any_run(tmp_path):
     d = ss.design(ss.example(1).agent)
-    with pytest.raises(ValueError, match="`store` .* is a folder: pass a file's path"):
+    with pytest.raises(ValueError, match=r"`store` .* is a folder: pass a file's path"):
         ss.margin(d, "sampling_period", store=tmp_path, **SEARCH)

@@ -140,14 +140,21 @@ class Margin:
         return "\n".join(lines)
 
     def plot(self, ax: Any = None) -> Any:
-        """Margin against ``N`` per family (log-log): a scale-free margin is flat."""
+        """Margin against ``N`` per family (log-log): a scale-free margin is flat. For the
+        sampling period, each family's linear-regime margin (:attr:`MarginRow.linear`)
+        is drawn dashed in the same colour, where it is known."""
         if ax is None:
             from .plotting import _pyplot
 
             ax = _pyplot().subplots(figsize=(6, 4))[1]
         for fam in self.families:
             sizes, values = self.values(fam)
-            ax.plot(sizes, values, "o-", label=fam)
+            (line,) = ax.plot(sizes, values, "o-", label=fam)
+            rows = sorted((r for r in self.rows if r.family == fam), key=lambda r: r.n_agents)
+            linear = [r.linear for r in rows]
+            if np.any(np.isfinite(linear)):
+                ax.plot(sizes, linear, "--", color=line.get_color(),
+                        label=f"{fam}, linear regime")  # fmt: skip
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("agents N")
