@@ -68,10 +68,10 @@ SIZES_2 = (3, 10, 30, 100)
 #: The sizes of the sampled controllers' delay margins, and their period (a fifth of
 #: Example 1's sampling margin on scale-free networks).
 SAMPLED_DELAY_SIZES = (3, 10, 100)
+SAMPLED_DELAY_PERIOD = 0.1
 #: The sizes of Example 1's delay margins; N = 1000 comes from the ``large`` case, a
 #: family at a time (a 1000-agent path settles in about 5200 time units).
 DELAY_SIZES_1 = (3, 10, 100)
-SAMPLED_DELAY_PERIOD = 0.1
 #: The ``large`` case's rows at N = 1000: (example, parameter, family, stored case of its
 #: N = 100 row). Paths come last: Example 1's continuous loop on a 1000-agent path takes
 #: 5197 time units to reach 1e-3 (seed 0), and each failing run ten times that.
