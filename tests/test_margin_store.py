@@ -58,3 +58,27 @@ def test_a_store_that_is_a_folder_is_refused_before_any_run(tmp_path):
     d = ss.design(ss.example(1).agent)
     with pytest.raises(ValueError, match=r"`store` .* is a folder: pass a file's path"):
         ss.margin(d, "sampling_period", store=tmp_path, **SEARCH)
+
+
+def test_the_network_that_failed_last_runs_first(tmp_path):
+    """Example 1 on 10-agent random trees: the seeds' networks differ in in-degree, so
+    near the margin one of them fails where the others pass. After a value at which a
+    network failed, the next value starts with it (seen in the store's order). Here
+    seed 1 fails first at 0.354, so the invariant is exercised, not met by default."""
+    d = ss.design(ss.example(1).agent)
+    path = tmp_path / "runs.jsonl"
+    m = ss.margin(d, "sampling_period", families=["random_tree"], sizes=[10], seeds=3,
+                  rtol=0.05, progress=False, store=path)  # fmt: skip
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    assert len(recs) == m.rows[0].runs
+    groups = []  # the runs of each value, in the order the search tried them
+    for r in recs:
+        if not groups or groups[-1][0] != r["value"]:
+            groups.append((r["value"], []))
+        groups[-1][1].append((r["seed"], r["outcome"]))
+    failed = [next((s for s, what in runs if what), None) for _, runs in groups]
+    assert any(s not in (None, 0) for s in failed)  # a network other than the first failed
+    for before, (_, runs) in zip(failed, groups[1:], strict=False):
+        if before is not None:
+            assert runs[0][0] == before
+        assert all(what == "" for _, what in runs[:-1])  # a value stops at its first failure

@@ -66,7 +66,8 @@ class MarginRow:
     horizons : tuple of float
         Each seed's horizon (``HORIZON`` times its continuous loop's time to ``LEVEL``).
     runs : int
-        Simulations this row took.
+        Simulations this row took. A value stops at the first run that fails, and the
+        network that failed last runs first at the next value.
     max_in_degree : float
         The largest ``ℓ̄_ii`` (weighted in-degree plus ``ι_i``) over the seeds' networks:
         what sets a sampling-period margin (see docs/deployment.md).
@@ -237,10 +238,13 @@ def _failure(
     options: dict[str, Any],
     store: RunStore | None,
     where: tuple[int, str, int],
+    order: list[int],
 ) -> str:
     """``""`` when every case synchronizes with ``parameter`` at ``value``, else what the
     first one that did not did instead; ``count[0]`` counts the runs (those read back
-    from ``store`` too). ``where``: the family's index and name, and the size."""
+    from ``store`` too). ``where``: the family's index and name, and the size. The cases
+    run in ``order``, and one that fails moves to its front: near the margin the same
+    network tends to fail again, and then a failing value costs one run."""
     from ._simulate import Delay, Sampling, Switching, simulate
 
     clocks, switching, delay = None, None, None
@@ -252,7 +256,8 @@ def _failure(
         clocks, delay = sampling, Delay(input=value)
     else:
         clocks, delay = sampling, Delay(communication=value)
-    for s, (net, run_seed, horizon) in enumerate(cases):
+    for s in list(order):
+        net, run_seed, horizon = cases[s]
         count[0] += 1
         what = None if store is None else store.get(*where, s, value)
         if what is None:
@@ -264,6 +269,8 @@ def _failure(
             if store is not None:
                 store.put(*where, s, value, what)
         if what:
+            order.remove(s)
+            order.insert(0, s)
             return what
     return ""
 
@@ -422,7 +429,7 @@ def margin(
             count = [0]
             fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
                             ic_size=ic_size, count=count, options=extra, store=runs,
-                            where=(f_index, fam, N))  # fmt: skip
+                            where=(f_index, fam, N), order=list(range(seeds)))  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
             linear = _linear(design, [c[0] for c in cases]) if clocks_free else math.nan
