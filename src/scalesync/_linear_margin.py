@@ -18,6 +18,7 @@ which a long path makes ill-conditioned (its Jordan blocks have one entry per ag
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -257,3 +258,11 @@ def linear_sampling_margin(
             return result(float(period), blocks[i])
         h = nxt
     return result(np.inf, None)
+
+
+def smallest_linear_margin(design: Design, networks: Sequence[Network]) -> float:
+    """The smallest :func:`linear_sampling_margin` over ``networks`` (``nan`` when one's
+    cycles join too many agents for it: see :func:`too_large`)."""
+    if any(too_large(design, diagonal_blocks(net)) for net in networks):
+        return math.nan
+    return min(linear_sampling_margin(design, net).period for net in networks)
