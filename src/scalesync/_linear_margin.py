@@ -43,6 +43,8 @@ GRID_RATIO = 1.25
 #: eigenvalue times the largest in-degree), halved while the radius is not below 1, down
 #: to this period.
 SHORTEST = 1e-9
+#: The longest period searched, and the relative accuracy of the margin, by default.
+CEILING, RTOL = 100.0, 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,36 +95,42 @@ def too_large(design: Design, blocks: Sequence[_Block]) -> str:
 
 def _parts(design: Design, period: float) -> tuple[Any, ...]:
     """What every block of ``M(period)`` is made of: the plant's hold maps ``exp(A h)``
-    and ``∫ exp(A s) ds B``, and the discrete controllers (non-root, root)."""
-    A, B = design.agent.A, design.agent.B
+    and ``∫ exp(A s) ds B``, and for each discrete controller (non-root, root) the
+    products an agent's rows take: ``Γ F_c``, ``C_d C``, ``A_d + B_d F_c`` and
+    ``D_d (H_c + E_c F_c)`` (``ξ`` while nothing saturates)."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
     n, m = B.shape
     held = np.zeros((n + m, n + m))
     held[:n, :n], held[:n, n:] = A, B
     E = linalg.expm(held * period)
-    ctrl = tuple(design.controller(root=r).discretize(period) for r in (False, True))
-    return E[:n, :n], E[:n, n:], design.agent.C, ctrl
+    P, G = E[:n, :n], E[:n, n:]
+    rows = []
+    for root in (False, True):
+        c = design.controller(root=root).discretize(period)
+        rows.append((G @ c.F_c, c.C_d @ C, c.A_d + c.B_d @ c.F_c,
+                     c.D_d @ (c.H_c + c.E_c @ c.F_c)))  # fmt: skip
+    return P, tuple(rows)
 
 
 def _matrix(parts: tuple[Any, ...], block: _Block) -> NDArray[np.float64]:
     """The block of ``M(h)``: its agents' ``(x - x_r, x_c)`` over one period (an agent
     outside every cycle stands for all agents of its ``ι`` and in-degree)."""
-    P, G, C, ctrl = parts
+    P, rows = parts
     n = P.shape[0]
-    w = n + ctrl[0].n_c
+    w = n + rows[0][2].shape[0]
     k = len(block.iota)
     M = np.zeros((k * w, k * w))
     for a in range(k):
-        c = ctrl[int(block.iota[a] > 0.0)]
-        xi = c.H_c + c.E_c @ c.F_c  # ξ = H_c x_c + E_c F_c x_c while nothing saturates
+        GF, CC, own, DX = rows[int(block.iota[a] > 0.0)]
         r, rc = slice(a * w, a * w + n), slice(a * w + n, (a + 1) * w)
         M[r, r] = P
-        M[r, rc] = G @ c.F_c
-        M[rc, r] = (block.iota[a] + block.in_degree[a]) * (c.C_d @ C)
-        M[rc, rc] = c.A_d + c.B_d @ c.F_c + block.in_degree[a] * (c.D_d @ xi)
+        M[r, rc] = GF
+        M[rc, r] = (block.iota[a] + block.in_degree[a]) * CC
+        M[rc, rc] = own + block.in_degree[a] * DX
         for b in np.flatnonzero(block.inside[a]):
             weight = block.inside[a, b]
-            M[rc, b * w : b * w + n] -= weight * (c.C_d @ C)
-            M[rc, b * w + n : (b + 1) * w] -= weight * (c.D_d @ xi)
+            M[rc, b * w : b * w + n] -= weight * CC
+            M[rc, b * w + n : (b + 1) * w] -= weight * DX
     return M
 
 
@@ -171,7 +179,7 @@ class LinearMargin:
 
 
 def linear_sampling_margin(
-    design: Design, network: Network, *, ceiling: float = 100.0, rtol: float = 1e-9
+    design: Design, network: Network, *, ceiling: float = CEILING, rtol: float = RTOL
 ) -> LinearMargin:
     """The longest common sampling period at which the linear-regime loop still
     synchronizes: where the spectral radius of its one-period matrix first reaches 1.
@@ -227,6 +235,13 @@ def linear_sampling_margin(
     why = too_large(design, blocks)
     if why:
         raise ValueError(why)
+    return _first_crossing(design, blocks, ceiling, rtol)
+
+
+def _first_crossing(
+    design: Design, blocks: list[_Block], ceiling: float, rtol: float
+) -> LinearMargin:
+    """:func:`linear_sampling_margin` on the diagonal blocks of a network."""
     fastest = float(np.abs(design.linear_loop_eigenvalues).max())
     degree = max(float(np.max(b.iota + b.in_degree)) for b in blocks)
     h = min(1e-2 / max(1.0, fastest * max(1.0, degree)), ceiling)
@@ -234,8 +249,8 @@ def linear_sampling_margin(
     def result(period: float, block: _Block | None) -> LinearMargin:
         if block is None:
             return LinearMargin(np.inf, (), np.nan, len(blocks), ceiling, design, tuple(blocks))
-        degree = float(np.max(block.iota + block.in_degree))
-        return LinearMargin(period, block.agents, degree, len(blocks), ceiling, design,
+        top = float(np.max(block.iota + block.in_degree))
+        return LinearMargin(period, block.agents, top, len(blocks), ceiling, design,
                             tuple(blocks))  # fmt: skip
 
     over = np.flatnonzero(_radii(design, blocks, h) >= 1.0)
@@ -263,6 +278,7 @@ def linear_sampling_margin(
 def smallest_linear_margin(design: Design, networks: Sequence[Network]) -> float:
     """The smallest :func:`linear_sampling_margin` over ``networks`` (``nan`` when one's
     cycles join too many agents for it: see :func:`too_large`)."""
-    if any(too_large(design, diagonal_blocks(net)) for net in networks):
+    each = [diagonal_blocks(net) for net in networks]
+    if any(too_large(design, blocks) for blocks in each):
         return math.nan
-    return min(linear_sampling_margin(design, net).period for net in networks)
+    return min(_first_crossing(design, blocks, CEILING, RTOL).period for blocks in each)
