@@ -12,47 +12,22 @@ cut short by a crash is ignored too.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ._files import check_writable_folder
+from ._records import design_record, plain
 
 __all__ = ["RunStore", "identity"]
 
 
-def _plain(value: Any) -> Any:
-    """``value`` as JSON-able data, whole (arrays as lists, option objects as fields)."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        fields = {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-        return {"type": type(value).__name__, **fields}
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    return repr(value)
-
-
 def identity(design: Any, **settings: Any) -> str:
-    """The digest of one search: its design (the agent and both controllers) and
-    ``settings``."""
-    agent = design.agent
-    what = {
-        "agent": [agent.A.tolist(), agent.B.tolist(), agent.C.tolist()],
-        "controllers": [design.controller(root=r).to_dict() for r in (False, True)],
-        "settings": _plain(settings),
-    }
+    """The digest of one search: its design (:func:`._records.design_record`, what
+    rebuilds it) and ``settings``."""
+    what = {"design": design_record(design), "settings": plain(settings)}
     blob = json.dumps(what, sort_keys=True, default=repr).encode()
     return hashlib.sha256(blob).hexdigest()[:24]
 

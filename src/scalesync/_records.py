@@ -7,11 +7,18 @@ it against the paper's conditions.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
-__all__ = ["design_from_record", "design_record", "network_from_record", "network_record"]
+__all__ = [
+    "design_from_record",
+    "design_record",
+    "network_from_record",
+    "network_record",
+    "plain",
+]
 
 
 def design_record(d: Any) -> dict[str, Any]:
@@ -73,3 +80,22 @@ def network_from_record(record: dict[str, Any]) -> Any:
         shape=(N, N),
     )
     return Network(adj, tuple(int(r) for r in record["roots"]), str(record["name"]))
+
+
+def plain(value: Any) -> Any:
+    """``value`` as JSON-able data, whole: arrays as lists, option objects (dataclasses) as
+    their fields, dicts with their keys sorted, anything else by its ``repr``."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {"type": type(value).__name__, **fields}
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)

@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from .._records import plain
 from .._scenario import AGENT_KEYS, DESIGN_KEYS, design_options
 from .._scenario import _agent as parse_agent
 from .._simulate._options import LARGEST_STATE
@@ -149,16 +150,6 @@ def _spawn_key(key: str) -> tuple[int, ...]:
     return tuple(int.from_bytes(digest[i : i + 4], "little") for i in range(0, 16, 4))
 
 
-def _canonical(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, dict):
-        return {k: _canonical(v) for k, v in sorted(value.items())}
-    if isinstance(value, list | tuple):
-        return [_canonical(v) for v in value]
-    return value
-
-
 @dataclass(frozen=True)
 class CampaignSpec:
     """A parsed campaign file (see the module documentation for the format)."""
@@ -207,7 +198,7 @@ class CampaignSpec:
                             "simulation": self.simulation,
                             "seed": self.seed,
                         }
-                        blob = json.dumps(_canonical(config), sort_keys=True).encode()
+                        blob = json.dumps(plain(config), sort_keys=True).encode()
                         out.append(
                             RunTask(
                                 key=key,
