@@ -174,6 +174,32 @@ def lifted_loop(design: ss.Design, net: ss.Network, h: float) -> np.ndarray:
     return M
 
 
+def delayed_loop(design: ss.Design, net: ss.Network, kind: str) -> tuple[np.ndarray, ...]:
+    """The linear-regime loop with a uniform ``kind`` delay (``"input"`` or
+    ``"communication"``): ``z' = A0 z + A1 z(t - τ)`` with z the agents' (x - x_r, x_c),
+    built agent by agent from the continuous controllers."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    N, n = net.n_agents, design.agent.n
+    ctrl = [design.controller(root=bool(net.iota[i])) for i in range(N)]
+    w = n + ctrl[0].n_c
+    Lbar = net.expanded_laplacian().toarray()
+    L = Lbar - np.diag(net.iota)
+    A0, A1 = np.zeros((N * w, N * w)), np.zeros((N * w, N * w))
+    feed = A1 if kind == "input" else A0  # the input B σ(u), late at the actuator
+    msg = A1 if kind == "communication" else A0  # Σ_j a_ij (·_i - ·_j), late on the links
+    for i, c in enumerate(ctrl):
+        xi_of = c.H_c + c.E_c @ c.F_c
+        r, rc = slice(i * w, i * w + n), slice(i * w + n, (i + 1) * w)
+        A0[r, r] = A
+        feed[r, rc] = B @ c.F_c
+        A0[rc, rc] += c.A_c + c.B_c @ c.F_c
+        A0[rc, r] += net.iota[i] * c.C_c @ C
+        for j in range(N):
+            msg[rc, j * w : j * w + n] += L[i, j] * c.C_c @ C
+            msg[rc, j * w + n : (j + 1) * w] += L[i, j] * c.D_c @ xi_of
+    return A0, A1
+
+
 def rel_dev(a: ss.Simulation, b: ss.Simulation) -> float:
     """Largest state deviation over the records, relative to the initial sync error."""
     scale = np.linalg.norm(b.x[0] - b.xr[0], axis=1).max()

@@ -114,12 +114,14 @@ def test_bad_input_is_refused():
         m.radius(-1.0)
 
 
-def test_margin_rows_carry_the_linear_bound_only_for_the_period():
-    """A sampling-period row reports the smallest linear margin of its networks; a row of
-    another parameter reports nan, and its table has no such column."""
+def test_margin_rows_carry_the_linear_bound():
+    """A sampling-period row reports the smallest linear margin of its networks, in its
+    table and dashed in its plot; a delay row of sampled controllers reports nan, and its
+    table and plot have no such column or line (a continuous loop's delay rows: see
+    test_linear_delay.py)."""
     d = ss.design(ss.Agent([[0.0]], [[1.0]]))
     m = ss.margin(d, "input_delay", families=["path"], sizes=[2], seeds=1, rtol=0.5,
-                  progress=False)  # fmt: skip
+                  sampling=ss.Sampling(period=0.1), progress=False)  # fmt: skip
     assert np.isnan(m.rows[0].linear) and "linear regime" not in m.table()
     p = ss.margin(d, "sampling_period", families=["path"], sizes=[2], seeds=1, rtol=0.5,
                   progress=False)  # fmt: skip
@@ -131,7 +133,7 @@ def test_margin_rows_carry_the_linear_bound_only_for_the_period():
     assert [ln.get_label() for ln in lines] == ["path", "path, linear regime"]
     assert list(lines[1].get_ydata()) == [expected] and lines[1].get_linestyle() == "--"
     assert lines[0].get_color() == lines[1].get_color()
-    assert [ln.get_label() for ln in m.plot().lines] == ["path"]  # no bound for a delay
+    assert [ln.get_label() for ln in m.plot().lines] == ["path"]  # no bound known
 
 
 def test_a_hub_that_listens_to_many_is_found_at_its_short_period():

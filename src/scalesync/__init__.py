@@ -25,7 +25,8 @@ Deployment
     (``simulate(sampling=..., noise=..., switching=..., delay=...)``), :class:`Band`,
     :class:`DiscreteController`
     (``Controller.discretize``), :func:`margin`, :class:`Margin`, :class:`MarginRow`,
-    :func:`linear_sampling_margin`, :class:`LinearMargin`
+    :func:`linear_sampling_margin`, :class:`LinearMargin`, :func:`linear_delay_margin`,
+    :class:`LinearDelayMargin`
 The paper
     :func:`example`, :class:`PaperExample`
 Errors
@@ -56,6 +57,7 @@ from ._errors import (
 from ._examples import PaperExample, example
 from ._files import package_version
 from ._floor import input_floor
+from ._linear_delay import LinearDelayMargin, linear_delay_margin
 from ._linear_margin import LinearMargin, linear_sampling_margin
 from ._margin import Margin, MarginRow, margin
 from ._network import Network
@@ -96,6 +98,7 @@ __all__ = [
     "DiscreteController",
     "GainError",
     "Gains",
+    "LinearDelayMargin",
     "LinearMargin",
     "Margin",
     "MarginRow",
@@ -117,6 +120,7 @@ __all__ = [
     "engines",
     "example",
     "input_floor",
+    "linear_delay_margin",
     "linear_sampling_margin",
     "margin",
     "networks",

@@ -79,18 +79,56 @@ def diagonal_blocks(network: Network) -> list[_Block]:
     return blocks
 
 
-def too_large(design: Design, blocks: Sequence[_Block]) -> str:
-    """Why the largest of ``blocks`` is too large a dense eigenvalue problem (``""`` when
-    none is)."""
+def too_large(
+    design: Design,
+    blocks: Sequence[_Block],
+    *,
+    limit: int = MAX_BLOCK_ROWS,
+    cost: str = "each a dense eigenvalue problem",
+) -> str:
+    """Why the largest of ``blocks`` has more than ``limit`` rows (``""`` when none has);
+    ``cost`` says what a block costs."""
     w = design.agent.A.shape[0] + design.controller().n_c
     largest = max(len(b.iota) for b in blocks)
-    if largest * w <= MAX_BLOCK_ROWS:
+    if largest * w <= limit:
         return ""
     return (
         f"`network` has a strongly connected component of {largest} agents: its block of "
-        f"the loop's matrix has {largest * w} rows, above {MAX_BLOCK_ROWS} (each a dense "
-        "eigenvalue problem); use a network whose cycles join fewer agents"
+        f"the loop's matrix has {largest * w} rows, above {limit} ({cost}); use a network "
+        "whose cycles join fewer agents"
     )
+
+
+def assemble(
+    plant: NDArray[np.float64], rows: tuple[Any, ...], block: _Block, late: str = ""
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A block of the linear-regime loop from its agents' parts: ``plant`` acting on
+    ``x - x_r``, and per controller (non-root, root) the products ``(feed, CC, own, DX)``
+    that take ``x_c`` to the plant, ``C x`` into ``ζ̄``, ``x_c`` into its own derivative
+    or update, and ``ξ`` into ``ζ̂``. Returns ``(now, delayed)``: with ``late`` empty one
+    matrix twice, the whole block; with ``"input"`` the feed, with ``"communication"``
+    the network's terms (``Σ_j a_ij (·_i - ·_j)``, not ``ι_i``'s) are in ``delayed``."""
+    n = plant.shape[0]
+    w = n + rows[0][2].shape[0]
+    k = len(block.iota)
+    now = np.zeros((k * w, k * w))
+    delayed = np.zeros_like(now) if late else now
+    feed = delayed if late == "input" else now
+    net = delayed if late == "communication" else now
+    for a in range(k):
+        ff, CC, own, DX = rows[int(block.iota[a] > 0.0)]
+        r, rc = slice(a * w, a * w + n), slice(a * w + n, (a + 1) * w)
+        now[r, r] = plant
+        feed[r, rc] += ff
+        now[rc, r] += block.iota[a] * CC
+        net[rc, r] += block.in_degree[a] * CC
+        now[rc, rc] += own
+        net[rc, rc] += block.in_degree[a] * DX
+        for b in np.flatnonzero(block.inside[a]):
+            weight = block.inside[a, b]
+            net[rc, b * w : b * w + n] -= weight * CC
+            net[rc, b * w + n : (b + 1) * w] -= weight * DX
+    return now, delayed
 
 
 def _parts(design: Design, period: float) -> tuple[Any, ...]:
@@ -115,23 +153,7 @@ def _parts(design: Design, period: float) -> tuple[Any, ...]:
 def _matrix(parts: tuple[Any, ...], block: _Block) -> NDArray[np.float64]:
     """The block of ``M(h)``: its agents' ``(x - x_r, x_c)`` over one period (an agent
     outside every cycle stands for all agents of its ``ι`` and in-degree)."""
-    P, rows = parts
-    n = P.shape[0]
-    w = n + rows[0][2].shape[0]
-    k = len(block.iota)
-    M = np.zeros((k * w, k * w))
-    for a in range(k):
-        GF, CC, own, DX = rows[int(block.iota[a] > 0.0)]
-        r, rc = slice(a * w, a * w + n), slice(a * w + n, (a + 1) * w)
-        M[r, r] = P
-        M[r, rc] = GF
-        M[rc, r] = (block.iota[a] + block.in_degree[a]) * CC
-        M[rc, rc] = own + block.in_degree[a] * DX
-        for b in np.flatnonzero(block.inside[a]):
-            weight = block.inside[a, b]
-            M[rc, b * w : b * w + n] -= weight * CC
-            M[rc, b * w + n : (b + 1) * w] -= weight * DX
-    return M
+    return assemble(parts[0], parts[1], block)[0]
 
 
 def _radii(design: Design, blocks: Sequence[_Block], period: float) -> NDArray[np.float64]:

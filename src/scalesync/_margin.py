@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ._design import Design
+from ._linear_delay import smallest_linear_delay_margin
 from ._linear_margin import smallest_linear_margin
 from ._margin_result import Margin, MarginRow
 from ._margin_store import RunStore, identity
@@ -145,6 +146,17 @@ def _failure(
             order.insert(0, s)
             return what
     return ""
+
+
+def _linear_bound(design: Design, nets: list[Any], parameter: str, sampling: Any) -> float:
+    """The smallest linear-regime margin of ``nets`` for ``parameter``: the sampling
+    period's, or a continuous loop's delay (``nan`` for a link failure, for sampled
+    controllers' delays, and where a network's cycles join too many agents)."""
+    if parameter == "sampling_period":
+        return smallest_linear_margin(design, nets)
+    if parameter.endswith("_delay") and sampling is None:
+        return smallest_linear_delay_margin(design, nets, parameter.removesuffix("_delay"))
+    return math.nan
 
 
 def margin(
@@ -284,7 +296,6 @@ def margin(
                           ic_size=list(ic_size), options=extra, sampling=sampling,
                           family_params=params, level=LEVEL)  # fmt: skip
         runs = RunStore(store, search)
-    clocks_free = parameter == "sampling_period"  # a common clock of the searched period
     began = time.perf_counter()
     rows = []
     for f_index, fam in enumerate(families):
@@ -304,9 +315,7 @@ def margin(
                             where=(f_index, fam, N), order=list(range(seeds)))  # fmt: skip
             lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
-            linear = (
-                smallest_linear_margin(design, [c[0] for c in cases]) if clocks_free else math.nan
-            )
+            linear = _linear_bound(design, [c[0] for c in cases], parameter, sampling)
             row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0],
                             degree, linear)  # fmt: skip
             rows.append(row)

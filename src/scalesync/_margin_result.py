@@ -38,10 +38,12 @@ class MarginRow:
         The largest ``ℓ̄_ii`` (weighted in-degree plus ``ι_i``) over the seeds' networks:
         what sets a sampling-period margin (see docs/deployment.md).
     linear : float
-        For the sampling period: the smallest :func:`scalesync.linear_sampling_margin`
-        over the seeds' networks, the margin of the loop while nothing saturates (``nan``
-        for the other parameters, and where a network's cycles join too many agents for
-        it). ``value`` is at most about this; below it, the saturation sets the margin.
+        The margin of the loop while nothing saturates, the smallest over the seeds'
+        networks: :func:`scalesync.linear_sampling_margin` for the sampling period,
+        :func:`scalesync.linear_delay_margin` for a delay of continuous controllers
+        (``nan`` for a link failure, for sampled controllers' delays, and where a
+        network's cycles join too many agents for it). ``value`` is at most about this;
+        below it, the saturation sets the margin.
     """
 
     family: str
@@ -93,7 +95,7 @@ class Margin:
 
     def table(self) -> str:
         """The margins as a Markdown table."""
-        linear = self.parameter == "sampling_period"
+        linear = any(not np.isnan(r.linear) for r in self.rows)
         lines = [
             f"| family | N | max ℓ̄_ii | {self.parameter} margin | fails at | past it |"
             + (" linear regime |" if linear else ""),
@@ -107,9 +109,9 @@ class Margin:
         return "\n".join(lines)
 
     def plot(self, ax: Any = None) -> Any:
-        """Margin against ``N`` per family (log-log): a scale-free margin is flat. For the
-        sampling period, each family's linear-regime margin (:attr:`MarginRow.linear`)
-        is drawn dashed in the same colour, where it is known."""
+        """Margin against ``N`` per family (log-log): a scale-free margin is flat. Each
+        family's linear-regime margin (:attr:`MarginRow.linear`) is drawn dashed in the
+        same colour, where it is known."""
         if ax is None:
             from .plotting import _pyplot
 

@@ -1,0 +1,233 @@
+"""``linear_delay_margin``: the delay at which the linear-regime loop is lost.
+
+While no input saturates, the loop with a uniform input delay or a uniform communication
+delay ``τ`` (see :class:`scalesync.Delay` for what each delays) is the linear delay
+equation ``z' = A_0 z + A_1 z(t - τ)`` in ``z_i = (x_i - x_r, x_c,i)``. Both matrices
+reach agent ``j`` from agent ``i``'s rows only over a link ``j → i``, so its
+characteristic matrix ``s I - A_0 - A_1 e^{-sτ}`` is block triangular in the network's
+strongly connected components, and its roots are those of the diagonal blocks: the
+blocks of :func:`scalesync.linear_sampling_margin` (one per ``(ι_i, in-degree)`` outside
+every cycle, one per cycle-carrying component). On a network without cycles the margin
+depends on the in-degrees present, not on ``N``.
+
+A block's margin is the smallest delay at which it has a characteristic root on the
+imaginary axis. The undelayed block is stable, and the roots of a retarded equation move
+continuously with ``τ`` and none come from infinity, so it is stable for every smaller
+delay. A root ``s = jω`` with ``z = e^{-jωτ}`` makes ``jω`` an eigenvalue of
+``A_0 + z A_1`` and ``-jω`` one of ``A_0 + z̄ A_1`` (real matrices), so
+``(A_0 + z A_1) ⊕ (A_0 + z^{-1} A_1)`` is singular: a quadratic eigenvalue problem in
+``z`` of dimension ``rows²`` (Chen, Gu and Nett, 1995). Its solutions on the unit circle
+give every crossing frequency ``ω`` and the delays ``(-arg z + 2πk)/ω`` at which a root
+sits at ``jω``; each is then refined to machine accuracy on ``A_0 + e^{-jθ} A_1``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import linalg, optimize
+
+from ._design import Design
+from ._linear_margin import _Block, assemble, diagonal_blocks, too_large
+from ._network import Network
+
+__all__ = ["LinearDelayMargin", "linear_delay_margin"]
+
+Array = NDArray[np.float64]
+
+KINDS = ("input", "communication")
+#: The largest block: its quadratic eigenvalue problem has ``2 rows²`` eigenvalues (a
+#: second at 21 rows, some 15 seconds at 30).
+MAX_DELAY_ROWS = 30
+#: A solution ``z`` of the quadratic problem within this of the unit circle, and an
+#: eigenvalue of ``A_0 + z A_1`` within this (relative to the block's scale) of the
+#: imaginary axis, is a candidate crossing.
+UNIT_TOL, AXIS_TOL = 1e-6, 1e-6
+#: Eigenvalues this close (relative to the block's scale) are one cluster.
+CLUSTER = 1e-6
+
+
+@dataclass(frozen=True)
+class LinearDelayMargin:
+    """The linear-regime delay margin of one design on one network.
+
+    Attributes
+    ----------
+    delay : float
+        ``τ*``: the smallest uniform delay (of ``kind``) at which the linear-regime loop
+        has a characteristic root on the imaginary axis; below it small disagreements die
+        out (``inf``: none at any delay; 0: the undelayed loop is not stable, e.g. an
+        agent the root set never reaches). The saturated loop may need a shorter delay
+        from large disagreements (see :func:`scalesync.margin`).
+    frequency : float
+        ``ω*``: the root ``jω*`` at ``τ*``, the angular frequency at which the loop
+        starts to oscillate (``nan`` when ``delay`` is ``inf`` or 0).
+    kind : {"input", "communication"}
+        Which delay.
+    agents : tuple of int
+        The agents whose diagonal block has that root (every agent of that ``ι`` and
+        in-degree, or of that strongly connected component); empty for ``inf``.
+    in_degree : float
+        Their largest ``ℓ̄_ii = ι_i + Σ_j a_ij`` (``nan`` for ``inf``).
+    blocks : int
+        How many distinct diagonal blocks were computed.
+    """
+
+    delay: float
+    frequency: float
+    kind: str
+    agents: tuple[int, ...] = field(repr=False)
+    in_degree: float
+    blocks: int
+
+
+def _parts(design: Design) -> tuple[Array, tuple[tuple[Array, ...], ...]]:
+    """The continuous loop's pieces for :func:`._linear_margin.assemble`: ``A``, and per
+    controller (non-root, root) ``B F_c``, ``C_c C``, ``A_c + B_c F_c`` and
+    ``D_c (H_c + E_c F_c)``."""
+    A, B, C = design.agent.A, design.agent.B, design.agent.C
+    rows = []
+    for root in (False, True):
+        c = design.controller(root=root)
+        rows.append((B @ c.F_c, c.C_c @ C, c.A_c + c.B_c @ c.F_c,
+                     c.D_c @ (c.H_c + c.E_c @ c.F_c)))  # fmt: skip
+    return A, tuple(rows)
+
+
+def _unimodular(A0: Array, A1: Array) -> NDArray[np.complex128]:
+    """The solutions ``z`` (normalised to ``|z| = 1``) near the unit circle of
+    ``det((A_0 + z A_1) ⊕ (A_0 + z^{-1} A_1)) = 0``, times ``z``: the quadratic
+    ``K_0 + z K_1 + z² K_2`` with ``K_0 = I ⊗ A_1``, ``K_1 = A_0 ⊕ A_0``,
+    ``K_2 = A_1 ⊗ I``, linearised as a generalised eigenvalue problem."""
+    r = A0.shape[0]
+    eye, q = np.eye(r), r * r
+    K0, K1, K2 = np.kron(eye, A1), np.kron(A0, eye) + np.kron(eye, A0), np.kron(A1, eye)
+    zero, one = np.zeros((q, q)), np.eye(q)
+    pencil_a = np.block([[zero, one], [K0, K1]])
+    pencil_b = np.block([[one, zero], [zero, -K2]])
+    alpha, beta = linalg.eig(pencil_a, pencil_b, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-12 * np.abs(alpha)
+    z = alpha[finite] / beta[finite]
+    z = z[np.abs(np.abs(z) - 1.0) < UNIT_TOL]
+    return np.asarray(z / np.abs(z), dtype=np.complex128)
+
+
+def _refine(A0: Array, A1: Array, theta: float, omega: float) -> tuple[float, float]:
+    """The crossing near ``(θ, ω)`` to machine accuracy: where the eigenvalues of
+    ``A_0 + e^{-jθ} A_1`` nearest ``jω`` have zero real part (Brent's method in ``θ``).
+    A multiple eigenvalue (a mode repeated along a chain of couplings) is computed only
+    to about the square root of the rounding, so the cluster's mean is used, which is
+    accurate. The candidate itself when no sign change brackets it."""
+    scale = float(np.abs(A0).max() + np.abs(A1).max())
+
+    def nearest(t: float) -> complex:
+        lam = linalg.eigvals(A0 + np.exp(-1j * t) * A1)
+        near = lam[np.argmin(np.abs(lam - 1j * omega))]
+        return complex(lam[np.abs(lam - near) <= CLUSTER * scale].mean())
+
+    for width in (1e-6, 1e-4):
+        lo, hi = theta - width * max(theta, 1.0), theta + width * max(theta, 1.0)
+        if nearest(lo).real * nearest(hi).real < 0.0:
+            t = float(optimize.brentq(lambda t: nearest(t).real, lo, hi, xtol=1e-15, rtol=1e-15))
+            return t, float(nearest(t).imag)
+    return theta, omega
+
+
+def block_margin(A0: Array, A1: Array) -> tuple[float, float]:
+    """``(τ*, ω*)`` of ``z' = A_0 z + A_1 z(t - τ)``: the smallest delay with a
+    characteristic root ``jω*`` (``(0, nan)`` when ``A_0 + A_1`` is not stable,
+    ``(inf, nan)`` when no delay gives an imaginary root)."""
+    if linalg.eigvals(A0 + A1).real.max() >= 0.0:
+        return 0.0, math.nan
+    scale = float(np.abs(A0).max() + np.abs(A1).max())
+    best = (math.inf, math.nan)
+    for z in _unimodular(A0, A1):
+        for lam in linalg.eigvals(A0 + z * A1):
+            if abs(lam.real) > AXIS_TOL * scale or lam.imag <= AXIS_TOL * scale:
+                continue
+            theta, omega = _refine(A0, A1, float(-np.angle(z)) % (2 * math.pi), float(lam.imag))
+            if omega > 0.0:
+                best = min(best, (theta / omega, omega))
+    return best
+
+
+def _crossing(design: Design, blocks: Sequence[_Block], kind: str) -> LinearDelayMargin:
+    """:func:`linear_delay_margin` on the diagonal blocks of a network."""
+    plant, rows = _parts(design)
+    found = [(*block_margin(*assemble(plant, rows, b, late=kind)), i)
+             for i, b in enumerate(blocks)]  # fmt: skip
+    delay, omega, i = min(found, key=lambda f: f[0])
+    if math.isinf(delay):
+        return LinearDelayMargin(math.inf, math.nan, kind, (), math.nan, len(blocks))
+    block = blocks[i]
+    top = float(np.max(block.iota + block.in_degree))
+    return LinearDelayMargin(float(delay), float(omega), kind, block.agents, top, len(blocks))
+
+
+def linear_delay_margin(
+    design: Design, network: Network, *, kind: str = "input"
+) -> LinearDelayMargin:
+    """The longest uniform input or communication delay at which the linear-regime loop
+    still synchronizes: the first delay with a characteristic root on the imaginary axis.
+
+    Exact (see the module notes): on a network without cycles it needs one small
+    eigenvalue problem per distinct ``(ι_i, in-degree)``, whatever ``N``. It bounds
+    :func:`scalesync.margin` from above for disagreements that never saturate.
+
+    Parameters
+    ----------
+    design : Design
+    network : Network
+    kind : {"input", "communication"}, default "input"
+        Which delay (as :class:`scalesync.Delay`'s ``input`` or ``communication``; the
+        other is zero).
+
+    Returns
+    -------
+    LinearDelayMargin
+
+    Raises
+    ------
+    ValueError
+        For another ``kind``, or when a strongly connected component of the network has
+        more than ``MAX_DELAY_ROWS`` rows (its agents times ``n + n_c``).
+
+    Examples
+    --------
+    >>> import scalesync as ss
+    >>> d = ss.design(ss.example(1).agent)
+    >>> m = ss.linear_delay_margin(d, ss.networks.path(100), kind="communication")
+    >>> round(m.delay, 6), round(m.frequency, 6)
+    (1.570796, 1.0)
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
+    if not isinstance(network, Network):
+        raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
+    if kind not in KINDS:
+        raise ValueError(f"`kind` must be one of {KINDS}; got {kind!r}")
+    blocks = diagonal_blocks(network)
+    why = too_large(design, blocks, limit=MAX_DELAY_ROWS,
+                    cost="a quadratic eigenvalue problem of twice its rows squared")  # fmt: skip
+    if why:
+        raise ValueError(why)
+    return _crossing(design, blocks, kind)
+
+
+def smallest_linear_delay_margin(design: Design, networks: Sequence[Network], kind: str) -> float:
+    """The smallest :func:`linear_delay_margin` over ``networks`` (``nan`` when one's
+    cycles join too many agents for it). The margin of their blocks together: an agent
+    block of an ``(ι, in-degree)`` that several networks share is computed once."""
+    each = [diagonal_blocks(net) for net in networks]
+    if any(too_large(design, blocks, limit=MAX_DELAY_ROWS) for blocks in each):
+        return math.nan
+    union: dict[object, _Block] = {}
+    for blocks in each:
+        for b in blocks:
+            single = len(b.iota) == 1 and not b.inside.any()
+            union.setdefault((float(b.iota[0]), float(b.in_degree[0])) if single else id(b), b)
+    return _crossing(design, list(union.values()), kind).delay

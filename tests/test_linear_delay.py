@@ -1,0 +1,179 @@
+"""``linear_delay_margin``: the uniform input or communication delay at which the
+linear-regime loop first has a characteristic root on the imaginary axis.
+
+Checked against the whole network's delay equation, built agent by agent from the
+continuous controllers (``conftest.delayed_loop``) and searched here by an independent
+method (a sweep of ``A0 + e^{-jθ} A1`` over the phase), on random models of every class;
+against a closed-form boundary; against the simulator, whose linear-regime error turns
+from decay to growth at the margin; and for the property it rests on: on a network
+without cycles it depends on the in-degrees present, not on ``N``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import scalesync as ss
+from conftest import delayed_loop, random_design
+
+KINDS = ["neutrally_stable", "double_integrator", "mixed"]
+DELAYS = ["input", "communication"]
+
+
+def _weighted(seed):
+    """Four agents, weights drawn apart: a root 0, a cycle 1 <-> 2 fed by 0, and 3
+    outside every cycle, fed by 2 and by 0."""
+    rng = np.random.default_rng(seed)
+    W = np.zeros((4, 4))
+    for i, j in ((1, 0), (1, 2), (2, 1), (3, 2), (3, 0)):
+        W[i, j] = rng.uniform(0.5, 2.0)
+    return ss.Network.from_adjacency(W, roots=[0])
+
+
+def _swept(A0, A1, points=1000):
+    """The smallest delay with an imaginary root of ``z' = A0 z + A1 z(t - τ)``, found
+    without the quadratic eigenvalue problem: a root ``jω`` (``ω > 0``) at delay ``τ``
+    is an eigenvalue of ``A0 + e^{-jθ} A1`` with ``θ = ωτ mod 2π``, so every crossing is
+    a change, over ``θ``, of the number of those eigenvalues right of the axis; each is
+    bisected to 1e-13, and the eigenvalues there within 1e-6 of the axis (relative to
+    the matrices' scale) with ``ω > 0`` give ``τ = θ / ω`` (``inf`` when there is
+    none)."""
+
+    def right(t):
+        lam = np.linalg.eigvals(A0 + np.exp(-1j * t) * A1)
+        return int(np.sum(lam.real > 0.0)), lam
+
+    grid = np.linspace(0.0, 2 * np.pi, points)
+    scale = np.abs(A0).max() + np.abs(A1).max()
+    counts = [right(t)[0] for t in grid]
+    best = np.inf
+    for k in np.flatnonzero(np.diff(counts)):
+        lo, hi = grid[k], grid[k + 1]
+        c_lo = counts[k]
+        while hi - lo > 1e-13:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if right(mid)[0] == c_lo else (lo, mid)
+        lam = right(hi)[1]  # those crossing here (several, for a repeated mode)
+        crossing = lam[(np.abs(lam.real) < 1e-6 * scale) & (lam.imag > 0.0)]
+        if crossing.size:
+            best = min(best, hi / crossing.imag.max())
+    return best
+
+
+@pytest.mark.parametrize("delay", DELAYS)
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("coupling", ["full", "partial"])
+def test_blocks_give_the_whole_loops_first_imaginary_root(kind, coupling, delay):
+    """Random models of every class on a weighted network with a cycle: the margin is the
+    whole loop's first delay with an imaginary root (swept independently, to 1e-6: a
+    repeated mode is computed to about sqrt(eps) in the whole matrix), and at it the
+    whole characteristic matrix is singular (smallest singular value under 1e-9 of its
+    norm)."""
+    seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
+    d = random_design(kind, coupling, seed)
+    net = _weighted(seed)
+    m = ss.linear_delay_margin(d, net, kind=delay)
+    assert m.blocks == 3 and m.kind == delay  # the cycle, and agents 0 and 3
+    A0, A1 = delayed_loop(d, net, delay)
+    assert np.linalg.eigvals(A0 + A1).real.max() < 0.0  # the undelayed loop is stable
+    swept = _swept(A0, A1)
+    if np.isfinite(swept):
+        assert m.delay == pytest.approx(swept, rel=1e-6)
+        s, tau = 1j * m.frequency, m.delay
+        char = s * np.eye(A0.shape[0]) - A0 - A1 * np.exp(-s * tau)
+        sv = np.linalg.svd(char, compute_uv=False)
+        assert sv[-1] <= 1e-9 * sv[0], sv[-1] / sv[0]
+        assert set(m.agents) <= set(range(4)) and m.agents
+        assert m.in_degree == pytest.approx(
+            max(net.expanded_laplacian().diagonal()[list(m.agents)]), rel=1e-12
+        )
+    else:
+        assert np.isinf(m.delay) and m.agents == () and np.isnan(m.frequency)
+
+
+def test_a_closed_form_boundary_to_rounding():
+    """A single integrator (Protocol 1, ρ = c = 1) on a 2-agent path: each mode obeys
+    s² + 2s + e^{-sτ} = 0, with imaginary roots first at ω² = √5 - 2 and
+    τ* = atan2(2ω, ω²)/ω = 2.7425 (the boundary ``margin`` brackets in test_delay)."""
+    w = np.sqrt(np.sqrt(5.0) - 2.0)
+    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
+    m = ss.linear_delay_margin(d, ss.networks.path(2))
+    assert m.delay == pytest.approx(np.arctan2(2 * w, w * w) / w, rel=1e-12)
+    assert m.frequency == pytest.approx(w, rel=1e-12)
+    assert m.agents == (0,) and m.in_degree == 1.0  # the root: ι = 1, no in-links
+
+
+def _envelope(design, net, kind, tau, periods):
+    """The simulated linear-regime loop at ``tau`` (entries of 1e-9-1e-8): its largest
+    disagreement over the second and over the last tenth of ``periods`` periods."""
+    T = periods
+    t = np.linspace(0.0, T, 401)
+    sim = ss.simulate(design, net, t_final=T, seed=0, ic_size=(1e-9, 1e-8), t_eval=t,
+                      delay=ss.Delay(**{kind: tau}), rtol=1e-6, progress=False,
+                      error_estimate=False)  # fmt: skip
+    e = np.abs(sim.x - sim.xr[:, None, :]).max(axis=(1, 2))
+    return e[(t > 0.1 * T) & (t <= 0.2 * T)].max(), e[t > 0.9 * T].max()
+
+
+@pytest.mark.parametrize(("number", "kind"), [(1, "input"), (1, "communication"),
+                                              (2, "input"), (2, "communication")])  # fmt: skip
+def test_the_simulated_loop_turns_at_the_margin(number, kind):
+    """The paper's examples on the paper's 3-agent network (Example 1) or a 3-agent path:
+    simulated (DDE, rtol 1e-6) from disagreements small enough never to saturate, the
+    error dies out at 0.9 τ* and grows at 1.1 τ* (compared over 40 periods of the
+    crossing frequency: the second tenth of the run against the last)."""
+    d = ss.design(ss.example(number).agent)
+    net = ss.networks.paper_network(1) if number == 1 else ss.networks.path(3)
+    m = ss.linear_delay_margin(d, net, kind=kind)
+    periods = 40 * 2 * np.pi / m.frequency
+    early, late = _envelope(d, net, kind, 0.9 * m.delay, periods)
+    assert late < 0.5 * early, (early, late)
+    early, late = _envelope(d, net, kind, 1.1 * m.delay, periods)
+    assert late > 2.0 * early, (early, late)
+
+
+def test_scale_free_on_paths_and_what_a_root_hears():
+    """On directed paths every non-root agent has in-degree 1: 4 agents and 3000 give the
+    same margin from two blocks. A root alone hears only the reference, which is not
+    delayed: no communication delay destabilises it."""
+    d = ss.design(ss.example(1).agent)
+    for kind in DELAYS:
+        short, long = (ss.linear_delay_margin(d, ss.networks.path(N), kind=kind)
+                       for N in (4, 3000))  # fmt: skip
+        assert short.delay == long.delay and short.blocks == long.blocks == 2
+        assert long.in_degree == 1.0
+    alone = ss.Network.from_adjacency(np.zeros((1, 1)), roots=[0])
+    m = ss.linear_delay_margin(d, alone, kind="communication")
+    assert np.isinf(m.delay) and m.agents == () and np.isnan(m.in_degree)
+    assert 0.0 < ss.linear_delay_margin(d, alone, kind="input").delay < np.inf
+
+
+def test_bad_inputs_are_refused_by_name():
+    d = ss.design(ss.example(1).agent)
+    net = ss.networks.path(3)
+    with pytest.raises(TypeError, match=r"`design` must be a scalesync\.Design"):
+        ss.linear_delay_margin("design", net)
+    with pytest.raises(TypeError, match=r"`network` must be a scalesync\.Network"):
+        ss.linear_delay_margin(d, np.eye(3))
+    with pytest.raises(ValueError, match="`kind` must be one of"):
+        ss.linear_delay_margin(d, net, kind="output")
+    with pytest.raises(ValueError, match=r"component of 10 agents: .* 60 rows, above 30"):
+        ss.linear_delay_margin(d, ss.networks.ring(10))
+
+
+def test_margin_rows_carry_the_linear_delay_bound():
+    """A delay row of continuous controllers reports the smallest linear delay margin of
+    its networks, in its table and dashed in its plot; on the closed-form case above the
+    measured margin is just below it."""
+    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
+    m = ss.margin(d, "input_delay", families=["path"], sizes=[2], seeds=1, rtol=0.5,
+                  progress=False)  # fmt: skip
+    (row,) = m.rows
+    expected = ss.linear_delay_margin(d, ss.networks.path(2)).delay
+    assert row.linear == expected and f" {expected:.4g} |" in m.table()
+    assert row.value <= expected
+    pytest.importorskip("matplotlib")
+    lines = m.plot().lines
+    assert [ln.get_label() for ln in lines] == ["path", "path, linear regime"]
+    assert list(lines[1].get_ydata()) == [expected] and lines[1].get_linestyle() == "--"
