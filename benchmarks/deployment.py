@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/deployment.py OUT [cost] [margins1] [margins2] [delaycost]
                                         [delays1] [delays2] [sampleddelays1] [linear]
-                                        [large[=KEY,...]] [figures]
+                                        [lineardelay] [large[=KEY,...]] [figures]
 
 ``cost``: N = 10⁵ agents (Example 1, partial-state, scale-free network, seed 0, initial
 entries of size 1-10), t in [0, 30]: the continuous loop with the default method and
@@ -35,6 +35,9 @@ not 1e-10).
 each in-degree 1-7 (and a root alone), and on each family's network of seed 0 at N = 10,
 100 and 1000; and Example 2 sampled at h = 0.08, past its margin and below its linear one,
 from small and from large initial states.
+
+``lineardelay``: :func:`scalesync.linear_delay_margin` (input and communication delays,
+with the crossing frequency) of the same cases.
 
 ``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
 delay margins, and Example 1's delay margins (``LARGE``). Each family is searched alone
@@ -243,37 +246,64 @@ def large(res: dict, path: Path, only: tuple[str, ...] = ()) -> None:
             path.write_text(json.dumps(res, indent=2))
 
 
-def linear() -> dict:
-    """:func:`scalesync.linear_sampling_margin` of Examples 1 and 2 (default designs): for a
-    root alone, for one agent fed by ``d`` roots (in-degree ``d`` = 1-7, unit weights), and
-    on each family's network of seed 0 at N = 10, 100 and 1000."""
+def _linear_cases(margin, missing: object = float("nan")) -> dict:
+    """``margin(design, network)`` of Examples 1 and 2 (default designs): for a root
+    alone, for one agent fed by ``d`` roots (in-degree ``d`` = 1-7, unit weights), and on
+    each family's network of seed 0 at N = 10, 100 and 1000 (``missing`` where a component
+    with cycles is too large for it)."""
     import scalesync as ss
     from scalesync._campaign._families import FAMILIES as BUILDERS
 
     out = {}
     for number in (1, 2):
         d = ss.design(ss.example(number).agent)
-        rows = {"root": ss.linear_sampling_margin(
-            d, ss.Network.from_adjacency(np.zeros((1, 1)), roots=[0])).period}  # fmt: skip
+        rows = {"root": margin(d, ss.Network.from_adjacency(np.zeros((1, 1)), roots=[0]))}
         for degree in range(1, 8):
             W = np.zeros((degree + 1, degree + 1))
             W[degree, :degree] = 1.0
             net = ss.Network.from_adjacency(W, roots=range(degree))
-            rows[f"in-degree {degree}"] = ss.linear_sampling_margin(d, net).period
+            rows[f"in-degree {degree}"] = margin(d, net)
         for family in FAMILIES:
             for size in (10, 100, 1000):
                 net = BUILDERS[family].build(size, 0, {})
                 began = time.perf_counter()
                 try:
-                    value = ss.linear_sampling_margin(d, net).period
+                    value = margin(d, net)
                 except ValueError:  # a component with cycles too large for it
-                    value = float("nan")
+                    value = missing
                 rows[f"{family} {size}"] = value
-                print(f"Example {number}, {family} N={size}: {value:.4g} "
+                print(f"Example {number}, {family} N={size}: {value} "
                       f"({time.perf_counter() - began:.1f} s)", flush=True)  # fmt: skip
         out[str(number)] = rows
+    return out
+
+
+def linear() -> dict:
+    """:func:`scalesync.linear_sampling_margin` of Examples 1 and 2 (see
+    :func:`_linear_cases`), and Example 2 sampled past its margin."""
+    import scalesync as ss
+
+    out = _linear_cases(lambda d, net: ss.linear_sampling_margin(d, net).period)
     out["saturated"] = _saturated_past_the_margin()
     return out
+
+
+def linear_delay() -> dict:
+    """:func:`scalesync.linear_delay_margin` of Examples 1 and 2, input and communication
+    delays (see :func:`_linear_cases`): each case's ``[delay, frequency]``; ``nan`` where
+    a margin row would leave the bound out (a component with a root over 30 rows, or
+    blocks too costly)."""
+    import scalesync as ss
+    from scalesync._linear_delay import smallest_linear_delay_margin
+
+    def both(d, net):
+        if np.isnan(smallest_linear_delay_margin(d, [net], "input")):
+            raise ValueError("too costly for a margin row")  # as ``margin`` leaves it out
+        return {kind: [(m := ss.linear_delay_margin(d, net, kind=kind)).delay, m.frequency]
+                for kind in ("input", "communication")}  # fmt: skip
+
+    nan = [float("nan")] * 2
+    return _linear_cases(both, missing={"input": nan, "communication": nan})
 
 
 def _saturated_past_the_margin() -> dict:
@@ -412,6 +442,21 @@ def _summary(res: dict) -> str:
                   f"{v['error0']:.3g} → {v['error']:.3g}, max |u| {v['max_u']:.3g}"
                   for size, v in r["saturated"].items()]  # fmt: skip
         lines.append("")
+    if "lineardelay" in res:
+        r = res["lineardelay"]
+        lines += [
+            f"## Linear-regime delay margins ({r['date']})",
+            "",
+            "`ss.linear_delay_margin`, default designs: τ* (crossing frequency ω*).",
+            "",
+            "| case | Ex. 1 input | Ex. 1 communication | Ex. 2 input | Ex. 2 communication |",
+            "|---|---|---|---|---|",
+        ]
+        for case in r["1"]:
+            cells = [r[k][case][kind] for k in ("1", "2") for kind in ("input", "communication")]
+            shown = " | ".join(f"{t:.4g} ({w:.3g})" for t, w in cells)
+            lines.append(f"| {case} | {shown} |")
+        lines.append("")
     for number in (1, 2):
         key = f"margins{number}"
         if key in res:
@@ -509,6 +554,8 @@ def main(argv: list[str]) -> None:
             value = delay_margins(int(case[-1]))
         elif case == "linear":
             value = linear()
+        elif case == "lineardelay":
+            value = linear_delay()
         elif case == "sampleddelays1":
             value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
         elif case.partition("=")[0] == "large":
@@ -523,7 +570,7 @@ def main(argv: list[str]) -> None:
         else:
             raise SystemExit(
                 f"unknown case {case!r}: cost, margins1, margins2, delaycost, delays1, delays2, "
-                "sampleddelays1, linear, large[=KEY,...], figures"
+                "sampleddelays1, linear, lineardelay, large[=KEY,...], figures"
             )
         value["date"] = time.strftime("%Y-%m-%d")
         res[case] = value

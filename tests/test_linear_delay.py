@@ -31,6 +31,18 @@ def _weighted(seed):
     return ss.Network.from_adjacency(W, roots=[0])
 
 
+def _ring_fed(k, seed):
+    """A root 0 feeding a directed cycle 1 -> 2 -> ... -> k -> 1 with a chord 1 -> 3, weights
+    drawn apart: one component of ``k`` agents without a root, whose Laplacian has complex
+    eigenvalues."""
+    rng = np.random.default_rng(seed)
+    W = np.zeros((k + 1, k + 1))
+    for i in range(1, k + 1):
+        W[i % k + 1, i] = rng.uniform(0.5, 2.0)
+    W[1, 0], W[3, 1] = rng.uniform(0.5, 2.0, size=2)
+    return ss.Network.from_adjacency(W, roots=[0])
+
+
 def _swept(A0, A1, points=1000):
     """The smallest delay with an imaginary root of ``z' = A0 z + A1 z(t - τ)``, found
     without the quadratic eigenvalue problem: a root ``jω`` (``ω > 0``) at delay ``τ``
@@ -64,17 +76,25 @@ def _swept(A0, A1, points=1000):
 @pytest.mark.parametrize("delay", DELAYS)
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("coupling", ["full", "partial"])
-def test_blocks_give_the_whole_loops_first_imaginary_root(kind, coupling, delay):
-    """Random models of every class on a weighted network with a cycle: the margin is the
-    whole loop's first delay with an imaginary root (swept independently, to 1e-6: a
-    repeated mode is computed to about sqrt(eps) in the whole matrix), and at it the
-    whole characteristic matrix is singular (smallest singular value under 1e-9 of its
-    norm)."""
+@pytest.mark.parametrize("shape", ["cycle", "ring"])
+def test_blocks_give_the_whole_loops_first_imaginary_root(shape, kind, coupling, delay):
+    """Random models of every class on a weighted network with a cycle of two agents (one
+    dense block) or with a ring of more than 30 rows without a root (taken by its
+    Laplacian's modes, complex ones among them): the margin is the whole loop's first
+    delay with an imaginary root (swept independently, to 1e-6: a repeated mode is
+    computed to about sqrt(eps) in the whole matrix), and at it the whole characteristic
+    matrix is singular (smallest singular value under 1e-9 of its norm)."""
     seed = {"neutrally_stable": 3, "double_integrator": 5, "mixed": 17}[kind]
     d = random_design(kind, coupling, seed)
-    net = _weighted(seed)
+    w = d.agent.n + d.controller().n_c
+    if shape == "cycle":
+        net, blocks, agents = _weighted(seed), 3, 4  # the cycle, and agents 0 and 3
+    else:
+        k = max(3, 30 // w + 1)
+        assert k * w > 30  # above the largest dense block: the modes are used
+        net, blocks, agents = _ring_fed(k, seed), 2, k + 1
     m = ss.linear_delay_margin(d, net, kind=delay)
-    assert m.blocks == 3 and m.kind == delay  # the cycle, and agents 0 and 3
+    assert m.blocks == blocks and m.kind == delay
     A0, A1 = delayed_loop(d, net, delay)
     assert np.linalg.eigvals(A0 + A1).real.max() < 0.0  # the undelayed loop is stable
     swept = _swept(A0, A1)
@@ -84,7 +104,7 @@ def test_blocks_give_the_whole_loops_first_imaginary_root(kind, coupling, delay)
         char = s * np.eye(A0.shape[0]) - A0 - A1 * np.exp(-s * tau)
         sv = np.linalg.svd(char, compute_uv=False)
         assert sv[-1] <= 1e-9 * sv[0], sv[-1] / sv[0]
-        assert set(m.agents) <= set(range(4)) and m.agents
+        assert set(m.agents) <= set(range(agents)) and m.agents
         assert m.in_degree == pytest.approx(
             max(net.expanded_laplacian().diagonal()[list(m.agents)]), rel=1e-12
         )

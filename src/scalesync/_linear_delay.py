@@ -19,6 +19,14 @@ delay. A root ``s = jω`` with ``z = e^{-jωτ}`` makes ``jω`` an eigenvalue of
 ``z`` of dimension ``rows²`` (Chen, Gu and Nett, 1995). Its solutions on the unit circle
 give every crossing frequency ``ω`` and the delays ``(-arg z + 2πk)/ω`` at which a root
 sits at ``jω``; each is then refined to machine accuracy on ``A_0 + e^{-jθ} A_1``.
+
+That costs ``(2 rows²)³``, so it is used on blocks of up to ``MAX_DELAY_ROWS`` rows. A
+larger component without a root is taken mode by mode: its matrices are
+``I ⊗ X + L_c ⊗ E`` in its Laplacian ``L_c``, block triangular under ``L_c``'s Schur
+vectors, so its roots are those of ``X + μ E`` over the eigenvalues ``μ`` of ``L_c``
+(complex for directed cycles): one agent block of in-degree ``μ`` each, the paper's own
+decomposition. A larger component with a root in it (whose controller differs) is
+refused.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +47,7 @@ from ._network import Network
 __all__ = ["LinearDelayMargin", "linear_delay_margin"]
 
 Array = NDArray[np.float64]
+CArray = NDArray[np.complexfloating[Any, Any]] | Array
 
 KINDS = ("input", "communication")
 #: The largest block: its quadratic eigenvalue problem has ``2 rows²`` eigenvalues (a
@@ -49,6 +59,11 @@ MAX_DELAY_ROWS = 30
 UNIT_TOL, AXIS_TOL = 1e-6, 1e-6
 #: Eigenvalues this close (relative to the block's scale) are one cluster.
 CLUSTER = 1e-6
+#: A margin row (:func:`scalesync.margin`) carries the bound only when its networks'
+#: blocks cost at most about this many flops (some twenty seconds here): Example 1 on a
+#: 1000-agent random tree takes a few seconds, Example 2's 57 modes on a 100-agent one
+#: minutes.
+ROW_WORK = 2e10
 
 
 @dataclass(frozen=True)
@@ -98,14 +113,18 @@ def _parts(design: Design) -> tuple[Array, tuple[tuple[Array, ...], ...]]:
     return A, tuple(rows)
 
 
-def _unimodular(A0: Array, A1: Array) -> NDArray[np.complex128]:
+def _unimodular(A0: CArray, A1: CArray) -> CArray:
     """The solutions ``z`` (normalised to ``|z| = 1``) near the unit circle of
-    ``det((A_0 + z A_1) ⊕ (A_0 + z^{-1} A_1)) = 0``, times ``z``: the quadratic
-    ``K_0 + z K_1 + z² K_2`` with ``K_0 = I ⊗ A_1``, ``K_1 = A_0 ⊕ A_0``,
-    ``K_2 = A_1 ⊗ I``, linearised as a generalised eigenvalue problem."""
+    ``det((A_0 + z A_1) ⊕ (Ā_0 + z^{-1} Ā_1)) = 0``, times ``z``: the quadratic
+    ``K_0 + z K_1 + z² K_2`` with ``K_0 = I ⊗ Ā_1``, ``K_1 = A_0 ⊗ I + I ⊗ Ā_0``,
+    ``K_2 = A_1 ⊗ I``, linearised as a generalised eigenvalue problem (the bar is the
+    complex conjugate: a root ``jω`` of ``A_0 + z A_1`` is one ``-jω`` of
+    ``Ā_0 + z̄ Ā_1``)."""
     r = A0.shape[0]
     eye, q = np.eye(r), r * r
-    K0, K1, K2 = np.kron(eye, A1), np.kron(A0, eye) + np.kron(eye, A0), np.kron(A1, eye)
+    K0 = np.kron(eye, A1.conj())
+    K1 = np.kron(A0, eye) + np.kron(eye, A0.conj())
+    K2 = np.kron(A1, eye)
     zero, one = np.zeros((q, q)), np.eye(q)
     pencil_a = np.block([[zero, one], [K0, K1]])
     pencil_b = np.block([[one, zero], [zero, -K2]])
@@ -116,7 +135,7 @@ def _unimodular(A0: Array, A1: Array) -> NDArray[np.complex128]:
     return np.asarray(z / np.abs(z), dtype=np.complex128)
 
 
-def _refine(A0: Array, A1: Array, theta: float, omega: float) -> tuple[float, float]:
+def _refine(A0: CArray, A1: CArray, theta: float, omega: float) -> tuple[float, float]:
     """The crossing near ``(θ, ω)`` to machine accuracy: where the eigenvalues of
     ``A_0 + e^{-jθ} A_1`` nearest ``jω`` have zero real part (Brent's method in ``θ``).
     A multiple eigenvalue (a mode repeated along a chain of couplings) is computed only
@@ -137,35 +156,68 @@ def _refine(A0: Array, A1: Array, theta: float, omega: float) -> tuple[float, fl
     return theta, omega
 
 
-def block_margin(A0: Array, A1: Array) -> tuple[float, float]:
-    """``(τ*, ω*)`` of ``z' = A_0 z + A_1 z(t - τ)``: the smallest delay with a
-    characteristic root ``jω*`` (``(0, nan)`` when ``A_0 + A_1`` is not stable,
-    ``(inf, nan)`` when no delay gives an imaginary root)."""
+def block_margin(A0: CArray, A1: CArray) -> tuple[float, float]:
+    """``(τ*, ω*)`` of ``z' = A_0 z + A_1 z(t - τ)`` (real or complex matrices): the
+    smallest delay with a characteristic root ``±jω*`` (``(0, nan)`` when ``A_0 + A_1``
+    is not stable, ``(inf, nan)`` when no delay gives an imaginary root)."""
     if linalg.eigvals(A0 + A1).real.max() >= 0.0:
         return 0.0, math.nan
     scale = float(np.abs(A0).max() + np.abs(A1).max())
     best = (math.inf, math.nan)
+    two_pi = 2 * math.pi
     for z in _unimodular(A0, A1):
         for lam in linalg.eigvals(A0 + z * A1):
-            if abs(lam.real) > AXIS_TOL * scale or lam.imag <= AXIS_TOL * scale:
+            if abs(lam.real) > AXIS_TOL * scale or abs(lam.imag) <= AXIS_TOL * scale:
                 continue
-            theta, omega = _refine(A0, A1, float(-np.angle(z)) % (2 * math.pi), float(lam.imag))
-            if omega > 0.0:
-                best = min(best, (theta / omega, omega))
+            # z = e^{-jθ} with θ = ωτ mod 2π
+            theta, omega = _refine(A0, A1, float(-np.angle(z)) % two_pi, float(lam.imag))
+            if omega != 0.0:
+                best = min(best, ((theta if omega > 0 else two_pi - theta) / abs(omega),
+                                  abs(omega)))  # fmt: skip
     return best
 
 
+def _modes(block: _Block) -> list[_Block]:
+    """A component without a root as one block per eigenvalue ``μ`` of its Laplacian
+    ``L_c`` (in-degrees less the links inside it): its matrices are ``I ⊗ X + L_c ⊗ E``
+    (``X`` an agent's own loop, ``E`` what its differences feed), block triangular under
+    the Schur vectors of ``L_c`` with diagonal blocks ``X + μ E``: an agent block of
+    in-degree ``μ``. Of each conjugate pair one (their roots are conjugate); repeated
+    eigenvalues once."""
+    Lc = np.diag(block.in_degree) - block.inside
+    mu = np.diag(linalg.schur(Lc, output="complex")[0])
+    mu = mu[mu.imag >= -1e-12 * max(1.0, float(np.abs(mu).max()))]
+    distinct = np.unique(np.round(mu, 12))
+    return [_Block(block.agents, np.zeros(1), np.array([m]), np.zeros((1, 1))) for m in distinct]
+
+
 def _crossing(design: Design, blocks: Sequence[_Block], kind: str) -> LinearDelayMargin:
-    """:func:`linear_delay_margin` on the diagonal blocks of a network."""
+    """:func:`linear_delay_margin` on the diagonal blocks of a network: a block of more
+    than ``MAX_DELAY_ROWS`` rows is a component without a root, taken by its modes."""
     plant, rows = _parts(design)
-    found = [(*block_margin(*assemble(plant, rows, b, late=kind)), i)
-             for i, b in enumerate(blocks)]  # fmt: skip
+    w = plant.shape[0] + rows[0][2].shape[0]
+    found = []
+    for i, b in enumerate(blocks):
+        parts = _modes(b) if len(b.iota) * w > MAX_DELAY_ROWS else [b]
+        for part in parts:
+            found.append((*block_margin(*assemble(plant, rows, part, late=kind)), i))
     delay, omega, i = min(found, key=lambda f: f[0])
     if math.isinf(delay):
         return LinearDelayMargin(math.inf, math.nan, kind, (), math.nan, len(blocks))
     block = blocks[i]
     top = float(np.max(block.iota + block.in_degree))
     return LinearDelayMargin(float(delay), float(omega), kind, block.agents, top, len(blocks))
+
+
+def _refused(design: Design, blocks: Sequence[_Block]) -> str:
+    """Why ``blocks`` can't be taken (``""`` when they can): a component with a root and
+    more than ``MAX_DELAY_ROWS`` rows, whose modes do not separate."""
+    rooted = [b for b in blocks if b.iota.any()]
+    if not rooted:
+        return ""
+    return too_large(design, rooted, limit=MAX_DELAY_ROWS,
+                     cost="with a root in it, one quadratic eigenvalue problem of twice its "
+                     "rows squared")  # fmt: skip
 
 
 def linear_delay_margin(
@@ -175,8 +227,9 @@ def linear_delay_margin(
     still synchronizes: the first delay with a characteristic root on the imaginary axis.
 
     Exact (see the module notes): on a network without cycles it needs one small
-    eigenvalue problem per distinct ``(ι_i, in-degree)``, whatever ``N``. It bounds
-    :func:`scalesync.margin` from above for disagreements that never saturate.
+    eigenvalue problem per distinct ``(ι_i, in-degree)``, whatever ``N``, and one per
+    Laplacian eigenvalue of each component with cycles. It bounds :func:`scalesync.margin`
+    from above for disagreements that never saturate.
 
     Parameters
     ----------
@@ -193,8 +246,9 @@ def linear_delay_margin(
     Raises
     ------
     ValueError
-        For another ``kind``, or when a strongly connected component of the network has
-        more than ``MAX_DELAY_ROWS`` rows (its agents times ``n + n_c``).
+        For another ``kind``, or when a strongly connected component of the network that
+        contains a root has more than ``MAX_DELAY_ROWS`` rows (its agents times
+        ``n + n_c``). Larger components without a root are taken mode by mode.
 
     Examples
     --------
@@ -211,23 +265,39 @@ def linear_delay_margin(
     if kind not in KINDS:
         raise ValueError(f"`kind` must be one of {KINDS}; got {kind!r}")
     blocks = diagonal_blocks(network)
-    why = too_large(design, blocks, limit=MAX_DELAY_ROWS,
-                    cost="a quadratic eigenvalue problem of twice its rows squared")  # fmt: skip
+    why = _refused(design, blocks)
     if why:
         raise ValueError(why)
     return _crossing(design, blocks, kind)
 
 
+def _work(design: Design, blocks: Sequence[_Block]) -> float:
+    """About how many flops :func:`_crossing` spends on ``blocks``: ``(2 r²)³`` per
+    quadratic problem of ``r`` rows (complex ones four times that)."""
+    w = design.agent.A.shape[0] + design.controller().n_c
+    total = 0.0
+    for b in blocks:
+        rows = len(b.iota) * w
+        if rows > MAX_DELAY_ROWS:
+            total += 4.0 * len(_modes(b)) * (2.0 * w * w) ** 3
+        else:
+            total += (2.0 * rows * rows) ** 3
+    return total
+
+
 def smallest_linear_delay_margin(design: Design, networks: Sequence[Network], kind: str) -> float:
     """The smallest :func:`linear_delay_margin` over ``networks`` (``nan`` when one's
-    cycles join too many agents for it). The margin of their blocks together: an agent
-    block of an ``(ι, in-degree)`` that several networks share is computed once."""
+    cycles join too many agents for it, or when their blocks would cost more than
+    ``ROW_WORK`` flops). The margin of their blocks together: an agent block of an
+    ``(ι, in-degree)`` that several networks share is computed once."""
     each = [diagonal_blocks(net) for net in networks]
-    if any(too_large(design, blocks, limit=MAX_DELAY_ROWS) for blocks in each):
+    if any(_refused(design, blocks) for blocks in each):
         return math.nan
     union: dict[object, _Block] = {}
     for blocks in each:
         for b in blocks:
             single = len(b.iota) == 1 and not b.inside.any()
             union.setdefault((float(b.iota[0]), float(b.in_degree[0])) if single else id(b), b)
+    if _work(design, list(union.values())) > ROW_WORK:
+        return math.nan
     return _crossing(design, list(union.values()), kind).delay

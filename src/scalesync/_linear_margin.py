@@ -111,7 +111,7 @@ def assemble(
     n = plant.shape[0]
     w = n + rows[0][2].shape[0]
     k = len(block.iota)
-    now = np.zeros((k * w, k * w))
+    now = np.zeros((k * w, k * w), dtype=np.result_type(block.in_degree, np.float64))
     delayed = np.zeros_like(now) if late else now
     feed = delayed if late == "input" else now
     net = delayed if late == "communication" else now
