@@ -288,11 +288,12 @@ def linear() -> dict:
     return out
 
 
-def linear_delay() -> dict:
+def linear_delay(res: dict) -> dict:
     """:func:`scalesync.linear_delay_margin` of Examples 1 and 2, input and communication
     delays (see :func:`_linear_cases`): each case's ``[delay, frequency]``; ``nan`` where
     a margin row would leave the bound out (a component with a root over 30 rows, or
-    blocks too costly)."""
+    blocks too costly); and the bound on every stored delay row's networks
+    (:func:`_row_bounds`)."""
     import scalesync as ss
     from scalesync._linear_delay import smallest_linear_delay_margin
 
@@ -303,7 +304,35 @@ def linear_delay() -> dict:
                 for kind in ("input", "communication")}  # fmt: skip
 
     nan = [float("nan")] * 2
-    return _linear_cases(both, missing={"input": nan, "communication": nan})
+    out = _linear_cases(both, missing={"input": nan, "communication": nan})
+    out["rows"] = _row_bounds(res)
+    return out
+
+
+def _row_bounds(res: dict) -> dict:
+    """The linear delay bound (``MarginRow.linear``) on the networks of every stored delay
+    row of continuous controllers (``delays1``, ``delays2`` and ``large``), rebuilt from
+    their searches' seeds: ``{"example/parameter/family/N": bound}``."""
+    import scalesync as ss
+    from scalesync._linear_delay import smallest_linear_delay_margin
+    from scalesync._margin import search_network
+
+    out = {}
+    for number in (1, 2):
+        d = ss.design(ss.example(number).agent)
+        for parameter in ("input_delay", "communication_delay"):
+            case = res.get(f"delays{number}", {}).get(parameter, {"rows": []})
+            rows = [(r, FAMILIES.index(r["family"])) for r in case["rows"]]
+            rows += [(r, 0) for key, r in res.get("large", {}).items()  # searched alone
+                     if key.startswith(f"{number}/{parameter}/")]  # fmt: skip
+            for r, index in rows:
+                nets = [search_network(r["family"], r["n_agents"], 0, (index, s), {})[0]
+                        for s in range(3)]  # fmt: skip
+                bound = smallest_linear_delay_margin(d, nets, parameter.removesuffix("_delay"))
+                key = f"{number}/{parameter}/{r['family']}/{r['n_agents']}"
+                out[key] = bound
+                print(f"{key}: measured {r['value']:.4g}, linear {bound:.4g}", flush=True)
+    return out
 
 
 def _saturated_past_the_margin() -> dict:
@@ -456,6 +485,10 @@ def _summary(res: dict) -> str:
             cells = [r[k][case][kind] for k in ("1", "2") for kind in ("input", "communication")]
             shown = " | ".join(f"{t:.4g} ({w:.3g})" for t, w in cells)
             lines.append(f"| {case} | {shown} |")
+        lines += ["", "On the stored delay rows' networks (nan: a component with a root over "
+                  "30 rows, or blocks too costly for a margin row):", "",
+                  "| row | linear bound |", "|---|---|"]  # fmt: skip
+        lines += [f"| {key} | {bound:.4g} |" for key, bound in r.get("rows", {}).items()]
         lines.append("")
     for number in (1, 2):
         key = f"margins{number}"
@@ -555,7 +588,7 @@ def main(argv: list[str]) -> None:
         elif case == "linear":
             value = linear()
         elif case == "lineardelay":
-            value = linear_delay()
+            value = linear_delay(res)
         elif case == "sampleddelays1":
             value = delay_margins(1, period=SAMPLED_DELAY_PERIOD)
         elif case.partition("=")[0] == "large":

@@ -148,6 +148,19 @@ def _failure(
     return ""
 
 
+def search_network(
+    family: str, n_agents: int, seed: int, where: tuple[int, int], params: dict[str, Any]
+) -> tuple[Any, int]:
+    """The network and the initial-state seed of one run of a search with ``seed``:
+    ``where`` is the family's index among the searched families and the run's seed."""
+    from ._campaign._families import FAMILIES
+
+    root = np.random.SeedSequence(seed, spawn_key=(where[0], n_agents, where[1]))
+    net_seed, ic_seed = root.spawn(2)
+    net = FAMILIES[family].build(n_agents, net_seed, params)
+    return net, int(ic_seed.generate_state(1)[0])
+
+
 def _linear_bound(design: Design, nets: list[Any], parameter: str, sampling: Any) -> float:
     """The smallest linear-regime margin of ``nets`` for ``parameter``: the sampling
     period's, or a continuous loop's delay (``nan`` for a link failure, for sampled
@@ -302,10 +315,7 @@ def margin(
         for N in sizes_:
             cases = []
             for s in range(seeds):
-                root = np.random.SeedSequence(seed, spawn_key=(f_index, N, s))
-                net_seed, ic_seed = root.spawn(2)
-                net = FAMILIES[fam].build(N, net_seed, params.get(fam, {}))
-                run_seed = int(ic_seed.generate_state(1)[0])
+                net, run_seed = search_network(fam, N, seed, (f_index, s), params.get(fam, {}))
                 cont = simulate(design, net, t_final=1e6, seed=run_seed, until=LEVEL,
                                 ic_size=ic_size, progress=False, error_estimate=False)  # fmt: skip
                 cases.append((net, run_seed, horizon * float(cont.t[-1])))
