@@ -31,6 +31,16 @@ def _weighted(seed):
     return ss.Network.from_adjacency(W, roots=[0])
 
 
+def _rooted(seed):
+    """Five agents, weights drawn apart, two roots: root 0 in a cycle 0 <-> 1, root 4
+    alone, and 2, 3 outside every cycle (2 fed by 1 and 4, 3 by 2)."""
+    rng = np.random.default_rng(seed)
+    W = np.zeros((5, 5))
+    for i, j in ((0, 1), (1, 0), (2, 1), (2, 4), (3, 2)):
+        W[i, j] = rng.uniform(0.5, 2.0)
+    return ss.Network.from_adjacency(W, roots=[0, 4])
+
+
 def _ring_fed(k, seed):
     """A root 0 feeding a directed cycle 1 -> 2 -> ... -> k -> 1 with a chord 1 -> 3, weights
     drawn apart: one component of ``k`` agents without a root, whose Laplacian has complex
@@ -47,40 +57,47 @@ def _swept(A0, A1, points=1000):
     """The smallest delay with an imaginary root of ``z' = A0 z + A1 z(t - τ)``, found
     without the quadratic eigenvalue problem: a root ``jω`` (``ω > 0``) at delay ``τ``
     is an eigenvalue of ``A0 + e^{-jθ} A1`` with ``θ = ωτ mod 2π``, so every crossing is
-    a change, over ``θ``, of the number of those eigenvalues right of the axis; each is
+    a change, over ``θ``, of the number of those eigenvalues right of the axis in the
+    upper half-plane (so that no crossing below cancels it); each is
     bisected to 1e-13, and the eigenvalues there within 1e-6 of the axis (relative to
-    the matrices' scale) with ``ω > 0`` give ``τ = θ / ω`` (``inf`` when there is
+    their size, at least 1) with ``ω > 0`` give ``τ = θ / ω`` (``inf`` when there is
     none)."""
 
-    def right(t):
-        lam = np.linalg.eigvals(A0 + np.exp(-1j * t) * A1)
-        return int(np.sum(lam.real > 0.0)), lam
+    def right(t):  # those in the upper half-plane only: the lower ones' crossings are
+        lam = np.linalg.eigvals(A0 + np.exp(-1j * t) * A1)  # the conjugates' at 2π - θ
+        return int(np.sum((lam.real > 0.0) & (lam.imag > 0.0))), lam
 
     grid = np.linspace(0.0, 2 * np.pi, points)
-    scale = np.abs(A0).max() + np.abs(A1).max()
     counts = [right(t)[0] for t in grid]
     best = np.inf
     for k in np.flatnonzero(np.diff(counts)):
-        lo, hi = grid[k], grid[k + 1]
-        c_lo = counts[k]
-        while hi - lo > 1e-13:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if right(mid)[0] == c_lo else (lo, mid)
-        lam = right(hi)[1]  # those crossing here (several, for a repeated mode)
-        crossing = lam[(np.abs(lam.real) < 1e-6 * scale) & (lam.imag > 0.0)]
-        if crossing.size:
-            best = min(best, hi / crossing.imag.max())
+        start, c_start = grid[k], counts[k]
+        for _ in range(8):  # each change inside the cell, from the left
+            lo, hi = start, grid[k + 1]
+            while hi - lo > 1e-13:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if right(mid)[0] == c_start else (lo, mid)
+            count, lam = right(hi)  # those crossing here (several, for a repeated mode)
+            near = np.abs(lam.real) < 1e-6 * np.maximum(np.abs(lam), 1.0)
+            crossing = lam[near & (lam.imag > 0.0)]
+            if crossing.size:  # the fastest; a repeated root, split by the rounding: its mean
+                top = crossing.imag.max()
+                best = min(best, hi / crossing.imag[crossing.imag > top * (1 - 1e-5)].mean())
+            if count == counts[k + 1] or hi >= grid[k + 1]:
+                break
+            start, c_start = hi, count
     return best
 
 
 @pytest.mark.parametrize("delay", DELAYS)
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("coupling", ["full", "partial"])
-@pytest.mark.parametrize("shape", ["cycle", "ring"])
+@pytest.mark.parametrize("shape", ["cycle", "rooted", "ring"])
 def test_blocks_give_the_whole_loops_first_imaginary_root(shape, kind, coupling, delay):
     """Random models of every class on a weighted network with a cycle of two agents (one
-    dense block) or with a ring of more than 30 rows without a root (taken by its
-    Laplacian's modes, complex ones among them): the margin is the whole loop's first
+    dense block), with two roots one of which is in a cycle, or with a ring of more than
+    30 rows without a root (taken by its Laplacian's modes, complex ones among them):
+    the margin is the whole loop's first
     delay with an imaginary root (swept independently, to 1e-6: a repeated mode is
     computed to about sqrt(eps) in the whole matrix), and at it the whole characteristic
     matrix is singular (smallest singular value under 1e-9 of its norm)."""
@@ -89,6 +106,8 @@ def test_blocks_give_the_whole_loops_first_imaginary_root(shape, kind, coupling,
     w = d.agent.n + d.controller().n_c
     if shape == "cycle":
         net, blocks, agents = _weighted(seed), 3, 4  # the cycle, and agents 0 and 3
+    elif shape == "rooted":
+        net, blocks, agents = _rooted(seed), 4, 5  # the rooted cycle, 2, 3 and 4
     else:
         k = max(3, 30 // w + 1)
         assert k * w > 30  # above the largest dense block: the modes are used
@@ -125,8 +144,8 @@ def test_a_closed_form_boundary_to_rounding():
 
 
 def _envelope(design, net, kind, tau, periods):
-    """The simulated linear-regime loop at ``tau`` (entries of 1e-9-1e-8): its largest
-    disagreement over the second and over the last tenth of ``periods`` periods."""
+    """The simulated linear-regime loop at ``tau`` (entries of 1e-9-1e-8) for ``periods``
+    time units: its largest disagreement over their second and over their last tenth."""
     T = periods
     t = np.linspace(0.0, T, 401)
     sim = ss.simulate(design, net, t_final=T, seed=0, ic_size=(1e-9, 1e-8), t_eval=t,
@@ -141,16 +160,88 @@ def _envelope(design, net, kind, tau, periods):
 def test_the_simulated_loop_turns_at_the_margin(number, kind):
     """The paper's examples on the paper's 3-agent network (Example 1) or a 3-agent path:
     simulated (DDE, rtol 1e-6) from disagreements small enough never to saturate, the
-    error dies out at 0.9 τ* and grows at 1.1 τ* (compared over 40 periods of the
-    crossing frequency: the second tenth of the run against the last)."""
+    error dies out at 0.96 τ* and grows at 1.04 τ*, compared over 80 periods of the
+    crossing frequency, the second tenth of the run against the last (measured ratios:
+    at most 0.31 below, at least 160 above; asked: under 0.6 and over 10). A model that
+    delayed the protocol's own input term would move Example 2's input margin by 8 %."""
     d = ss.design(ss.example(number).agent)
     net = ss.networks.paper_network(1) if number == 1 else ss.networks.path(3)
     m = ss.linear_delay_margin(d, net, kind=kind)
-    periods = 40 * 2 * np.pi / m.frequency
-    early, late = _envelope(d, net, kind, 0.9 * m.delay, periods)
-    assert late < 0.5 * early, (early, late)
-    early, late = _envelope(d, net, kind, 1.1 * m.delay, periods)
-    assert late > 2.0 * early, (early, late)
+    periods = 80 * 2 * np.pi / m.frequency
+    early, late = _envelope(d, net, kind, 0.96 * m.delay, periods)
+    assert late < 0.6 * early, (early, late)
+    early, late = _envelope(d, net, kind, 1.04 * m.delay, periods)
+    assert late > 10.0 * early, (early, late)
+
+
+def _steps(A0, A1, z0, tau, T):
+    """``z' = A0 z + A1 z(t - τ)`` with ``z = z0`` before 0, at ``T``: the method of steps,
+    DOP853 at rtol 1e-12 on each interval of ``τ``, reading the previous one's dense
+    output."""
+    from scipy.integrate import solve_ivp
+
+    z, t0, before = z0, 0.0, None
+    while t0 < T:
+        t1 = min(t0 + tau, T)
+
+        def f(t, y, before=before):
+            return A0 @ y + A1 @ (z0 if before is None else before(t - tau))
+
+        sol = solve_ivp(f, (t0, t1), z, method="DOP853", rtol=1e-12,
+                        atol=1e-14 * np.abs(z0).max(), dense_output=True)  # fmt: skip
+        z, t0, before = sol.y[:, -1], t1, sol.sol
+    return z
+
+
+@pytest.mark.parametrize(("number", "kind"), [(1, "input"), (1, "communication"),
+                                              (2, "input"), (2, "communication")])  # fmt: skip
+def test_the_delay_equation_is_the_simulated_linear_regime(number, kind):
+    """The equation whose roots the margin finds (``conftest.delayed_loop``, the same
+    reading of the delays as the blocks) is the loop the simulator integrates while
+    nothing saturates: from entries of 1e-3 with a constant past (the exosystem at 0),
+    the simulated states at t = 3 equal its method-of-steps solution to 1e-6 of the
+    initial size. Example 1 on the paper's network puts the root in a cycle."""
+    d = ss.design(ss.example(number).agent)
+    net = ss.networks.paper_network(1) if number == 1 else ss.networks.path(3)
+    tau = 0.5 * ss.linear_delay_margin(d, net, kind=kind).delay
+    n, nc, N = d.agent.n, d.controller().n_c, net.n_agents
+    rng = np.random.default_rng(number)
+    x0, c0 = rng.uniform(-1e-3, 1e-3, (N, n)), rng.uniform(-1e-3, 1e-3, (N, nc))
+    T = 3.0
+    sim = ss.simulate(d, net, t_final=T, x0=x0, xr0=np.zeros(n), controller0=c0,
+                      delay=ss.Delay(**{kind: tau}), t_eval=[0.0, T], rtol=1e-10,
+                      progress=False, error_estimate=False)  # fmt: skip
+    assert np.abs(sim.u).max() < 0.5  # below the saturation (at 1)
+    A0, A1 = delayed_loop(d, net, kind)
+    ref = _steps(A0, A1, np.hstack([x0, c0]).ravel(), tau, T).reshape(N, n + nc)
+    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
+    np.testing.assert_allclose(got, ref, atol=1e-6 * 1e-3, rtol=0)
+    assert np.abs(ref - np.hstack([x0, c0])).max() > 1e-2 * 1e-3  # the loop has moved
+
+
+@pytest.mark.parametrize(("number", "weight", "rho"), [(1, 1e6, 1.0), (2, 1e4, 1.0),
+                                                       (1, 1.0, 1e-4)])  # fmt: skip
+def test_a_heavy_link_and_a_low_gain_are_found(number, weight, rho):
+    """A hub's in-degree of 10⁴-10⁶ (one link that heavy) and a low gain (ρ = 1e-4,
+    crossing at ω ≈ 0.01) against the whole loop swept: block entries of 10⁶ next to a
+    crossing of frequency 0.7, and a repeated crossing whose refinement must not move
+    it off the roots. The sweep agrees to 1e-5 (the whole matrix splits that repeated
+    root by about the square root of the rounding, so its count changes over a spread
+    of phases); the characteristic matrix, singular to 1e-9 there, shows the margin is
+    the root itself."""
+    d = ss.design(ss.example(number).agent, rho=rho)
+    if rho == 1.0:
+        W = np.zeros((2, 2))
+        W[1, 0] = weight
+        net = ss.Network.from_adjacency(W, roots=[0])
+    else:
+        net = ss.networks.paper_network(1)
+    m = ss.linear_delay_margin(d, net, kind="input")
+    A0, A1 = delayed_loop(d, net, "input")
+    assert m.delay == pytest.approx(_swept(A0, A1), rel=1e-5)
+    s, tau = 1j * m.frequency, m.delay
+    sv = np.linalg.svd(s * np.eye(A0.shape[0]) - A0 - A1 * np.exp(-s * tau), compute_uv=False)
+    assert sv[-1] <= 1e-9 * sv[0], sv[-1] / sv[0]
 
 
 def test_scale_free_on_paths_and_what_a_root_hears():

@@ -54,11 +54,17 @@ KINDS = ("input", "communication")
 #: second at 21 rows, some 15 seconds at 30).
 MAX_DELAY_ROWS = 30
 #: A solution ``z`` of the quadratic problem within this of the unit circle, and an
-#: eigenvalue of ``A_0 + z A_1`` within this (relative to the block's scale) of the
-#: imaginary axis, is a candidate crossing.
-UNIT_TOL, AXIS_TOL = 1e-6, 1e-6
-#: Eigenvalues this close (relative to the block's scale) are one cluster.
-CLUSTER = 1e-6
+#: eigenvalue ``λ`` of ``A_0 + z A_1`` with ``|Re λ|`` within this of ``max(|λ|, 1)``, is
+#: a candidate crossing (on the balanced block). Each candidate is then kept only where
+#: the characteristic matrix is singular to :data:`RESIDUAL`, so these may be loose.
+UNIT_TOL, AXIS_TOL = 1e-4, 1e-4
+#: A crossing is kept when the smallest singular value of ``jωI - A_0 - A_1 e^{-jωτ}``
+#: is at most this times its largest (a root computed to about the square root of the
+#: rounding, as a repeated one is, passes; a point off the roots does not).
+RESIDUAL = 1e-6
+#: Eigenvalues this close (relative to the balanced block's scale, a few times the square
+#: root of the rounding) are one cluster: a repeated root, split by the rounding.
+CLUSTER = 1e-7
 #: A margin row (:func:`scalesync.margin`) carries the bound only when its networks'
 #: blocks cost at most about this many flops (some twenty seconds here): Example 1 on a
 #: 1000-agent random tree takes a few seconds, Example 2's 57 modes on a 100-agent one
@@ -138,9 +144,9 @@ def _unimodular(A0: CArray, A1: CArray) -> CArray:
 def _refine(A0: CArray, A1: CArray, theta: float, omega: float) -> tuple[float, float]:
     """The crossing near ``(θ, ω)`` to machine accuracy: where the eigenvalues of
     ``A_0 + e^{-jθ} A_1`` nearest ``jω`` have zero real part (Brent's method in ``θ``).
-    A multiple eigenvalue (a mode repeated along a chain of couplings) is computed only
-    to about the square root of the rounding, so the cluster's mean is used, which is
-    accurate. The candidate itself when no sign change brackets it."""
+    A repeated root is computed only to about the square root of the rounding, so the
+    mean of its cluster is used, which is accurate. The candidate itself when no sign
+    change brackets it."""
     scale = float(np.abs(A0).max() + np.abs(A1).max())
 
     def nearest(t: float) -> complex:
@@ -156,24 +162,48 @@ def _refine(A0: CArray, A1: CArray, theta: float, omega: float) -> tuple[float, 
     return theta, omega
 
 
+def _singular(A0: CArray, A1: CArray, tau: float, omega: float) -> float:
+    """``σ_min / σ_max`` of the characteristic matrix ``sI - A_0 - A_1 e^{-sτ}`` at
+    ``s = jω``: 0 at a characteristic root."""
+    s = 1j * omega
+    sv = linalg.svdvals(s * np.eye(A0.shape[0]) - A0 - A1 * np.exp(-s * tau))
+    return float(sv[-1] / sv[0])
+
+
+def _delay(theta: float, omega: float) -> float:
+    """The smallest ``τ > 0`` with ``ωτ = θ`` modulo ``2π`` (``z = e^{-jθ}``)."""
+    return float((theta if omega > 0 else -theta) % (2 * math.pi) / abs(omega))
+
+
 def block_margin(A0: CArray, A1: CArray) -> tuple[float, float]:
     """``(τ*, ω*)`` of ``z' = A_0 z + A_1 z(t - τ)`` (real or complex matrices): the
     smallest delay with a characteristic root ``±jω*`` (``(0, nan)`` when ``A_0 + A_1``
-    is not stable, ``(inf, nan)`` when no delay gives an imaginary root)."""
+    is not stable, ``(inf, nan)`` when no delay gives an imaginary root).
+
+    Both matrices are first balanced by one diagonal similarity (the roots stay), so
+    that a hub's large in-degree does not swamp its slow crossing. Every candidate from
+    the quadratic problem is refined, and kept (refined, or as found when that is the
+    more singular) only where the characteristic matrix is singular to
+    :data:`RESIDUAL`."""
     if linalg.eigvals(A0 + A1).real.max() >= 0.0:
         return 0.0, math.nan
-    scale = float(np.abs(A0).max() + np.abs(A1).max())
+    _, (scaling, _) = linalg.matrix_balance(np.abs(A0) + np.abs(A1), permute=False,
+                                           separate=True)  # fmt: skip
+    A0 = A0 * scaling[None, :] / scaling[:, None]
+    A1 = A1 * scaling[None, :] / scaling[:, None]
     best = (math.inf, math.nan)
-    two_pi = 2 * math.pi
     for z in _unimodular(A0, A1):
         for lam in linalg.eigvals(A0 + z * A1):
-            if abs(lam.real) > AXIS_TOL * scale or abs(lam.imag) <= AXIS_TOL * scale:
+            if abs(lam.real) > AXIS_TOL * max(abs(lam), 1.0) or lam.imag == 0.0:
                 continue
-            # z = e^{-jθ} with θ = ωτ mod 2π
-            theta, omega = _refine(A0, A1, float(-np.angle(z)) % two_pi, float(lam.imag))
-            if omega != 0.0:
-                best = min(best, ((theta if omega > 0 else two_pi - theta) / abs(omega),
-                                  abs(omega)))  # fmt: skip
+            found = float(-np.angle(z)) % (2 * math.pi), float(lam.imag)  # z = e^{-jθ}
+            fits = []
+            for theta, omega in (_refine(A0, A1, *found), found):
+                if omega != 0.0:
+                    tau = _delay(theta, omega)
+                    fits.append((_singular(A0, A1, tau, omega), tau, abs(omega)))
+            if fits and min(fits)[0] <= RESIDUAL:
+                best = min(best, min(fits)[1:])
     return best
 
 
@@ -185,9 +215,8 @@ def _modes(block: _Block) -> list[_Block]:
     in-degree ``μ``. Of each conjugate pair one (their roots are conjugate); repeated
     eigenvalues once."""
     Lc = np.diag(block.in_degree) - block.inside
-    mu = np.diag(linalg.schur(Lc, output="complex")[0])
-    mu = mu[mu.imag >= -1e-12 * max(1.0, float(np.abs(mu).max()))]
-    distinct = np.unique(np.round(mu, 12))
+    mu = linalg.eigvals(Lc)  # of a real matrix: real ones exactly, the others in pairs
+    distinct = np.unique(np.round(mu[mu.imag >= 0.0], 12))
     return [_Block(block.agents, np.zeros(1), np.array([m]), np.zeros((1, 1))) for m in distinct]
 
 
