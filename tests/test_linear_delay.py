@@ -4,8 +4,9 @@ linear-regime loop first has a characteristic root on the imaginary axis.
 Checked against the whole network's delay equation, built agent by agent from the
 continuous controllers (``conftest.delayed_loop``) and searched here by an independent
 method (a sweep of ``A0 + e^{-jθ} A1`` over the phase), on random models of every class;
-against a closed-form boundary; against the simulator, whose linear-regime error turns
-from decay to growth at the margin; and for the property it rests on: on a network
+against a closed-form boundary; against the simulator, which integrates that equation
+while nothing saturates, and whose linear-regime error turns from decay to growth at the
+margin; on a heavy hub and a low gain; and for the property it rests on: on a network
 without cycles it depends on the in-degrees present, not on ``N``.
 """
 

@@ -62,9 +62,18 @@ UNIT_TOL, AXIS_TOL = 1e-4, 1e-4
 #: is at most this times its largest (a root computed to about the square root of the
 #: rounding, as a repeated one is, passes; a point off the roots does not).
 RESIDUAL = 1e-6
-#: Eigenvalues this close (relative to the balanced block's scale, a few times the square
-#: root of the rounding) are one cluster: a repeated root, split by the rounding.
-CLUSTER = 1e-7
+#: A repeated root's unrefined candidates scatter by up to about ``SAME`` (relative; 1.4e-5
+#: for Example 2's communication delay), and near it a point off the root can be singular
+#: far below the rounding. So the first refined candidate singular to ``EXACT`` within
+#: ``SAME`` of the first candidate gives the crossing; without one, the most singular
+#: candidate within a hundredth of that. A refinement that merged two branches is not
+#: singular to ``EXACT`` (about 1e-10).
+SAME, EXACT = 1e-3, 1e-13
+#: Eigenvalues this close (relative to the balanced block's scale, well above the square
+#: root of the rounding) are one cluster: a repeated root, split by the rounding. A
+#: cluster that merges two branches refines to a point off the roots, which
+#: :data:`RESIDUAL` then refuses.
+CLUSTER = 1e-6
 #: A margin row (:func:`scalesync.margin`) carries the bound only when its networks'
 #: blocks cost at most about this many flops (some twenty seconds here): Example 1 on a
 #: 1000-agent random tree takes a few seconds, Example 2's 57 modes on a 100-agent one
@@ -182,29 +191,37 @@ def block_margin(A0: CArray, A1: CArray) -> tuple[float, float]:
 
     Both matrices are first balanced by one diagonal similarity (the roots stay), so
     that a hub's large in-degree does not swamp its slow crossing. Every candidate from
-    the quadratic problem is refined, and kept (refined, or as found when that is the
-    more singular) only where the characteristic matrix is singular to
-    :data:`RESIDUAL`."""
+    the quadratic problem is refined; candidates, refined or as found, count only where
+    the characteristic matrix is singular to :data:`RESIDUAL`, and of those within
+    :data:`SAME` of the first crossing the most singular gives it."""
     if linalg.eigvals(A0 + A1).real.max() >= 0.0:
         return 0.0, math.nan
     _, (scaling, _) = linalg.matrix_balance(np.abs(A0) + np.abs(A1), permute=False,
                                            separate=True)  # fmt: skip
     A0 = A0 * scaling[None, :] / scaling[:, None]
     A1 = A1 * scaling[None, :] / scaling[:, None]
-    best = (math.inf, math.nan)
+    fits = []
     for z in _unimodular(A0, A1):
         for lam in linalg.eigvals(A0 + z * A1):
             if abs(lam.real) > AXIS_TOL * max(abs(lam), 1.0) or lam.imag == 0.0:
                 continue
             found = float(-np.angle(z)) % (2 * math.pi), float(lam.imag)  # z = e^{-jθ}
-            fits = []
-            for theta, omega in (_refine(A0, A1, *found), found):
+            refined = _refine(A0, A1, *found)
+            for (theta, omega), polished in ((refined, refined != found), (found, False)):
                 if omega != 0.0:
                     tau = _delay(theta, omega)
-                    fits.append((_singular(A0, A1, tau, omega), tau, abs(omega)))
-            if fits and min(fits)[0] <= RESIDUAL:
-                best = min(best, min(fits)[1:])
-    return best
+                    fits.append((tau, _singular(A0, A1, tau, omega), abs(omega), polished))
+    roots = [f for f in fits if f[1] <= RESIDUAL]
+    if not roots:
+        return math.inf, math.nan
+    # the first crossing: a repeated root scatters its unrefined candidates (by up to
+    # about SAME), so a refined one that is a root to rounding is taken when there is
+    # one that near the first candidate; else the most singular of those near it
+    first = min(f[0] for f in roots)
+    exact = [f for f in roots if f[3] and f[1] <= EXACT and f[0] <= first * (1 + SAME)]
+    near = [f for f in roots if f[0] <= first * (1 + 1e-2 * SAME)]
+    tau, _, omega, _ = min(exact, key=lambda f: f[0]) if exact else min(near, key=lambda f: f[1])
+    return tau, omega
 
 
 def _modes(block: _Block) -> list[_Block]:
