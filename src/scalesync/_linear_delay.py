@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from scipy import linalg, optimize
 
 from ._design import Design
-from ._linear_margin import _Block, assemble, diagonal_blocks, too_large
+from ._linear_margin import _Block, assemble, check_pair, diagonal_blocks, too_large
 from ._network import Network
 
 __all__ = ["LinearDelayMargin", "linear_delay_margin"]
@@ -304,10 +304,7 @@ def linear_delay_margin(
     >>> round(m.delay, 6), round(m.frequency, 6)
     (1.570796, 1.0)
     """
-    if not isinstance(design, Design):
-        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
-    if not isinstance(network, Network):
-        raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
+    check_pair(design, network)
     if kind not in KINDS:
         raise ValueError(f"`kind` must be one of {KINDS}; got {kind!r}")
     blocks = diagonal_blocks(network)

@@ -79,6 +79,15 @@ def diagonal_blocks(network: Network) -> list[_Block]:
     return blocks
 
 
+def check_pair(design: Any, network: Any) -> None:
+    """Refuse a ``design`` that is not a :class:`Design` or a ``network`` that is not a
+    :class:`Network`, by name."""
+    if not isinstance(design, Design):
+        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
+    if not isinstance(network, Network):
+        raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
+
+
 def too_large(
     design: Design,
     blocks: Sequence[_Block],
@@ -247,10 +256,7 @@ def linear_sampling_margin(
     >>> round(ss.linear_sampling_margin(d, ss.networks.paper_network(1)).period, 4)
     0.5266
     """
-    if not isinstance(design, Design):
-        raise TypeError(f"`design` must be a scalesync.Design; got {type(design).__name__}")
-    if not isinstance(network, Network):
-        raise TypeError(f"`network` must be a scalesync.Network; got {type(network).__name__}")
+    check_pair(design, network)
     ceiling = as_positive_float(ceiling, "ceiling")
     rtol = as_positive_float(rtol, "rtol")
     blocks = diagonal_blocks(network)
