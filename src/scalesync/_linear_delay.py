@@ -238,13 +238,14 @@ def _modes(block: _Block) -> list[_Block]:
 
 
 def _crossing(design: Design, blocks: Sequence[_Block], kind: str) -> LinearDelayMargin:
-    """:func:`linear_delay_margin` on the diagonal blocks of a network: a block of more
-    than ``MAX_DELAY_ROWS`` rows is a component without a root, taken by its modes."""
+    """:func:`linear_delay_margin` on the diagonal blocks of a network: a component of
+    more than ``MAX_DELAY_ROWS`` rows has no root (see :func:`_refused`), and is taken by
+    its modes."""
     plant, rows = _parts(design)
     w = plant.shape[0] + rows[0][2].shape[0]
     found = []
     for i, b in enumerate(blocks):
-        parts = _modes(b) if len(b.iota) * w > MAX_DELAY_ROWS else [b]
+        parts = _modes(b) if len(b.iota) > 1 and len(b.iota) * w > MAX_DELAY_ROWS else [b]
         for part in parts:
             found.append((*block_margin(*assemble(plant, rows, part, late=kind)), i))
     delay, omega, i = min(found, key=lambda f: f[0])
@@ -258,7 +259,7 @@ def _crossing(design: Design, blocks: Sequence[_Block], kind: str) -> LinearDela
 def _refused(design: Design, blocks: Sequence[_Block]) -> str:
     """Why ``blocks`` can't be taken (``""`` when they can): a component with a root and
     more than ``MAX_DELAY_ROWS`` rows, whose modes do not separate."""
-    rooted = [b for b in blocks if b.iota.any()]
+    rooted = [b for b in blocks if b.iota.any() and len(b.iota) > 1]
     if not rooted:
         return ""
     return too_large(design, rooted, limit=MAX_DELAY_ROWS,
@@ -273,9 +274,9 @@ def linear_delay_margin(
     still synchronizes: the first delay with a characteristic root on the imaginary axis.
 
     Exact (see the module notes): on a network without cycles it needs one small
-    eigenvalue problem per distinct ``(ι_i, in-degree)``, whatever ``N``, and one per
-    Laplacian eigenvalue of each component with cycles. It bounds :func:`scalesync.margin`
-    from above for disagreements that never saturate.
+    eigenvalue problem per distinct ``(ι_i, in-degree)``, whatever ``N``; a component
+    with cycles needs one, or one per eigenvalue of its Laplacian when it is large. It
+    bounds :func:`scalesync.margin` from above for disagreements that never saturate.
 
     Parameters
     ----------
