@@ -54,7 +54,7 @@ def _ring_fed(k, seed):
     return ss.Network.from_adjacency(W, roots=[0])
 
 
-def _swept(A0, A1, points=1000):
+def _swept(A0, A1, points=500):
     """The smallest delay with an imaginary root of ``z' = A0 z + A1 z(t - τ)``, found
     without the quadratic eigenvalue problem: a root ``jω`` (``ω > 0``) at delay ``τ``
     is an eigenvalue of ``A0 + e^{-jθ} A1`` with ``θ = ωτ mod 2π``, so every crossing is

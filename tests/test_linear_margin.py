@@ -119,10 +119,12 @@ def test_margin_rows_carry_the_linear_bound():
     table and dashed in its plot; a delay row of sampled controllers reports nan, and its
     table and plot have no such column or line (a continuous loop's delay rows: see
     test_linear_delay.py)."""
-    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
-    m = ss.margin(d, "input_delay", families=["path"], sizes=[2], seeds=1, rtol=0.5,
-                  sampling=ss.Sampling(period=0.1), progress=False)  # fmt: skip
+    # Example 1's sampled kernels, which test_sampled_delays compiles too
+    m = ss.margin(ss.design(ss.example(1).agent), "input_delay", families=["path"],
+                  sizes=[2], seeds=1, rtol=0.5, sampling=ss.Sampling(period=0.1),
+                  progress=False)  # fmt: skip
     assert np.isnan(m.rows[0].linear) and "linear regime" not in m.table()
+    d = ss.design(ss.Agent([[0.0]], [[1.0]]))
     p = ss.margin(d, "sampling_period", families=["path"], sizes=[2], seeds=1, rtol=0.5,
                   progress=False)  # fmt: skip
     (row,) = p.rows
