@@ -90,8 +90,8 @@ class LinearDelayMargin:
     delay : float
         ``τ*``: the smallest uniform delay (of ``kind``) at which the linear-regime loop
         has a characteristic root on the imaginary axis; below it small disagreements die
-        out (``inf``: none at any delay; 0: the undelayed loop is not stable, e.g. an
-        agent the root set never reaches). The saturated loop may need a shorter delay
+        out (``inf``: none at any delay; 0: the undelayed loop is not stable, which a
+        designed protocol's never is on a network). The saturated loop may need a shorter delay
         from large disagreements (see :func:`scalesync.margin`).
     frequency : float
         ``ω*``: the root ``jω*`` at ``τ*``, the angular frequency at which the loop
@@ -237,17 +237,23 @@ def _modes(block: _Block) -> list[_Block]:
     return [_Block(block.agents, np.zeros(1), np.array([m]), np.zeros((1, 1))) for m in distinct]
 
 
-def _crossing(design: Design, blocks: Sequence[_Block], kind: str) -> LinearDelayMargin:
-    """:func:`linear_delay_margin` on the diagonal blocks of a network: a component of
-    more than ``MAX_DELAY_ROWS`` rows has no root (see :func:`_refused`), and is taken by
-    its modes."""
+def _problems(design: Design, blocks: Sequence[_Block]) -> list[tuple[int, _Block]]:
+    """The eigenvalue problems of ``blocks``, each with its block's index: the block
+    itself, or for a component of more than ``MAX_DELAY_ROWS`` rows (which has no root,
+    see :func:`_refused`) one per mode."""
+    w = design.agent.A.shape[0] + design.controller().n_c
+    return [(i, part) for i, b in enumerate(blocks)
+            for part in (_modes(b) if len(b.iota) > 1 and len(b.iota) * w > MAX_DELAY_ROWS
+                         else [b])]  # fmt: skip
+
+
+def _crossing(
+    design: Design, blocks: Sequence[_Block], kind: str, problems: list[tuple[int, _Block]]
+) -> LinearDelayMargin:
+    """:func:`linear_delay_margin` on the diagonal blocks of a network, from their
+    :func:`_problems`."""
     plant, rows = _parts(design)
-    w = plant.shape[0] + rows[0][2].shape[0]
-    found = []
-    for i, b in enumerate(blocks):
-        parts = _modes(b) if len(b.iota) > 1 and len(b.iota) * w > MAX_DELAY_ROWS else [b]
-        for part in parts:
-            found.append((*block_margin(*assemble(plant, rows, part, late=kind)), i))
+    found = [(*block_margin(*assemble(plant, rows, part, late=kind)), i) for i, part in problems]
     delay, omega, i = min(found, key=lambda f: f[0])
     if math.isinf(delay):
         return LinearDelayMargin(math.inf, math.nan, kind, (), math.nan, len(blocks))
@@ -312,20 +318,17 @@ def linear_delay_margin(
     why = _refused(design, blocks)
     if why:
         raise ValueError(why)
-    return _crossing(design, blocks, kind)
+    return _crossing(design, blocks, kind, _problems(design, blocks))
 
 
-def _work(design: Design, blocks: Sequence[_Block]) -> float:
-    """About how many flops :func:`_crossing` spends on ``blocks``: ``(2 r²)³`` per
-    quadratic problem of ``r`` rows (complex ones four times that)."""
+def _work(design: Design, problems: list[tuple[int, _Block]]) -> float:
+    """About how many flops :func:`_crossing` spends on ``problems``: ``(2 r²)³`` per
+    quadratic problem of ``r`` rows (complex ones, the modes, four times that)."""
     w = design.agent.A.shape[0] + design.controller().n_c
     total = 0.0
-    for b in blocks:
-        rows = len(b.iota) * w
-        if rows > MAX_DELAY_ROWS:
-            total += 4.0 * len(_modes(b)) * (2.0 * w * w) ** 3
-        else:
-            total += (2.0 * rows * rows) ** 3
+    for _, part in problems:
+        rows = len(part.iota) * w
+        total += (4.0 if np.iscomplexobj(part.in_degree) else 1.0) * (2.0 * rows * rows) ** 3
     return total
 
 
@@ -342,6 +345,8 @@ def smallest_linear_delay_margin(design: Design, networks: Sequence[Network], ki
         for b in blocks:
             single = len(b.iota) == 1 and not b.inside.any()
             union.setdefault((float(b.iota[0]), float(b.in_degree[0])) if single else id(b), b)
-    if _work(design, list(union.values())) > ROW_WORK:
+    blocks = list(union.values())
+    problems = _problems(design, blocks)
+    if _work(design, problems) > ROW_WORK:
         return math.nan
-    return _crossing(design, list(union.values()), kind).delay
+    return _crossing(design, blocks, kind, problems).delay
