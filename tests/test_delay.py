@@ -127,6 +127,43 @@ def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
     np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
 
 
+@pytest.mark.parametrize(
+    ("model", "coupling"),
+    [("example1", "partial"), ("mixed", "full"), ("double_integrator", "partial")],
+)
+def test_steps_past_short_delays_match_the_reference(model, coupling):
+    """Delays shorter than the steps the accuracy allows (input 0.004, communication
+    0.003-0.006 per edge, at the default tolerance): the steps reach past the smallest
+    delay, reading their own interpolant, iterated (more than six evaluations a step), in
+    under half the steps of the smallest delay (measured 21-27 %); under saturation the
+    final states equal the method-of-steps reference to 1e-6 of the initial error
+    (measured 1.2e-8 to 1.4e-7, as with steps at most the delay: 6e-9 to 1.3e-7)."""
+    from scipy import sparse
+
+    if model == "example1":
+        design = ss.design(ss.example(1).agent)
+    else:
+        design = random_design(model, coupling, 5)
+    net = ss.networks.paper_network(1)
+    N, n = net.n_agents, design.agent.n
+    tau_in = np.full(N, 0.004)
+    tau_edge = np.where(net.adjacency.toarray() > 0, 0.003 + 0.0015 * np.arange(N)[:, None], 0.0)
+    delay = ss.Delay(input=0.004, communication=sparse.csr_array(tau_edge))
+    z0, xr0 = _start(design, net, seed=2, size=(2.0, 8.0) if model == "mixed" else (0.5, 2.0))
+    T = 3.0
+    sim = ss.simulate(design, net, t_final=T, x0=z0[:, :n] + xr0, xr0=xr0,
+                      controller0=z0[:, n:], t_eval=[0.0, T], delay=delay, engine=PYTHON,
+                      progress=False, error_estimate=False)  # fmt: skip
+    assert sim.success and np.abs(sim.u).max() > 1.0
+    steps, nfev = sim.stats["n_steps"], sim.stats["nfev"]
+    assert steps < 0.5 * T / tau_edge[tau_edge > 0].min()
+    assert nfev > 7 * steps
+    ref = _reference(design, net, z0, T, tau_in, tau_edge)
+    scale = np.abs(z0[:, :n]).max()
+    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
+    np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
+
+
 @pytest.mark.parametrize("history", ["zero", "given"])
 def test_a_given_history_before_the_start_matches_the_reference(history):
     """The past the delayed terms read before 0: zero (nothing applied or sent), or a

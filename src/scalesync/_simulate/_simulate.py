@@ -232,13 +232,13 @@ def simulate(
         and whether their union does.
     delay : Delay, optional
         Constant input and communication delays, uniform, per agent or per edge (method
-        ``"DDE"``: Dormand-Prince by the method of steps on a history buffer, steps at most
-        the smallest delay); before ``t = 0`` the delayed terms read the delay's
-        ``history`` (by default every state holds its initial value). With ``sampling``
-        too, the delays act on the sampled signals (method ``"ZOHD"``, exact): each input
-        reaches its plant ``τ_i`` after its sample, and each sample reads its links as
-        they were ``τ_ij`` before it (history ``"constant"`` or ``"zero"``). See
-        docs/deployment.md.
+        ``"DDE"``: Dormand-Prince by the method of steps on a history buffer; a step
+        past the smallest delay reads its own interpolant, iterated); before ``t = 0``
+        the delayed terms read the delay's ``history`` (by default every state holds its
+        initial value). With ``sampling`` too, the delays act on the sampled signals
+        (method ``"ZOHD"``, exact): each input reaches its plant ``τ_i`` after its
+        sample, and each sample reads its links as they were ``τ_ij`` before it (history
+        ``"constant"`` or ``"zero"``). See docs/deployment.md.
 
     Returns
     -------

@@ -124,8 +124,8 @@ _ENGINES = [
                        sampling=True, delay=True,
                        target=f"{_N}._sampled_delayed:SampledDelayed"),
             MethodInfo("DDE", "numba", 1e-10, "input and communication delays: Dormand-Prince "
-                       "by the method of steps on a history buffer (cubic Hermite), steps at "
-                       "most the smallest delay", delay=True,
+                       "by the method of steps on a history buffer (cubic Hermite); a step "
+                       "past the smallest delay reads its own interpolant, iterated", delay=True,
                        target=f"{_N}._delayed:Delayed"),
         ],
     ),

@@ -3,10 +3,13 @@
 Dormand-Prince 5(4) on each agent's ``[x̃, x_c]`` (``x̃ = x - x_r``), with SciPy's step-size
 control. A delayed value is read from the history of accepted points, each kept with its
 derivative, by cubic Hermite interpolation (the same interpolant gives records inside a
-step); before ``t = 0`` the history is the initial state. Every step is at most the
-smallest delay, so that a delayed time always lies in the past (the method of steps), and
-steps land on the points where the constant history's derivative jumps propagate
-(``k d`` for each delay ``d``, ``k <= 5``).
+step); before ``t = 0`` the history is the initial state. A step at most the smallest
+delay reads only the past (the method of steps). A longer one, which the accuracy allows
+once the delays are short, reads its own interpolant too: the step's end is kept in the
+history as it is computed (first from the current derivative) and the step is taken again
+until two ends agree to :data:`CONVERGED` in the error norm, at most :data:`ITERATIONS`
+times (else it is rejected and shortened). Steps land on the points where the constant
+history's derivative jumps propagate (``k d`` for each delay ``d``, ``k <= 5``).
 
 The right-hand side reads, for agent ``i`` at time ``t``,
 
@@ -30,8 +33,8 @@ import numpy as np
 from numba import njit
 from scipy import integrate, sparse
 
-from ._history import hermite_weights, make_room, push, seek, state_at
-from ._loop import ATOL, CUR, RTOL
+from ._history import drop, hermite_slopes, hermite_weights, make_room, push, renew, seek, state_at
+from ._loop import ATOL, CUR, NFEV, RTOL
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
 from ._system import delay_exchange, delay_input, delay_row
@@ -100,11 +103,13 @@ class Delayed(
         base = (csr.indptr, csr.indices, csr.data)
         brk = delay.breaks(setup.t_final)
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
-        # the delay of every link and the input delay of every agent (-1: not one > 0)
+        # the delay of every link and the input delay of every agent (-1: not one > 0),
+        # whether the history's newest entry is the attempted step's own end
         comm = delay.communication
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
-                          delay.largest, 0.0, _uniform(comm), _uniform(delay.input)])  # fmt: skip
-        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, before)
+                          delay.largest, 0.0, _uniform(comm), _uniform(delay.input),
+                          0.0])  # fmt: skip
+        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, before, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
         y0 = np.sqrt(np.mean(z0**2))
@@ -135,7 +140,7 @@ class Delayed(
         return None
 
     def nfev(self, st: Any, n_steps: int, n_rejected: int) -> int:
-        return 1 + 6 * (n_steps + n_rejected)
+        return 1 + 6 * (n_steps + n_rejected) + int(st[NFEV])  # NFEV: the iterations'
 
 
 def _uniform(delays: Any) -> float:
@@ -148,6 +153,20 @@ def _uniform(delays: Any) -> float:
 # --- kernel ---
 
 LANDS_ON_RECORDS = False
+#: A step longer than the smallest delay is taken again until two of its ends differ by
+#: at most this in its error norm (the one that accepts its error at 1; the passes gain
+#: an order of h each, so the end kept is far closer) ...
+CONVERGED = 0.1
+#: ... at most this many times; else it is rejected as one with the error UNCONVERGED
+#: (shortened five-fold).
+ITERATIONS = 6
+UNCONVERGED = 1e3
+#: A step longer than the smallest delay is taken only when it is at least this many
+#: times as long (it costs about three passes); else the smallest delay is.
+LONG = 3.0
+#: The last step's interpolant guesses the next end when the next is at most this many
+#: times as long (else the current derivative's Euler step does).
+REACH = 2.0
 
 
 @njit(cache=True)
@@ -227,11 +246,11 @@ def dde_start(work, PR):
 
 @njit(cache=True)
 def fit(work, t, h):
-    """At most the smallest delay (the delayed times then lie in the past), and landing on
-    the next point where a derivative jump of the history arrives."""
+    """Landing on the next point where a derivative jump of the history arrives; at most
+    the smallest delay unless :data:`LONG` times it (an iterated step costs about three)."""
     clock, brk = work[8], work[7]
     clock[0] = t
-    if clock[1] < h:
+    if clock[1] < h < LONG * clock[1]:
         h = clock[1]
     k = int(clock[2])
     slack = 1e-12 * max(1.0, abs(t))
@@ -244,18 +263,12 @@ def fit(work, t, h):
 
 
 @njit(cache=True)
-def attempt(work, st, ctl, h, PR):
-    """One Dormand-Prince step: the stages, the candidate and its error norm."""
-    Z, K = work[0], work[1]
-    tabA, tabB, tabC, tabE = work[5]
-    clock = work[8]
+def stages(work, W, t, h, out, PR):
+    """The stages of a Dormand-Prince step of h from (t, W) after the first (``K[0]``):
+    the candidate in ``out``, its derivative in ``K[6]``."""
+    K = work[1]
+    tabA, tabB, tabC, _ = work[5]
     Y = work[9][0]
-    if clock[7] != 0.0:  # the history lost an entry it needs: stop (see Delayed.failure)
-        return np.inf, 0.0
-    c = int(st[CUR])
-    d = 1 - c
-    W = Z[c]
-    t = clock[0]
     N, S = W.shape
     for s in range(1, 6):
         for i in range(N):
@@ -270,8 +283,92 @@ def attempt(work, st, ctl, h, PR):
             acc = 0.0
             for j in range(6):
                 acc += tabB[j] * K[j, i, q]
-            Z[d, i, q] = W[i, q] + h * acc
-    rhs(work, t + h, Z[d], K[6], PR)
+            out[i, q] = W[i, q] + h * acc
+    rhs(work, t + h, out, K[6], PR)
+
+
+@njit(cache=True)
+def predict(hist, t, h, W, K, P):
+    """The first guess of a step's end (t + h, ``P``, ``K[6]``): the last step's cubic
+    Hermite carried on, when the history holds it and h is at most :data:`REACH` times
+    it; else the Euler step of the current derivative ``K[0]``."""
+    Ht, Hy, Hf, info = hist
+    N, S = W.shape
+    head = info[0]
+    prev = (head - 1 + info[4]) % info[4]
+    hp = t - Ht[prev] if info[1] > 1 else 0.0
+    if hp > 0.0 and h <= REACH * hp and Ht[head] == t:
+        x = 1.0 + h / hp
+        w0, w1, w2, w3 = hermite_weights(x)
+        v0, v1, v2, v3 = hermite_slopes(x)
+        for i in range(N):
+            for q in range(S):
+                y0, f0, y1, f1 = Hy[prev, i, q], Hf[prev, i, q], Hy[head, i, q], Hf[head, i, q]
+                P[i, q] = w0 * y0 + w1 * hp * f0 + w2 * y1 + w3 * hp * f1
+                K[6, i, q] = (v0 * y0 + v2 * y1) / hp + v1 * f0 + v3 * f1
+        return
+    for i in range(N):
+        for q in range(S):
+            P[i, q] = W[i, q] + h * K[0, i, q]
+            K[6, i, q] = K[0, i, q]
+
+
+@njit(cache=True)
+def iterate(work, st, ctl, h, PR):
+    """A step longer than the smallest delay: its end kept in the history (first as
+    :func:`predict` guesses it), the step taken again until two ends agree. False when
+    they do not within :data:`ITERATIONS`."""
+    Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[11]
+    c = int(st[CUR])
+    W, out = Z[c], Z[1 - c]
+    t = clock[0]
+    N, S = W.shape
+    rtol, atol = ctl[RTOL], ctl[ATOL]
+    predict(hist, t, h, W, K, P)
+    push(hist, t + h, P, K[6])
+    clock[10] = 1.0
+    for it in range(ITERATIONS):
+        if it > 0:
+            st[NFEV] += 6
+        stages(work, W, t, h, out, PR)
+        change = 0.0
+        for i in range(N):
+            for q in range(S):
+                r = (out[i, q] - P[i, q]) / (atol + rtol * max(abs(W[i, q]), abs(out[i, q])))
+                change += r * r
+                P[i, q] = out[i, q]
+        renew(hist, out, K[6])
+        if math.sqrt(change / (N * S)) <= CONVERGED:
+            return True
+        if not (change < 1e300):  # not finite: the error norm says so
+            return True
+    return False
+
+
+@njit(cache=True)
+def attempt(work, st, ctl, h, PR):
+    """One Dormand-Prince step: the stages, the candidate and its error norm."""
+    Z, K, hist = work[0], work[1], work[2]
+    tabE = work[5][3]
+    clock = work[8]
+    if clock[7] != 0.0:  # the history lost an entry it needs: stop (see Delayed.failure)
+        return np.inf, 0.0
+    if clock[10] != 0.0:  # a rejected step's own end
+        drop(hist)
+        clock[10] = 0.0
+    c = int(st[CUR])
+    d = 1 - c
+    W = Z[c]
+    t = clock[0]
+    N, S = W.shape
+    if h <= clock[1]:
+        stages(work, W, t, h, Z[d], PR)
+    else:
+        if not make_room(hist, t + h, clock[6]):
+            clock[7] = 1.0
+            return np.inf, 0.0
+        if not iterate(work, st, ctl, h, PR):
+            return UNCONVERGED, 0.0
     rtol, atol = ctl[RTOL], ctl[ATOL]
     errsq = 0.0
     big = 0.0
@@ -295,6 +392,9 @@ def accept(work, st, ctl, h, PR):
     """Keep the new point in the history; flag a history too short for the delays."""
     Z, K, hist = work[0], work[1], work[2]
     clock = work[8]
+    if clock[10] != 0.0:  # the step's own end is the newest entry already
+        clock[10] = 0.0
+        return 0.0
     t_new = clock[0] + h
     if not make_room(hist, t_new, clock[6]):
         clock[7] = 1.0

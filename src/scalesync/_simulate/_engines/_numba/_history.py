@@ -28,6 +28,13 @@ def hermite_weights(x):
     return 2.0 * x3 - 3.0 * x2 + 1.0, x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2
 
 
+@njit(cache=True, inline="always")
+def hermite_slopes(x):
+    """d/dx of the cubic Hermite basis at fraction x (the interpolant's slope is these
+    weights of y0, h f0, y1 and h f1, over h)."""
+    return 6.0 * (x * x - x), 3.0 * x * x - 4.0 * x + 1.0, 6.0 * (x - x * x), 3.0 * x * x - 2.0 * x
+
+
 @njit(cache=True)
 def seek(hist, s, loc):
     """Where time s lies in the history, for every agent at once: ``loc = [a, b, w0, w1,
@@ -83,7 +90,7 @@ def state_at(hist, loc, i, z0, out, k):
 @njit(cache=True)
 def push(hist, t, Y, F):
     """Keep the point (t, Y, F) as the history's newest entry; flag a lost needed one."""
-    Ht, Hy, Hf, info = hist
+    Ht, _, _, info = hist
     L = info[4]
     head = (info[0] + 1) % L if info[1] > 0 else 0
     if info[1] == L:
@@ -91,10 +98,27 @@ def push(hist, t, Y, F):
     info[0] = head
     info[1] = min(info[1] + 1, L)
     Ht[head] = t
+    renew(hist, Y, F)
+
+
+@njit(cache=True)
+def renew(hist, Y, F):
+    """The newest entry's state and derivative become (Y, F) (a step's own entry, as its
+    iteration goes on)."""
+    _, Hy, Hf, info = hist
+    head = info[0]
     for i in range(Y.shape[0]):
         for q in range(Y.shape[1]):
             Hy[head, i, q] = Y[i, q]
             Hf[head, i, q] = F[i, q]
+
+
+@njit(cache=True)
+def drop(hist):
+    """Forget the newest entry (a rejected step's own)."""
+    info = hist[3]
+    info[0] = (info[0] - 1 + info[4]) % info[4]
+    info[1] -= 1
 
 
 @njit(cache=True)
