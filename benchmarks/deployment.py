@@ -20,8 +20,8 @@ scale-free networks (hubs send) and directed paths, N = 3, 10, 100 and 1000 (Exa
 time it took, and ``margins{k}.png`` (margin against N per family).
 
 ``delaycost``: the same loop at N = 10⁴ and 10⁵ with input and communication delays
-``τ = 0.05`` (method DDE) at rtol 1e-6, and compiled RK45 at that rtol, against the
-continuous run (default method and rtol) in the same session.
+``τ = 0.05`` and ``0.005`` (method DDE) at rtol 1e-6, and compiled RK45 at that rtol,
+against the continuous run (default method and rtol) in the same session.
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families as the sampling margins at N = 3, 10 and 100 (Example 2: and
@@ -95,8 +95,10 @@ LARGE = (
     (2, "communication_delay", "path", "delays2"),
     (2, "input_delay", "path", "delays2"),
 )
-#: The delay cost case's networks.
+#: The delay cost case's networks, and its delays (input and communication alike): one
+#: the steps reach past (they are longer than it once the accuracy allows).
 DELAY_AGENTS = (10_000, 100_000)
+DELAY_TAUS = (0.05, 0.005)
 
 
 def _baseline(extra: dict, n_agents: int = 100_000) -> tuple:
@@ -160,18 +162,19 @@ def delay_cost() -> dict:
                                           "status": rk.status}  # fmt: skip
             print(f"N = {n_agents}, RK45 at rtol {rtol:g}: {rk_wall:.1f} s, "
                   f"{rk.stats['n_steps']} steps")  # fmt: skip
-            for tau in (0.05,):
+            for tau in DELAY_TAUS:
                 began = time.perf_counter()
                 sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
                                   rtol=rtol, max_wall_time=600)  # fmt: skip
                 wall_d = time.perf_counter() - began
                 key = f"DDE/tau={tau:g}/rtol={rtol:g}"
                 res[key] = {"wall": wall_d, "steps": sim.stats["n_steps"],
-                            "ratio": wall_d / wall, "status": sim.status,
-                            "t_end": float(sim.t[-1])}  # fmt: skip
+                            "nfev": sim.stats["nfev"], "ratio": wall_d / wall,
+                            "status": sim.status, "t_end": float(sim.t[-1])}  # fmt: skip
                 print(
                     f"N = {n_agents}, {key}: {wall_d:.1f} s ({sim.status} at t = "
-                    f"{sim.t[-1]:.3g}, {sim.stats['n_steps']} steps) against {wall:.1f} s"
+                    f"{sim.t[-1]:.3g}, {sim.stats['n_steps']} steps, {sim.stats['nfev']} "
+                    f"evaluations) against {wall:.1f} s"
                 )
         out[str(n_agents)] = res
     return out
@@ -412,20 +415,20 @@ def _summary(res: dict) -> str:
             "and rtol), compiled RK45 on the whole state and DDE with input and "
             "communication delays τ, in one session:",
             "",
-            "| N | case | time | steps | status | DDE time / continuous |",
-            "|---|---|---|---|---|---|",
+            "| N | case | time | steps | evaluations | status | DDE time / continuous |",
+            "|---|---|---|---|---|---|---|",
         ]
         for size, runs in c.items():
             if size == "date":
                 continue
             cont = runs["continuous"]
             lines.append(f"| {size} | continuous ({cont['method']}) | {cont['wall']:.1f} s | "
-                         f"{cont['steps']} | | |")  # fmt: skip
+                         f"{cont['steps']} | | | |")  # fmt: skip
             for key, v in runs.items():
                 if key.startswith(("RK45/", "DDE/")):
                     ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
                     lines.append(f"| {size} | {key} | {v['wall']:.1f} s | {v['steps']} | "
-                                 f"{v['status']} | {ratio} |")  # fmt: skip
+                                 f"{v.get('nfev', '')} | {v['status']} | {ratio} |")  # fmt: skip
         lines.append("")
     for key, number in (("delays1", 1), ("delays2", 2), ("sampleddelays1", 1)):
         if key in res:
