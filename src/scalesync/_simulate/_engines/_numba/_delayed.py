@@ -4,12 +4,13 @@ Dormand-Prince 5(4) on each agent's ``[x̃, x_c]`` (``x̃ = x - x_r``), with Sci
 control. A delayed value is read from the history of accepted points, each kept with its
 derivative, by cubic Hermite interpolation (the same interpolant gives records inside a
 step); before ``t = 0`` the history is the initial state. A step at most the smallest
-delay reads only the past (the method of steps). A longer one, which the accuracy allows
-once the delays are short, reads its own interpolant too: the step's end is kept in the
-history as it is computed (first from the current derivative) and the step is taken again
-until two ends agree to :data:`CONVERGED` in the error norm, at most :data:`ITERATIONS`
-times (else it is rejected and shortened). Steps land on the points where the constant
-history's derivative jumps propagate (``k d`` for each delay ``d``, ``k <= 5``).
+delay reads only the past (the method of steps). A step of at least :data:`LONG` times it,
+which the accuracy allows once the delays are short, reads its own interpolant too: the
+step's end is kept in the history as it is computed (first guessed by :func:`predict`)
+and the step is taken again until two ends agree to :data:`CONVERGED` in the error norm,
+at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps land on the
+points where the constant history's derivative jumps propagate (``k d`` for each delay
+``d``, ``k <= 5``).
 
 The right-hand side reads, for agent ``i`` at time ``t``,
 
