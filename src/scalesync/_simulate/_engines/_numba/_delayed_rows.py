@@ -6,7 +6,7 @@ In natural coordinates ``z = [x̃, x_c]`` (``x̃ = x - x_r``) an agent of a dela
     x_c' = A_c x_c + B_c σ(F_c x_c) + C_c (ι C x̃ + net_y) + D_c net_ξ,
 
 where ``net = Σ_j a_ij (G_i - G_j)(t - τ_ij)`` gathers the *exchange* ``G = [C x̃, ξ]``,
-``ξ = H_c x_c + E_c σ(F_c x_c)``, of past states (see :mod:`._delayed`). This module
+``ξ = H_c x_c + E_c σ(F_c x_c)``, of past states (see :mod:`._delayed_rhs`). This module
 writes ``delay_exchange`` (``G`` of one state), ``delay_input`` (``σ(F_c x_c)`` of one
 state) and ``delay_row`` (one agent's derivative from its state, its delayed input and
 its gathered ``net``), with the matrices of
