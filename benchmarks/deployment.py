@@ -95,8 +95,8 @@ LARGE = (
     (2, "communication_delay", "path", "delays2"),
     (2, "input_delay", "path", "delays2"),
 )
-#: The delay cost case's networks, and its delays (input and communication alike): one
-#: the steps reach past (they are longer than it once the accuracy allows).
+#: The delay cost case's networks, and its delays (input and communication alike): 0.05,
+#: which caps the steps, and 0.005, which the steps reach past.
 DELAY_AGENTS = (10_000, 100_000)
 DELAY_TAUS = (0.05, 0.005)
 

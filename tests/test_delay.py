@@ -82,6 +82,28 @@ def _start(design, net, seed, size=(0.5, 2.0)):
     return z0, xr0
 
 
+def _saturated_run(model, coupling, model_seed, delay, tau_in, tau_edge, *, seed, t_eval):
+    """Example 1 (``model == "example1"``) or a random model of the class, on the paper's
+    3-agent network, run with ``delay`` from :func:`_start`'s states (larger for the mixed
+    class, so that it saturates) over ``t_eval``, and the method-of-steps reference with
+    the same delays: the run, its final natural states, the reference's and the initial
+    error's scale."""
+    if model == "example1":
+        design = ss.design(ss.example(1).agent)
+    else:
+        design = random_design(model, coupling, model_seed)
+    net = ss.networks.paper_network(1)
+    n = design.agent.n
+    z0, xr0 = _start(design, net, seed=seed, size=(2.0, 8.0) if model == "mixed" else (0.5, 2.0))
+    T = float(t_eval[-1])
+    sim = ss.simulate(design, net, t_final=T, x0=z0[:, :n] + xr0, xr0=xr0,
+                      controller0=z0[:, n:], t_eval=t_eval, delay=delay, engine=PYTHON,
+                      progress=False, error_estimate=False)  # fmt: skip
+    ref = _reference(design, net, z0, T, tau_in, tau_edge)
+    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
+    return sim, got, ref, np.abs(z0[:, :n]).max()
+
+
 CASES = [
     ("example1", "partial", "per edge"),
     ("neutrally_stable", "full", "uniform"),
@@ -97,13 +119,8 @@ def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
     initial error at the default tolerance (rtol 1e-10; measured 2.1e-9 to 3.6e-7, the
     largest with per-edge delays on the double integrator, where the steps pass over the
     saturation's kinks)."""
-    if model == "example1":
-        design = ss.design(ss.example(1).agent)
-    else:
-        design = random_design(model, coupling, 2)
-    net = ss.networks.paper_network(1)
-    N = net.n_agents
-    adj = net.adjacency.toarray()
+    adj = ss.networks.paper_network(1).adjacency.toarray()
+    N = adj.shape[0]
     if layout == "uniform":
         tau_in, tau_edge = np.full(N, 0.1), np.where(adj > 0, 0.15, 0.0)
         delay = ss.Delay(input=0.1, communication=0.15)
@@ -113,16 +130,9 @@ def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
         from scipy import sparse
 
         delay = ss.Delay(input=tau_in, communication=sparse.csr_array(tau_edge))
-    z0, xr0 = _start(design, net, seed=1, size=(2.0, 8.0) if model == "mixed" else (0.5, 2.0))
-    n = design.agent.n
-    T = 3.0
-    sim = ss.simulate(design, net, t_final=T, x0=z0[:, :n] + xr0, xr0=xr0,
-                      controller0=z0[:, n:], t_eval=np.linspace(0.0, T, 41), delay=delay,
-                      engine=PYTHON, progress=False, error_estimate=False)  # fmt: skip
+    sim, got, ref, scale = _saturated_run(model, coupling, 2, delay, tau_in, tau_edge, seed=1,
+                                          t_eval=np.linspace(0.0, 3.0, 41))  # fmt: skip
     assert sim.success and sim.settings["method"] == "DDE"
-    ref = _reference(design, net, z0, T, tau_in, tau_edge)
-    scale = np.abs(z0[:, :n]).max()
-    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
     assert np.abs(sim.u).max() > 1.0  # saturated
     np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
 
@@ -140,27 +150,18 @@ def test_steps_past_short_delays_match_the_reference(model, coupling):
     (measured 1.2e-8 to 1.4e-7, as with steps at most the delay: 6e-9 to 1.3e-7)."""
     from scipy import sparse
 
-    if model == "example1":
-        design = ss.design(ss.example(1).agent)
-    else:
-        design = random_design(model, coupling, 5)
-    net = ss.networks.paper_network(1)
-    N, n = net.n_agents, design.agent.n
+    adj = ss.networks.paper_network(1).adjacency.toarray()
+    N = adj.shape[0]
     tau_in = np.full(N, 0.004)
-    tau_edge = np.where(net.adjacency.toarray() > 0, 0.003 + 0.0015 * np.arange(N)[:, None], 0.0)
+    tau_edge = np.where(adj > 0, 0.003 + 0.0015 * np.arange(N)[:, None], 0.0)
     delay = ss.Delay(input=0.004, communication=sparse.csr_array(tau_edge))
-    z0, xr0 = _start(design, net, seed=2, size=(2.0, 8.0) if model == "mixed" else (0.5, 2.0))
     T = 3.0
-    sim = ss.simulate(design, net, t_final=T, x0=z0[:, :n] + xr0, xr0=xr0,
-                      controller0=z0[:, n:], t_eval=[0.0, T], delay=delay, engine=PYTHON,
-                      progress=False, error_estimate=False)  # fmt: skip
+    sim, got, ref, scale = _saturated_run(model, coupling, 5, delay, tau_in, tau_edge, seed=2,
+                                          t_eval=[0.0, T])  # fmt: skip
     assert sim.success and np.abs(sim.u).max() > 1.0
     steps, nfev = sim.stats["n_steps"], sim.stats["nfev"]
     assert steps < 0.5 * T / tau_edge[tau_edge > 0].min()
     assert nfev > 7 * steps
-    ref = _reference(design, net, z0, T, tau_in, tau_edge)
-    scale = np.abs(z0[:, :n]).max()
-    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
     np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
 
 
