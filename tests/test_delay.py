@@ -108,22 +108,25 @@ CASES = [
     ("example1", "partial", "per edge"),
     ("neutrally_stable", "full", "uniform"),
     ("double_integrator", "partial", "per edge"),
-    ("mixed", "full", "uniform"),
+    ("mixed", "full", "shared"),
+    ("double_integrator", "full", "input"),
 ]
 
 
 @pytest.mark.parametrize(("model", "coupling", "layout"), CASES)
 def test_delays_match_an_independent_method_of_steps(model, coupling, layout):
-    """Every class (random models, and Example 1), uniform and per-edge delays, under
-    saturation: the final states equal the method-of-steps reference to 1e-6 of the
-    initial error at the default tolerance (rtol 1e-10; measured 2.1e-9 to 3.6e-7, the
-    largest with per-edge delays on the double integrator, where the steps pass over the
-    saturation's kinks)."""
+    """Every class (random models, and Example 1), uniform and per-edge delays, the input
+    delay the links' or alone, under saturation: the final states equal the
+    method-of-steps reference to 1e-6 of the initial error at the default tolerance
+    (rtol 1e-10; measured 4.2e-9 to 3.2e-7, the largest with per-edge delays on the
+    double integrator, where the steps pass over the saturation's kinks, and only halved
+    at rtol 1e-11)."""
     adj = ss.networks.paper_network(1).adjacency.toarray()
     N = adj.shape[0]
-    if layout == "uniform":
-        tau_in, tau_edge = np.full(N, 0.1), np.where(adj > 0, 0.15, 0.0)
-        delay = ss.Delay(input=0.1, communication=0.15)
+    if layout in ("uniform", "shared", "input"):
+        link = {"uniform": 0.15, "shared": 0.1, "input": 0.0}[layout]
+        tau_in, tau_edge = np.full(N, 0.1), np.where(adj > 0, link, 0.0)
+        delay = ss.Delay(input=0.1, communication=link)
     else:
         tau_in = np.array([0.05, 0.1, 0.2])
         tau_edge = np.where(adj > 0, 0.1 + 0.05 * np.arange(N)[:, None], 0.0)
@@ -170,10 +173,13 @@ def test_a_given_history_before_the_start_matches_the_reference(history):
     """The past the delayed terms read before 0: zero (nothing applied or sent), or a
     function of time for the agents' and controllers' states (here a drift unlike the
     initial state, the exosystem's own past beside it), on a random partial-state double-
-    integrator model under saturation: the final states equal the method-of-steps reference to 1e-6
-    of the initial error, as the constant history does (measured 2.7e-8 for zero, 2.2e-7
-    for the function, sampled at 64 points). The constant history changes the run by
-    more than 1e-3, so the check fails if the history is not read."""
+    integrator model under saturation: the final states equal the method-of-steps
+    reference to 1e-6 of the initial error at rtol 1e-11 (measured 5.1e-9 for zero, 4.5e-8
+    for the function, sampled at 64 points). At the default 1e-10 the error is 2.7e-8 to
+    2.0e-7 over eight initial states and reached 1.2e-6 when only the order of the stage
+    sums changed (the steps then fall differently on the saturation's kinks), too close to
+    the bound. The constant history changes the run by more than 1e-3, so the check fails
+    if the history is not read."""
     from scipy.linalg import expm
 
     design = random_design("double_integrator", "partial", 4)
@@ -196,7 +202,7 @@ def test_a_given_history_before_the_start_matches_the_reference(history):
     tau_in, tau_edge = np.full(N, 0.1), np.where(net.adjacency.toarray() > 0, 0.2, 0.0)
     T = 2.0
     kw = dict(t_final=T, x0=z0[:, :n] + xr0, xr0=xr0, controller0=z0[:, n:], t_eval=[0.0, T],
-              engine=PYTHON, progress=False, error_estimate=False)  # fmt: skip
+              engine=PYTHON, rtol=1e-11, progress=False, error_estimate=False)  # fmt: skip
     sim = ss.simulate(design, net, delay=ss.Delay(input=0.1, communication=0.2, history=given),
                       **kw)  # fmt: skip
     assert sim.success and sim.settings["delay"]["history"] == history

@@ -78,20 +78,27 @@ class Delayed(
         ring = ahead + 16  # the first ring; the buffer: it times a power of 2
         most = max(ring, min(65536, HISTORY_BYTES // (16 * N * S)))
         entries = ring * 2 ** int(np.log2(most / ring))
+        zero = int(delay.history == "zero")  # the constant history before 0 is zero
         hist = (np.zeros(entries), np.zeros((entries, N, S)), np.zeros((entries, N, S)),
-                np.array([0, 0, 0, 0, ring], dtype=np.int64))  # fmt: skip
+                np.array([0, 0, 0, 0, ring, zero], dtype=np.int64))  # fmt: skip
         if past is not None:  # the history before 0 is the buffer's first entries
             hist[0][:ahead], hist[1][:ahead], hist[2][:ahead] = past
             hist[3][:4] = (ahead - 1, ahead, 0, 1)
-        before = np.zeros_like(z0) if delay.history == "zero" else z0
         Z = np.zeros((2, N, S))
         Z[0] = z0
         K = np.zeros((7, N, S))
         g, p = c0.H_c.shape[0], design.agent.C.shape[0]
         G = p + g  # the exchange [C x̃, ξ]
-        scr = (np.zeros((N, S)), np.zeros((3, S)), np.zeros((2, G)), np.zeros(G),
-               np.zeros((N, m)), np.zeros((N, G)), np.zeros(6), np.zeros(6), np.zeros(6),
-               np.zeros((1, m)))  # fmt: skip
+        # scratch: a stage's states; every agent's state at a delayed time; an agent's
+        # delayed state; two exchanges; one agent's gathered differences; every agent's
+        # input and exchange (or differences); where each link's and each input's delayed
+        # time was found last (see _history.seek); with delays differing by link, the
+        # states of each link's two ends at its delayed time
+        ends = adj.nnz if _uniform(delay.communication) < 0 else 0
+        scr = (np.zeros((N, S)), np.zeros((N, S)), np.zeros((1, S)), np.zeros((2, G)),
+               np.zeros(G), np.zeros((N, m)), np.zeros((N, G)),
+               np.full(adj.nnz, -1, dtype=np.int64), np.full(N, -1, dtype=np.int64),
+               np.zeros((ends, S)), np.zeros((ends, S)))  # fmt: skip
         rk = integrate.RK45
         tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
         base = (csr.indptr, csr.indices, csr.data)
@@ -103,7 +110,7 @@ class Delayed(
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
                           delay.largest, 0.0, _uniform(comm), _uniform(delay.input),
                           0.0])  # fmt: skip
-        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, before, np.zeros((N, S)))
+        work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
         y0 = np.sqrt(np.mean(z0**2))
@@ -138,10 +145,11 @@ class Delayed(
 
 
 def _uniform(delays: Any) -> float:
-    """The one delay of every entry when they are all equal and > 0, else -1."""
-    return (
-        float(delays[0]) if delays.size and np.all(delays == delays[0]) and delays[0] > 0 else -1.0
-    )
+    """The one delay of every entry when they are all equal (0: none, as when there are no
+    entries), else -1."""
+    if not delays.size:
+        return 0.0
+    return float(delays[0]) if np.all(delays == delays[0]) else -1.0
 
 
 # --- kernel ---
@@ -165,10 +173,12 @@ REACH = 2.0
 
 @njit(cache=True)
 def dde_start(work, PR):
-    """f at t = 0 (the constant history), the first history entry."""
+    """The first history entry (the start, which the constant history reads) and f at
+    t = 0, its derivative."""
     Z, K, hist = work[0], work[1], work[2]
-    rhs(work, 0.0, Z[0], K[0], PR)
     push(hist, 0.0, Z[0], K[0])
+    rhs(work, 0.0, Z[0], K[0], PR)
+    renew(hist, Z[0], K[0])
 
 
 @njit(cache=True)
@@ -196,22 +206,55 @@ def stages(work, W, t, h, out, PR):
     K = work[1]
     tabA, tabB, tabC, _ = work[5]
     Y = work[9][0]
-    N, S = W.shape
     for s in range(1, 6):
-        for i in range(N):
-            for q in range(S):
-                acc = 0.0
-                for j in range(s):
-                    acc += tabA[s, j] * K[j, i, q]
-                Y[i, q] = W[i, q] + h * acc
+        combine(W, K, tabA[s], s, h, Y)
         rhs(work, t + tabC[s] * h, Y, K[s], PR)
-    for i in range(N):
-        for q in range(S):
-            acc = 0.0
-            for j in range(6):
-                acc += tabB[j] * K[j, i, q]
-            out[i, q] = W[i, q] + h * acc
+    combine(W, K, tabB, 6, h, out)
     rhs(work, t + h, out, K[6], PR)
+
+
+@njit(cache=True)
+def combine(W, K, weights, s, h, out):
+    """out = W + h Σ_{j < s} weights[j] K[j] (a stage's point or the step's end): the sum
+    in contiguous passes, one a stage."""
+    weighted(K, weights, s, out)
+    M = W.size
+    w, o = W.reshape(M), out.reshape(M)
+    for x in range(M):
+        o[x] = w[x] + h * o[x]
+
+
+@njit(cache=True)
+def weighted(K, weights, s, out):
+    """out = Σ_{j < s} weights[j] K[j], in contiguous passes, one a stage."""
+    M = out.size
+    o, k = out.reshape(M), K.reshape(K.shape[0], M)
+    c = weights[0]
+    for x in range(M):
+        o[x] = c * k[0, x]
+    for j in range(1, s):
+        c = weights[j]
+        for x in range(M):
+            o[x] += c * k[j, x]
+
+
+@njit(cache=True)
+def error_norm(W, new, err, h, rtol, atol):
+    """The RMS of h err scaled by atol + rtol max(|W|, |new|), and max |new| (both inf
+    where new is not finite)."""
+    M = W.size
+    w, y, e = W.reshape(M), new.reshape(M), err.reshape(M)
+    errsq = 0.0
+    big = 0.0
+    for x in range(M):
+        wn = abs(y[x])
+        if not (wn <= big):
+            big = wn
+        r = h * e[x] / (atol + rtol * max(abs(w[x]), wn))
+        errsq += r * r
+    if not (big < 1e300):
+        return np.inf, big
+    return math.sqrt(errsq / M), big
 
 
 @njit(cache=True)
@@ -245,11 +288,10 @@ def iterate(work, st, ctl, h, PR):
     """A step longer than the smallest delay: its end kept in the history (first as
     :func:`predict` guesses it), the step taken again until two ends agree. False when
     they do not within :data:`ITERATIONS`."""
-    Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[11]
+    Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[10]
     c = int(st[CUR])
     W, out = Z[c], Z[1 - c]
     t = clock[0]
-    N, S = W.shape
     rtol, atol = ctl[RTOL], ctl[ATOL]
     predict(hist, t, h, W, K, P)
     push(hist, t + h, P, K[6])
@@ -258,18 +300,24 @@ def iterate(work, st, ctl, h, PR):
         if it > 0:
             st[NFEV] += 6
         stages(work, W, t, h, out, PR)
-        change = 0.0
-        for i in range(N):
-            for q in range(S):
-                r = (out[i, q] - P[i, q]) / (atol + rtol * max(abs(W[i, q]), abs(out[i, q])))
-                change += r * r
-                P[i, q] = out[i, q]
+        change = moved(W, out, P, rtol, atol)
         renew(hist, out, K[6])
-        if math.sqrt(change / (N * S)) <= CONVERGED:
-            return True
-        if not (change < 1e300):  # not finite: the error norm says so
+        if change <= CONVERGED or not (change < 1e300):  # not finite: the error norm says so
             return True
     return False
+
+
+@njit(cache=True)
+def moved(W, new, P, rtol, atol):
+    """The RMS of new - P scaled by atol + rtol max(|W|, |new|); P becomes new."""
+    M = W.size
+    w, y, p = W.reshape(M), new.reshape(M), P.reshape(M)
+    change = 0.0
+    for x in range(M):
+        r = (y[x] - p[x]) / (atol + rtol * max(abs(w[x]), abs(y[x])))
+        change += r * r
+        p[x] = y[x]
+    return math.sqrt(change / M)
 
 
 @njit(cache=True)
@@ -287,7 +335,6 @@ def attempt(work, st, ctl, h, PR):
     d = 1 - c
     W = Z[c]
     t = clock[0]
-    N, S = W.shape
     if h <= clock[1]:
         stages(work, W, t, h, Z[d], PR)
     else:
@@ -296,22 +343,9 @@ def attempt(work, st, ctl, h, PR):
             return np.inf, 0.0
         if not iterate(work, st, ctl, h, PR):
             return UNCONVERGED, 0.0
-    rtol, atol = ctl[RTOL], ctl[ATOL]
-    errsq = 0.0
-    big = 0.0
-    for i in range(N):
-        for q in range(S):
-            e = 0.0
-            for j in range(7):
-                e += tabE[j] * K[j, i, q]
-            wn = abs(Z[d, i, q])
-            if not (wn <= big):
-                big = wn
-            r = h * e / (atol + rtol * max(abs(W[i, q]), wn))
-            errsq += r * r
-    if not (big < 1e300):
-        return np.inf, big
-    return math.sqrt(errsq / (N * S)), big
+    err = work[9][1]  # free once the step's stages are done
+    weighted(K, tabE, 7, err)
+    return error_norm(W, Z[d], err, h, ctl[RTOL], ctl[ATOL])
 
 
 @njit(cache=True)

@@ -8,17 +8,22 @@ For agent ``i`` at time ``t``, in the coordinates ``[x̃, x_c]`` (``x̃ = x - x_
     ζ̂_i = Σ_j a_ij (ξ_i - ξ_j)(t - τ_ij),   ξ = H_c x_c + E_c σ(F_c x_c),
 
 with the matrices of :meth:`scalesync.Design.controller` (root agents' own). The delayed
-states come from the history (:mod:`._history`), each delayed time located once for every
-agent; the exchange, input and row of an agent are generated per system
-(:mod:`._delayed_rows`). Everything after the ``kernel`` line is kernel code (see
-:mod:`._cache`).
+states come from the history (:mod:`._history`); the exchange, input and row of an agent
+are generated per system (:mod:`._delayed_rows`). The work is a few passes over the
+agents, each a small function of its own: Numba compiles such a loop about five times
+faster than the same loop among the branches of a larger function (one evaluation at
+10⁴ agents: 0.25 ms in passes, 1.3 ms as one loop). Where every link has one delay, the
+states at the delayed time are interpolated for every agent at once and each agent's
+exchange computed once; where the links' delays differ, each link's delayed time is
+located from where it was found last. Everything after the ``kernel`` line is kernel
+code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from ._history import seek, state_at
+from ._history import seek, state_at, states_at
 from ._system import delay_exchange, delay_input, delay_row
 
 __all__: list[str] = []
@@ -28,66 +33,125 @@ __all__: list[str] = []
 
 @njit(cache=True)
 def rhs(work, t, Y, D, PR):
-    """D = f(t, Y) for every agent, the delayed values from the history (each delayed
-    time located once, for every agent) and the rows generated (:mod:`._delayed_rows`)."""
+    """D = f(t, Y) for every agent, in tight passes over the agents: their exchanges
+    (where every link has one delay, or none, each agent's once, from the states at the
+    delayed time; else each link's difference of them), their inputs, then their rows
+    (:mod:`._delayed_rows`)."""
     hist = work[2]
-    indptr, indices, data, tau_e, tau_in, iota = work[4]
-    z0 = work[10]  # the states before 0 (unless the history is in the buffer)
-    _, Zs, Xs, net, Ud, Gd, loc, lin, le, Us = work[9]  # Zs: own, neighbour's, input's
-    N = Y.shape[0]
+    indptr, indices, data, _, _, iota = work[4]
+    _, Zd, _, _, net, U, G, _, _, _, _ = work[9]  # Zd: every agent's state at a delayed time
+    links, inputs = work[8][8], work[8][9]  # the one delay of all (0: none), else -1
+    src = Y
+    if links > 0.0:
+        states_at(hist, t - links, Zd)
+        src = Zd
+    if links >= 0.0:
+        exchanges(src, G, PR)
+    else:  # G[i]: agent i's gathered differences
+        differences(work, t, Y, G, PR)
+    if inputs < 0.0:
+        varying_inputs(work, t, Y, U, PR)
+    else:
+        if inputs == 0.0:
+            src = Y
+        elif inputs != links:
+            states_at(hist, t - inputs, Zd)
+            src = Zd
+        inputs_of(src, U, PR)
+    if links >= 0.0:
+        gathered(Y, G, U, indptr, indices, data, iota, net, D, PR)
+    else:
+        summed(Y, G, U, iota, net, D, PR)
+
+
+@njit(cache=True)
+def exchanges(Z, G, PR):
+    """G[i] = agent i's exchange of its state Z[i], for every agent."""
+    for i in range(Z.shape[0]):
+        delay_exchange(Z, i, G, i, PR)
+
+
+@njit(cache=True)
+def inputs_of(Z, U, PR):
+    """U[i] = agent i's input of its state Z[i], for every agent."""
+    for i in range(Z.shape[0]):
+        delay_input(Z, i, U, i, PR)
+
+
+@njit(cache=True)
+def varying_inputs(work, t, Y, U, PR):
+    """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the input delays differing (each
+    delayed time located from where it was last)."""
+    hist = work[2]
+    _, Hy, Hf, _ = hist
+    tau_in = work[4][4]
+    Zs, hint = work[9][2], work[9][8]
+    for i in range(Y.shape[0]):
+        tin = tau_in[i]
+        if tin > 0.0:
+            a, b, w0, w1, w2, w3 = seek(hist, t - tin, hint[i])
+            hint[i] = a
+            state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, Zs, 0)
+            delay_input(Zs, 0, U, i, PR)
+        else:
+            delay_input(Y, i, U, i, PR)
+
+
+@njit(cache=True)
+def differences(work, t, Y, out, PR):
+    """out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the links' delays
+    differing: both ends' states at each link's delayed time (located from where it was
+    last), then their exchanges, in two passes."""
+    hist = work[2]
+    _, Hy, Hf, _ = hist
+    indptr, indices, data, tau_e, _, _ = work[4]
+    Xs, hint, ZI, ZJ = work[9][3], work[9][7], work[9][9], work[9][10]
+    S = Y.shape[1]
+    for i in range(Y.shape[0]):
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            tau = tau_e[e]
+            if tau > 0.0:
+                a, b, w0, w1, w2, w3 = seek(hist, t - tau, hint[e])
+                hint[e] = a
+                state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, ZI, e)
+                state_at(Hy, Hf, a, b, w0, w1, w2, w3, j, ZJ, e)
+            else:
+                for q in range(S):
+                    ZI[e, q] = Y[i, q]
+                    ZJ[e, q] = Y[j, q]
+    E = out.shape[1]
+    for i in range(Y.shape[0]):
+        for r in range(E):
+            out[i, r] = 0.0
+        for e in range(indptr[i], indptr[i + 1]):
+            delay_exchange(ZI, e, Xs, 0, PR)
+            delay_exchange(ZJ, e, Xs, 1, PR)
+            w = data[e]
+            for r in range(E):
+                out[i, r] += w * (Xs[0, r] - Xs[1, r])
+
+
+@njit(cache=True)
+def gathered(Y, G, U, indptr, indices, data, iota, net, D, PR):
+    """D = f(Y) for every agent from each agent's exchange ``G`` and input ``U``, when
+    every link has one delay (or none)."""
     E = net.size
-    uniform, uniform_in = work[8][8], work[8][9]
-    shared_in = uniform_in > 0.0 and uniform_in == uniform  # the input delay is the links'
-    if uniform > 0.0:  # one delay on every link: each agent's past exchange (input) once
-        seek(hist, t - uniform, loc)
-        for i in range(N):
-            state_at(hist, loc, i, z0, Zs, 0)
-            delay_exchange(Zs, 0, Gd, i, PR)
-            if shared_in:
-                delay_input(Zs, 0, Ud, i, PR)
-    if uniform_in > 0.0 and not shared_in:
-        seek(hist, t - uniform_in, lin)
-    last_in = -1.0
-    for i in range(N):
+    for i in range(Y.shape[0]):
         for r in range(E):
             net[r] = 0.0
-        if uniform > 0.0:
-            for e in range(indptr[i], indptr[i + 1]):
-                j = indices[e]
-                w = data[e]
-                for r in range(E):
-                    net[r] += w * (Gd[i, r] - Gd[j, r])
-        else:
-            last = -1.0
-            for e in range(indptr[i], indptr[i + 1]):
-                j = indices[e]
-                w = data[e]
-                tau = tau_e[e]
-                if tau != last:  # the agent's own exchange, once per delay
-                    if tau > 0.0:
-                        seek(hist, t - tau, le)
-                        state_at(hist, le, i, z0, Zs, 0)
-                        delay_exchange(Zs, 0, Xs, 0, PR)
-                    else:
-                        delay_exchange(Y, i, Xs, 0, PR)
-                    last = tau
-                if tau > 0.0:
-                    state_at(hist, le, j, z0, Zs, 1)
-                    delay_exchange(Zs, 1, Xs, 1, PR)
-                else:
-                    delay_exchange(Y, j, Xs, 1, PR)
-                for r in range(E):
-                    net[r] += w * (Xs[0, r] - Xs[1, r])
-        tin = tau_in[i]
-        if tin > 0.0 and shared_in:
-            delay_row(Y, i, Ud, i, net, iota[i], D, PR)
-            continue
-        if tin > 0.0:
-            if uniform_in <= 0.0 and tin != last_in:
-                seek(hist, t - tin, lin)
-                last_in = tin
-            state_at(hist, lin, i, z0, Zs, 2)
-            delay_input(Zs, 2, Us, 0, PR)
-        else:
-            delay_input(Y, i, Us, 0, PR)
-        delay_row(Y, i, Us, 0, net, iota[i], D, PR)
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            w = data[e]
+            for r in range(E):
+                net[r] += w * (G[i, r] - G[j, r])
+        delay_row(Y, i, U, i, net, iota[i], D, PR)
+
+
+@njit(cache=True)
+def summed(Y, G, U, iota, net, D, PR):
+    """D = f(Y) for every agent from its gathered differences ``G`` and its input ``U``."""
+    for i in range(Y.shape[0]):
+        for r in range(net.size):
+            net[r] = G[i, r]
+        delay_row(Y, i, U, i, net, iota[i], D, PR)

@@ -6,8 +6,9 @@ to the buffer's size, when the points within the largest delay fill it: memory f
 what the run needs); ``info[2]`` is set once an entry was dropped; ``info[3]`` when the
 history before ``t = 0`` is in the buffer (its first entries, the last of them at ``0⁻``
 and the run's start after it at ``0``). A past state is read by
-cubic Hermite interpolation; before ``t = 0``, unless ``info[3]``, it is a given constant
-state (the initial state, or zero).
+cubic Hermite interpolation; before ``t = 0``, unless ``info[3]``, it is a constant: the
+initial state (the entry at ``0``), or zero when ``info[5]``. Every read is the same
+branch-free sum of four entries' rows, which keeps the pass over the agents tight.
 Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
@@ -35,56 +36,72 @@ def hermite_slopes(x):
     return 6.0 * (x * x - x), 3.0 * x * x - 4.0 * x + 1.0, 6.0 * (x - x * x), 3.0 * x * x - 2.0 * x
 
 
+#: A reader's hint (the entry it found last) is walked forward at most this many entries
+#: before the search falls back to bisection.
+WALK = 4
+
+
 @njit(cache=True)
-def seek(hist, s, loc):
-    """Where time s lies in the history, for every agent at once: ``loc = [a, b, w0, w1,
-    w2, w3]``, the state at s being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` (the
-    cubic Hermite interpolant of the entries around s; the newest one past them, the
-    oldest before them: a lost entry, flagged); ``a = -1``: before ``t = 0``, a constant
-    state (see :func:`state_at`). Of two entries at one time (``0⁻`` and ``0``) a time
-    before it reads the first and a time at or after it the second."""
+def seek(hist, s, hint):
+    """Where time s lies in the history, for every agent at once: ``(a, b, w0, w1, w2,
+    w3)``, the state at s being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` (the cubic
+    Hermite interpolant of the entries around s; the newest one past them, the oldest
+    before them: a lost entry, flagged). Before ``t = 0`` a constant history is the entry
+    at ``0`` (the oldest, as every entry is needed until ``t`` passes the largest delay)
+    times 1, or times 0 for a zero history. Of two entries at one time (``0⁻`` and
+    ``0``) a time before it reads the first and a time at or after it the second. The
+    history holds at least the entry at ``0``. ``hint``: an entry found before for an
+    earlier time (a reader's last ``a``; -1: none), from which the entries are walked
+    forward; a stale one (no longer held, or past s) is ignored."""
     Ht, _, _, info = hist
     count = info[1]
-    if (s <= 0.0 and info[3] == 0) or count == 0:
-        loc[0] = -1.0
-        return
     L = info[4]
     head = info[0]  # the newest entry
     oldest = (head - count + 1) % L
-    if s >= Ht[head] or s <= Ht[oldest]:  # the newest point, or a lost entry (flagged)
-        at = head if s >= Ht[head] else oldest
-        loc[0], loc[1] = at, at
-        loc[2], loc[3], loc[4], loc[5] = 1.0, 0.0, 0.0, 0.0
-        return
-    lo, hi = 0, count - 1  # positions from the oldest: Ht[pos lo] <= s < Ht[pos hi]
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if Ht[(oldest + mid) % L] <= s:
-            lo = mid
-        else:
-            hi = mid
+    constant = s <= 0.0 and info[3] == 0
+    if constant or s >= Ht[head] or s <= Ht[oldest]:  # also the newest point, or a lost
+        at = oldest if constant or s < Ht[head] else head  # entry (flagged)
+        return at, at, 0.0 if constant and info[5] != 0 else 1.0, 0.0, 0.0, 0.0
+    # positions from the oldest: Ht[pos lo] <= s < Ht[pos lo + 1]
+    lo = -1
+    if hint >= 0:
+        pos = (hint - oldest) % L
+        if pos < count - 1 and Ht[hint] <= s:
+            for _ in range(WALK):
+                if s < Ht[(oldest + pos + 1) % L]:
+                    lo = pos
+                    break
+                pos += 1
+    if lo < 0:
+        lo, hi = 0, count - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if Ht[(oldest + mid) % L] <= s:
+                lo = mid
+            else:
+                hi = mid
     a = (oldest + lo) % L
-    b = (oldest + hi) % L
+    b = (oldest + lo + 1) % L
     h = Ht[b] - Ht[a]
     h00, h10, h01, h11 = hermite_weights((s - Ht[a]) / h)
-    loc[0], loc[1] = a, b
-    loc[2], loc[3], loc[4], loc[5] = h00, h10 * h, h01, h11 * h
+    return a, b, h00, h10 * h, h01, h11 * h
 
 
 @njit(cache=True, inline="always")
-def state_at(hist, loc, i, z0, out, k):
-    """``out[k]`` = agent i's state at the time :func:`seek` put in ``loc`` (``z0[i]``, the
-    constant state, before 0)."""
-    _, Hy, Hf, _ = hist
-    S = out.shape[1]
-    if loc[0] < 0.0:
-        for q in range(S):
-            out[k, q] = z0[i, q]
-        return
-    a, b = int(loc[0]), int(loc[1])
-    w0, w1, w2, w3 = loc[2], loc[3], loc[4], loc[5]
-    for q in range(S):
+def state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, out, k):
+    """``out[k]`` = agent i's state at the place ``(a, b, w0, w1, w2, w3)`` that
+    :func:`seek` found (``Hy``, ``Hf``: the history's states and derivatives)."""
+    for q in range(out.shape[1]):
         out[k, q] = w0 * Hy[a, i, q] + w1 * Hf[a, i, q] + w2 * Hy[b, i, q] + w3 * Hf[b, i, q]
+
+
+@njit(cache=True)
+def states_at(hist, s, out):
+    """``out[i]`` = every agent's state at time s (one place in the history for all)."""
+    _, Hy, Hf, _ = hist
+    a, b, w0, w1, w2, w3 = seek(hist, s, -1)
+    for i in range(out.shape[0]):
+        state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, out, i)
 
 
 @njit(cache=True)
