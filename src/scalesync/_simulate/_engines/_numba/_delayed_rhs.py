@@ -24,7 +24,7 @@ from __future__ import annotations
 from numba import njit
 
 from ._history import seek, state_at, states_at
-from ._system import delay_exchange, delay_input, delay_row
+from ._system import DELAY_EXCHANGE, delay_exchange, delay_input, delay_row
 
 __all__: list[str] = []
 
@@ -120,15 +120,14 @@ def differences(work, t, Y, out, PR):
                 for q in range(S):
                     ZI[e, q] = Y[i, q]
                     ZJ[e, q] = Y[j, q]
-    E = out.shape[1]
     for i in range(Y.shape[0]):
-        for r in range(E):
+        for r in range(DELAY_EXCHANGE):
             out[i, r] = 0.0
         for e in range(indptr[i], indptr[i + 1]):
             delay_exchange(ZI, e, Xs, 0, PR)
             delay_exchange(ZJ, e, Xs, 1, PR)
             w = data[e]
-            for r in range(E):
+            for r in range(DELAY_EXCHANGE):
                 out[i, r] += w * (Xs[0, r] - Xs[1, r])
 
 
@@ -136,14 +135,13 @@ def differences(work, t, Y, out, PR):
 def gathered(Y, G, U, indptr, indices, data, iota, net, D, PR):
     """D = f(Y) for every agent from each agent's exchange ``G`` and input ``U``, when
     every link has one delay (or none)."""
-    E = net.size
     for i in range(Y.shape[0]):
-        for r in range(E):
+        for r in range(DELAY_EXCHANGE):  # a constant: the loops unrolled
             net[r] = 0.0
         for e in range(indptr[i], indptr[i + 1]):
             j = indices[e]
             w = data[e]
-            for r in range(E):
+            for r in range(DELAY_EXCHANGE):
                 net[r] += w * (G[i, r] - G[j, r])
         delay_row(Y, i, U, i, net, iota[i], D, PR)
 
@@ -152,6 +150,6 @@ def gathered(Y, G, U, indptr, indices, data, iota, net, D, PR):
 def summed(Y, G, U, iota, net, D, PR):
     """D = f(Y) for every agent from its gathered differences ``G`` and its input ``U``."""
     for i in range(Y.shape[0]):
-        for r in range(net.size):
+        for r in range(DELAY_EXCHANGE):
             net[r] = G[i, r]
         delay_row(Y, i, U, i, net, iota[i], D, PR)

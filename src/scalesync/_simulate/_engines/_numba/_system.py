@@ -15,6 +15,7 @@ from ..._outcome import Status
 
 __all__ = [
     "BUDGET",
+    "DELAY_EXCHANGE",
     "DIVERGED",
     "EXCHANGE",
     "FAILED",
@@ -53,6 +54,8 @@ __all__ = [
 
 #: States per agent row, exchanged values per agent, states and inputs of one agent.
 WIDTH, EXCHANGE, N_STATE, N_INPUT = 0, 0, 0, 0
+#: Values in the delayed method's exchange ``[C x̃, ξ]`` (see :mod:`._delayed_rows`).
+DELAY_EXCHANGE = 0
 #: Whether the passes over the agents run on Numba's threads.
 PARALLEL = False
 #: Status codes (from :class:`scalesync._simulate._outcome.Status`); ``GO_ON``: not stopped.
