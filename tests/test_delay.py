@@ -148,9 +148,9 @@ def test_steps_past_short_delays_match_the_reference(model, coupling):
     """Delays shorter than the steps the accuracy allows (input 0.004, communication
     0.003-0.006 per edge, at the default tolerance): the steps reach past the smallest
     delay, reading their own interpolant, iterated (more than six evaluations a step), in
-    under half the steps of the smallest delay (measured 21-27 %); under saturation the
+    under half the steps of the smallest delay (measured 22-27 %); under saturation the
     final states equal the method-of-steps reference to 1e-6 of the initial error
-    (measured 1.2e-8 to 1.4e-7, as with steps at most the delay: 6e-9 to 1.3e-7)."""
+    (measured 2.6e-8 to 9.6e-8, as with steps at most the delay: 6e-9 to 1.3e-7)."""
     from scipy import sparse
 
     adj = ss.networks.paper_network(1).adjacency.toarray()

@@ -7,8 +7,9 @@ step); before ``t = 0`` the history is the initial state. A step at most the sma
 delay reads only the past (the method of steps). A step of at least :data:`LONG` times it,
 which the accuracy allows once the delays are short, reads its own interpolant too: the
 step's end is kept in the history as it is computed (first guessed by :func:`predict`)
-and the step is taken again until two ends agree to :data:`CONVERGED` in the error norm,
-at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps land on the
+and the step is taken again until its end is within :data:`CONVERGED` of where the passes
+converge in the error norm (two ends that agree, or ends whose differences contract fast
+enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps land on the
 points where the constant history's derivative jumps propagate (``k d`` for each delay
 ``d``, ``k <= 5``).
 
@@ -155,10 +156,13 @@ def _uniform(delays: Any) -> float:
 # --- kernel ---
 
 LANDS_ON_RECORDS = False
-#: A step longer than the smallest delay is taken again until two of its ends differ by
-#: at most this in its error norm (the one that accepts its error at 1; the passes gain
-#: an order of h each, so the end kept is far closer) ...
+#: A step longer than the smallest delay is taken again until its end is within this of
+#: where the passes converge, in its error norm (the one that accepts its error at 1):
+#: until two ends differ by at most this, or by d where the passes contract by
+#: q <= CONTRACTS (the ratio of the last two differences) and d q / (1 - q) is at most
+#: this ...
 CONVERGED = 0.1
+CONTRACTS = 0.5
 #: ... at most this many times; else it is rejected as one with the error UNCONVERGED
 #: (shortened five-fold).
 ITERATIONS = 6
@@ -286,8 +290,9 @@ def predict(hist, t, h, W, K, P):
 @njit(cache=True)
 def iterate(work, st, ctl, h, PR):
     """A step longer than the smallest delay: its end kept in the history (first as
-    :func:`predict` guesses it), the step taken again until two ends agree. False when
-    they do not within :data:`ITERATIONS`."""
+    :func:`predict` guesses it), the step taken again until the end is within
+    :data:`CONVERGED` of where the passes converge. False when it is not within
+    :data:`ITERATIONS`."""
     Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[10]
     c = int(st[CUR])
     W, out = Z[c], Z[1 - c]
@@ -296,6 +301,7 @@ def iterate(work, st, ctl, h, PR):
     predict(hist, t, h, W, K, P)
     push(hist, t + h, P, K[6])
     clock[10] = 1.0
+    before = 0.0
     for it in range(ITERATIONS):
         if it > 0:
             st[NFEV] += 6
@@ -304,6 +310,12 @@ def iterate(work, st, ctl, h, PR):
         renew(hist, out, K[6])
         if change <= CONVERGED or not (change < 1e300):  # not finite: the error norm says so
             return True
+        # the passes contract by q (the ratio of the last two changes): the end is within
+        # change q / (1 - q) of where they converge
+        q = change / before if it > 0 else 1.0
+        if q <= CONTRACTS and change * q / (1.0 - q) <= CONVERGED:
+            return True
+        before = change
     return False
 
 
