@@ -21,7 +21,8 @@ time it took, and ``margins{k}.png`` (margin against N per family).
 
 ``delaycost``: the same loop at N = 10⁴ and 10⁵ with input and communication delays
 ``τ = 0.05`` and ``0.005`` (method DDE) at rtol 1e-6, and compiled RK45 at that rtol,
-against the continuous run (default method and rtol) in the same session.
+against the continuous run (default method and rtol) in the same session; at N = 10⁴
+also with each link's and each agent's input delay drawn from [0.004, 0.006].
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families as the sampling margins at N = 3, 10 and 100 (Example 2: and
@@ -61,6 +62,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy import sparse
 
 FAMILIES = ("random_tree", "scale_free", "path")
 SIZES = (3, 10, 100, 1000)
@@ -99,6 +101,8 @@ LARGE = (
 #: which caps the steps, and 0.005, which the steps reach past.
 DELAY_AGENTS = (10_000, 100_000)
 DELAY_TAUS = (0.05, 0.005)
+#: At N = 10⁴ also each link and each agent's input its own delay, drawn from this range.
+DIFFERING = (0.004, 0.006)
 
 
 def _baseline(extra: dict, n_agents: int = 100_000) -> tuple:
@@ -162,12 +166,21 @@ def delay_cost() -> dict:
                                           "status": rk.status}  # fmt: skip
             print(f"N = {n_agents}, RK45 at rtol {rtol:g}: {rk_wall:.1f} s, "
                   f"{rk.stats['n_steps']} steps")  # fmt: skip
-            for tau in DELAY_TAUS:
+            delays = {f"tau={tau:g}": ss.Delay(input=tau, communication=tau)
+                      for tau in DELAY_TAUS}  # fmt: skip
+            if n_agents == DELAY_AGENTS[0]:  # each link and each input its own delay
+                rng = np.random.default_rng(0)
+                links = sparse.csr_array(net.adjacency, copy=True)
+                links.data = rng.uniform(*DIFFERING, links.nnz)
+                lo, hi = DIFFERING
+                delays[f"tau={lo:g}-{hi:g} by link and agent"] = ss.Delay(
+                    input=rng.uniform(*DIFFERING, n_agents), communication=links
+                )
+            for name, delay in delays.items():
                 began = time.perf_counter()
-                sim = ss.simulate(d, net, **kw, delay=ss.Delay(input=tau, communication=tau),
-                                  rtol=rtol, max_wall_time=600)  # fmt: skip
+                sim = ss.simulate(d, net, **kw, delay=delay, rtol=rtol, max_wall_time=600)
                 wall_d = time.perf_counter() - began
-                key = f"DDE/tau={tau:g}/rtol={rtol:g}"
+                key = f"DDE/{name}/rtol={rtol:g}"
                 res[key] = {"wall": wall_d, "steps": sim.stats["n_steps"],
                             "nfev": sim.stats["nfev"], "ratio": wall_d / wall,
                             "status": sim.status, "t_end": float(sim.t[-1])}  # fmt: skip
