@@ -7,11 +7,11 @@ step); before ``t = 0`` the history is the initial state. A step at most the sma
 delay reads only the past (the method of steps). A step of at least :data:`LONG` times it,
 which the accuracy allows once the delays are short, reads its own interpolant too: the
 step's end is kept in the history as it is computed (first guessed by :func:`predict`)
-and the step is taken again until its end is within :data:`CONVERGED` of where the passes
-converge in the error norm (two ends that agree, or ends whose differences contract fast
-enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps land on the
-points where the constant history's derivative jumps propagate (``k d`` for each delay
-``d``, ``k <= 5``).
+and the step is taken again until its end is within :data:`CONVERGED` of where the
+passes converge in the error norm (two ends that agree, or ends whose differences contract
+fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps
+land on the points where the constant history's derivative jumps propagate (``k d`` for
+each delay ``d``, ``k <= 5``). The sums of a step are contiguous passes, one a stage.
 
 The right-hand side is :mod:`._delayed_rhs`'s. States are turned into the engine's
 error-coordinate rows for records. Everything after the ``kernel`` line is kernel code
