@@ -76,7 +76,8 @@ class Delayed(
                np.ascontiguousarray(delay.input), iota)  # fmt: skip
         past = delay.past
         ahead = 0 if past is None else past[0].size  # a given history's samples
-        ring = ahead + 16  # the first ring; the buffer: it times a power of 2
+        # the first ring, a power of 2 (see _history.seek); the buffer: it times another
+        ring = 2 ** int(np.ceil(np.log2(ahead + 16)))
         most = max(ring, min(65536, HISTORY_BYTES // (16 * N * S)))
         entries = ring * 2 ** int(np.log2(most / ring))
         zero = int(delay.history == "zero")  # the constant history before 0 is zero

@@ -1,11 +1,11 @@
 """The history of a delayed run: accepted points with their derivatives, in a ring buffer.
 
 ``hist = (Ht, Hy, Hf, info)``: times, states and derivatives of the newest ``info[1]``
-points, the newest at ``info[0]``, in a ring of the first ``info[4]`` entries (doubled, up
-to the buffer's size, when the points within the largest delay fill it: memory follows
-what the run needs); ``info[2]`` is set once an entry was dropped; ``info[3]`` when the
-history before ``t = 0`` is in the buffer (its first entries, the last of them at ``0⁻``
-and the run's start after it at ``0``). A past state is read by
+points, the newest at ``info[0]``, in a ring of the first ``info[4]`` entries (a power
+of 2, doubled up to the buffer's size when the points within the largest delay fill it:
+memory follows what the run needs); ``info[2]`` is set once an entry was dropped;
+``info[3]`` when the history before ``t = 0`` is in the buffer (its first entries, the
+last of them at ``0⁻`` and the run's start after it at ``0``). A past state is read by
 cubic Hermite interpolation; before ``t = 0``, unless ``info[3]``, it is a constant: the
 initial state (the entry at ``0``), or zero when ``info[5]``. Every read is the same
 branch-free sum of four entries' rows, which keeps the pass over the agents tight.
@@ -55,9 +55,9 @@ def seek(hist, s, hint):
     forward; a stale one (no longer held, or past s) is ignored."""
     Ht, _, _, info = hist
     count = info[1]
-    L = info[4]
+    mask = info[4] - 1  # the ring's size is a power of 2: ``& mask`` is ``% size``
     head = info[0]  # the newest entry
-    oldest = (head - count + 1) % L
+    oldest = (head - count + 1) & mask
     constant = s <= 0.0 and info[3] == 0
     if constant or s >= Ht[head] or s <= Ht[oldest]:  # also the newest point, or a lost
         at = oldest if constant or s < Ht[head] else head  # entry (flagged)
@@ -65,10 +65,10 @@ def seek(hist, s, hint):
     # positions from the oldest: Ht[pos lo] <= s < Ht[pos lo + 1]
     lo = -1
     if hint >= 0:
-        pos = (hint - oldest) % L
+        pos = (hint - oldest) & mask
         if pos < count - 1 and Ht[hint] <= s:
             for _ in range(WALK):
-                if s < Ht[(oldest + pos + 1) % L]:
+                if s < Ht[(oldest + pos + 1) & mask]:
                     lo = pos
                     break
                 pos += 1
@@ -76,12 +76,12 @@ def seek(hist, s, hint):
         lo, hi = 0, count - 1
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if Ht[(oldest + mid) % L] <= s:
+            if Ht[(oldest + mid) & mask] <= s:
                 lo = mid
             else:
                 hi = mid
-    a = (oldest + lo) % L
-    b = (oldest + lo + 1) % L
+    a = (oldest + lo) & mask
+    b = (oldest + lo + 1) & mask
     h = Ht[b] - Ht[a]
     h00, h10, h01, h11 = hermite_weights((s - Ht[a]) / h)
     return a, b, h00, h10 * h, h01, h11 * h
