@@ -60,9 +60,11 @@ docs: $(STAMP)
 	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
 # On every core (pytest-xdist); the tests that share the session's compiled designs run
-# on one worker, which compiles each of their kernels once (see tests/conftest.py).
+# on one worker, which compiles each of their kernels once (see tests/conftest.py). One
+# BLAS thread a worker (the workers fill the cores); the slowest tests are listed.
 test: $(STAMP) browser lint typecheck docs
-	$(BIN)/python -m pytest -q -n auto --dist loadgroup
+	OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	  $(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=15
 
 # The suite without the tests marked slow (each over about 20 s): a few minutes.
 test-quick: $(STAMP)
