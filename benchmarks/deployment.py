@@ -440,7 +440,8 @@ def _summary(res: dict) -> str:
             for key, v in runs.items():
                 if key.startswith(("RK45/", "DDE/")):
                     ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
-                    lines.append(f"| {size} | {key} | {v['wall']:.1f} s | {v['steps']} | "
+                    case = f"{key} (beside {v['beside']})" if "beside" in v else key
+                    lines.append(f"| {size} | {case} | {v['wall']:.1f} s | {v['steps']} | "
                                  f"{v.get('nfev', '')} | {v['status']} | {ratio} |")  # fmt: skip
         lines.append("")
     for key, number in (("delays1", 1), ("delays2", 2), ("sampleddelays1", 1)):
