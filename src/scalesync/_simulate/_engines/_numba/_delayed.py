@@ -96,7 +96,8 @@ class Delayed(
         # input and exchange (or differences); where each link's and each input's delayed
         # time was found last (see _history.seek); with delays differing by link, the
         # states of each link's two ends at its delayed time
-        ends = adj.nnz if _uniform(delay.communication) < 0 else 0
+        links, inputs = _uniform(delay.communication), _uniform(delay.input)
+        ends = adj.nnz if links < 0 else 0
         scr = (np.zeros((N, S)), np.zeros((N, S)), np.zeros((1, S)), np.zeros((2, G)),
                np.zeros(G), np.zeros((N, m)), np.zeros((N, G)),
                np.full(adj.nnz, -1, dtype=np.int64), np.full(N, -1, dtype=np.int64),
@@ -106,11 +107,11 @@ class Delayed(
         base = (csr.indptr, csr.indices, csr.data)
         brk = delay.breaks(setup.t_final)
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
-        # the delay of every link and the input delay of every agent (-1: not one > 0),
-        # whether the history's newest entry is the attempted step's own end
-        comm = delay.communication
+        # the one delay of every link and the one input delay of every agent (0: none;
+        # -1: they differ), whether the history's newest entry is the attempted step's
+        # own end
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
-                          delay.largest, 0.0, _uniform(comm), _uniform(delay.input),
+                          delay.largest, 0.0, links, inputs,
                           0.0])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
@@ -243,6 +244,12 @@ def weighted(K, weights, s, out):
             o[x] += c * k[j, x]
 
 
+@njit(cache=True, inline="always")
+def scale(w, y, rtol, atol):
+    """The error norm's scale of one entry, from its value at the step's start and end."""
+    return atol + rtol * max(abs(w), abs(y))
+
+
 @njit(cache=True)
 def error_norm(W, new, err, h, rtol, atol):
     """The RMS of h err scaled by atol + rtol max(|W|, |new|), and max |new| (both inf
@@ -255,7 +262,7 @@ def error_norm(W, new, err, h, rtol, atol):
         wn = abs(y[x])
         if not (wn <= big):
             big = wn
-        r = h * e[x] / (atol + rtol * max(abs(w[x]), wn))
+        r = h * e[x] / scale(w[x], y[x], rtol, atol)
         errsq += r * r
     if not (big < 1e300):
         return np.inf, big
@@ -327,7 +334,7 @@ def moved(W, new, P, rtol, atol):
     w, y, p = W.reshape(M), new.reshape(M), P.reshape(M)
     change = 0.0
     for x in range(M):
-        r = (y[x] - p[x]) / (atol + rtol * max(abs(w[x]), abs(y[x])))
+        r = (y[x] - p[x]) / scale(w[x], y[x], rtol, atol)
         change += r * r
         p[x] = y[x]
     return math.sqrt(change / M)
