@@ -170,11 +170,11 @@ def delay_cost() -> dict:
                       for tau in DELAY_TAUS}  # fmt: skip
             if n_agents == DELAY_AGENTS[0]:  # each link and each input its own delay
                 rng = np.random.default_rng(0)
-                links = sparse.csr_array(net.adjacency, copy=True)
-                links.data = rng.uniform(*DIFFERING, links.nnz)
                 lo, hi = DIFFERING
+                links = sparse.csr_array(net.adjacency, copy=True)
+                links.data = rng.uniform(lo, hi, links.nnz)
                 delays[f"tau={lo:g}-{hi:g} by link and agent"] = ss.Delay(
-                    input=rng.uniform(*DIFFERING, n_agents), communication=links
+                    input=rng.uniform(lo, hi, n_agents), communication=links
                 )
             for name, delay in delays.items():
                 began = time.perf_counter()
