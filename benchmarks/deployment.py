@@ -42,9 +42,11 @@ with the crossing frequency) of the same cases.
 
 ``large``: the rows at N = 1000 that the cases above leave out: Example 2's sampling and
 delay margins, and Example 1's delay margins (``LARGE``). Each family is searched alone
-(``families=[family]``), from its stored margin at N = 100 (``start=``), two families at a
-time in separate processes; each row is stored when it is found, and each run's verdict
-as it finishes (``OUT/runs/``, so that a search stopped part-way resumes). ``large=KEY,...``
+(``families=[family]``), from its stored row at N = 100: its margin and the value that
+failed there are the bracket tried first (``start=(lo, hi)``; the rows found before
+2026-12-25 started from the margin alone), two families at a time in separate processes;
+each row is stored when it is found, and each run's verdict as it finishes
+(``OUT/runs/``, so that a search stopped part-way resumes). ``large=KEY,...``
 searches only the rows whose key (``example/parameter/family``) starts with one of them.
 
 ``figures``: ``margins1.png``, ``margins2.png`` and ``delays.png``, the margins against N
@@ -221,9 +223,12 @@ def _row(r) -> dict:
             "linear": r.linear}  # fmt: skip
 
 
-def large_row(number: int, parameter: str, family: str, start: float, store: Path) -> dict:
-    """One family's margin at N = 1000, searched from ``start`` (its margin at N = 100),
-    each run's verdict kept in ``store`` (a search stopped part-way resumes from it)."""
+def large_row(
+    number: int, parameter: str, family: str, start: tuple[float, float], store: Path
+) -> dict:
+    """One family's margin at N = 1000, searched from the bracket ``start`` (its margin at
+    N = 100 and the value that failed there), each run's verdict kept in ``store`` (a
+    search stopped part-way resumes from it)."""
     import scalesync as ss
 
     d = ss.design(ss.example(number).agent)
@@ -247,7 +252,7 @@ def large(res: dict, path: Path, only: tuple[str, ...] = ()) -> None:
             if key in found or (only and not key.startswith(only)):
                 continue
             table = res[case] if parameter == "sampling_period" else res[case][parameter]
-            start = next(r["value"] for r in table["rows"]
+            start = next((r["value"], r["failing"]) for r in table["rows"]
                          if r["family"] == family and r["n_agents"] == 100)  # fmt: skip
             runs = path.parent / "runs" / f"{key.replace('/', '-')}.jsonl"
             jobs[pool.submit(large_row, number, parameter, family, start, runs)] = key
@@ -457,7 +462,7 @@ def _summary(res: dict) -> str:
         lines += [
             "## Margins at N = 1000 (`large`)",
             "",
-            "Each family searched alone from its margin at N = 100; 3 seeds, bisection to 2 %.",
+            "Each family searched alone from its row at N = 100; 3 seeds, bisection to 2 %.",
             "",
             "| example | parameter | family | max ℓ̄_ii | margin | fails at | past it | runs | "
             "time |",

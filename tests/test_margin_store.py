@@ -82,3 +82,45 @@ def test_the_network_that_failed_last_runs_first(tmp_path):
         if before is not None:
             assert runs[0][0] == before
         assert all(what == "" for _, what in runs[:-1])  # a value stops at its first failure
+
+
+def _tried(path):
+    """The values a stored search ran, in order."""
+    return [float.fromhex(json.loads(line)["value"]) for line in path.read_text().splitlines()]
+
+
+def test_a_bracket_that_holds_costs_only_its_two_ends(tmp_path):
+    """``start=(lo, hi)`` from a finished search's row: ``lo`` runs (every seed
+    synchronizes), then ``hi`` (up to its first failure), and the bracket is already
+    within ``rtol``: the same row, without the doubling and bisection."""
+    d = ss.design(ss.example(1).agent)
+    (row,) = ss.margin(d, "sampling_period", **SEARCH).rows
+    path = tmp_path / "runs.jsonl"
+    m = ss.margin(d, "sampling_period", start=(row.value, row.failing), store=path, **SEARCH)
+    (again,) = m.rows
+    tried = _tried(path)
+    assert tried[:2] == [row.value, row.value]  # both seeds synchronize at lo
+    assert set(tried[2:]) == {row.failing} and len(tried) <= 4
+    assert (again.value, again.failing, again.beyond) == (row.value, row.failing, row.beyond)
+    assert again.runs == len(tried) < row.runs
+    assert m.settings["start"] == [row.value, row.failing]
+
+
+@pytest.mark.parametrize("where", ["low", "high"])
+def test_a_wrong_bracket_widens_to_the_same_margin(tmp_path, where):
+    """A guess wholly below the margin (both ends synchronize) doubles on from ``hi``; one
+    wholly above (``lo`` fails) halves from ``lo``. Either way the search brackets the
+    same boundary as a search from one value: the two brackets overlap."""
+    d = ss.design(ss.example(1).agent)
+    (row,) = ss.margin(d, "sampling_period", **SEARCH).rows
+    lo, hi = (0.5 * row.value, 0.8 * row.value) if where == "low" else (
+        1.5 * row.failing, 2.0 * row.failing)  # fmt: skip
+    path = tmp_path / "runs.jsonl"
+    (found,) = ss.margin(d, "sampling_period", start=(lo, hi), store=path, **SEARCH).rows
+    tried = _tried(path)
+    if where == "low":
+        assert tried[:4] == [lo, lo, hi, hi] and tried[4] == 2.0 * hi
+    else:
+        assert tried[0] == lo and tried[1] == 0.5 * lo  # lo failed at its first seed
+    assert found.value < found.failing <= found.value * (1 + SEARCH["rtol"]) * (1 + 1e-12)
+    assert found.value < row.failing and row.value < found.failing

@@ -366,6 +366,12 @@ def test_margin_refuses_bad_input_before_any_run():
         ss.margin(d, "sampling_period", options={"seed": 3})
     with pytest.raises(ValueError, match="a probability for 'link_failure': below 1"):
         ss.margin(d, "link_failure", sampling=ss.Sampling(period=0.3), ceiling=1.5)
+    with pytest.raises(ValueError, match=r"`start` = \(0\.5, 0\.3\) is a bracket .* lo < hi"):
+        ss.margin(d, "sampling_period", start=(0.5, 0.3))
+    with pytest.raises(ValueError, match=r"`start` as a bracket is a pair \(lo, hi\); got 3"):
+        ss.margin(d, "sampling_period", start=[0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match=r"`start\[1\]` must be a finite number > 0; got nan"):
+        ss.margin(d, "sampling_period", start=(0.1, float("nan")))
 
 
 def test_link_failure_margin_brackets_the_probability():

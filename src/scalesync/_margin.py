@@ -1,10 +1,10 @@
 """``margin``: how far a deployment imperfection can go before synchronization is lost.
 
 For each network family and size, :func:`margin` finds by bisection the largest value of
-a parameter (the sampling period today) at which *every* run synchronizes, and says what
-happens just past it. A protocol whose margin stays flat as ``N`` grows tolerates that
-imperfection scale-free: the empirical counterpart of the paper's claim that the gains
-depend on the agent alone.
+a parameter (the sampling period, a link's failure probability, a delay) at which
+*every* run synchronizes, and says what happens just past it. A protocol whose margin
+stays flat as ``N`` grows tolerates that imperfection scale-free: the empirical
+counterpart of the paper's claim that the gains depend on the agent alone.
 """
 
 from __future__ import annotations
@@ -63,11 +63,19 @@ def _outcome(sim: Any) -> str:
 
 
 def _search(
-    fails: Callable[[float], str], start: float, *, floor: float, ceiling: float, rtol: float
+    fails: Callable[[float], str],
+    start: float,
+    *,
+    floor: float,
+    ceiling: float,
+    rtol: float,
+    upper: float = math.inf,
 ) -> tuple[float, float, str]:
     """The bracket ``[lo, hi)`` of the largest value at which ``fails`` returns ``""``:
     from ``start``, halved or doubled to a bracket within ``[floor, ceiling]``, then
-    bisected geometrically to ``hi / lo <= 1 + rtol``; with what ``fails(hi)`` said."""
+    bisected geometrically to ``hi / lo <= 1 + rtol``; with what ``fails(hi)`` said.
+    ``upper``: the value tried first above a ``start`` that synchronizes (a guess at
+    where it fails), before doubling on from it."""
     lo, hi, beyond = math.nan, math.inf, ""
     value = start
     what = fails(value)
@@ -83,7 +91,7 @@ def _search(
     else:
         lo = value
         while value < ceiling:
-            value = min(value * 2.0, ceiling)
+            value = min(upper if upper > value else value * 2.0, ceiling)
             what = fails(value)
             if what:
                 hi, beyond = value, what
@@ -172,6 +180,23 @@ def _linear_bound(design: Design, nets: list[Any], parameter: str, sampling: Any
     return math.nan
 
 
+def _start(start: Any, floor: float, ceiling: float) -> tuple[float, float]:
+    """``margin``'s ``start`` as (where the search starts, the value tried first above it:
+    ``inf`` for none), each within ``[floor, ceiling]``."""
+    if isinstance(start, (tuple, list, np.ndarray)):
+        if len(start) != 2:
+            raise ValueError(f"`start` as a bracket is a pair (lo, hi); got {len(start)} values")
+        lo = as_positive_float(start[0], "start[0]")
+        hi = as_positive_float(start[1], "start[1]")
+        if not lo < hi:
+            raise ValueError(
+                f"`start` = ({lo:g}, {hi:g}) is a bracket (lo, hi) with lo < hi: "
+                "lo where runs synchronize, hi where they fail"
+            )
+        return min(max(lo, floor), ceiling), min(max(hi, floor), ceiling)
+    return min(max(as_positive_float(start, "start"), floor), ceiling), math.inf
+
+
 def margin(
     design: Design,
     parameter: str,
@@ -181,7 +206,7 @@ def margin(
     seeds: int = 3,
     seed: int = 0,
     rtol: float = 0.02,
-    start: float | None = None,
+    start: float | tuple[float, float] | None = None,
     floor: float | None = None,
     ceiling: float | None = None,
     sampling: Any = None,
@@ -218,9 +243,14 @@ def margin(
         Root of every network's and run's seed.
     rtol : float, default 0.02
         Relative width of the final bracket.
-    start : float, optional
+    start : float or (float, float), optional
         Where the bracketing starts (default for the period: the linear-regime loop's
-        fastest time scale, ``1 / max(1, max |λ(A + B·feedback)|)``; for link failures 0.1).
+        fastest time scale, ``1 / max(1, max |λ(A + B·feedback)|)``; for link failures 0.1
+        and for the delays as for the period). A pair ``(lo, hi)`` is a bracket to try
+        first, e.g. a smaller network's margin and the value that failed there: ``lo``
+        is run, then (where it synchronizes) ``hi``, and the search goes on doubling from
+        ``hi`` or halving from ``lo`` where the guess was wrong. A good guess saves the
+        runs of the bracketing, which near a margin are the longest.
     floor, ceiling : float, optional
         Limits of the search (defaults: ``1e-4`` and ``100`` for the period, ``1e-3`` and
         ``0.99`` for link failures): a margin below ``floor`` is reported as ``nan``, one
@@ -302,7 +332,7 @@ def margin(
     elif start is None:
         fastest = float(np.abs(design.linear_loop_eigenvalues).max())
         start = 1.0 / max(1.0, fastest)
-    start = min(max(as_positive_float(start, "start"), floor), ceiling)
+    start, upper = _start(start, floor, ceiling)
     runs = None
     if store is not None:
         search = identity(design, parameter=parameter, seed=seed, horizon=horizon,
@@ -323,7 +353,8 @@ def margin(
             fails = partial(_failure, design, cases, parameter=parameter, sampling=sampling,
                             ic_size=ic_size, count=count, options=extra, store=runs,
                             where=(f_index, fam, N), order=list(range(seeds)))  # fmt: skip
-            lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol)
+            lo, hi, beyond = _search(fails, start, floor=floor, ceiling=ceiling, rtol=rtol,
+                                     upper=upper)  # fmt: skip
             degree = max(float(c[0].expanded_laplacian().diagonal().max()) for c in cases)
             linear = _linear_bound(design, [c[0] for c in cases], parameter, sampling)
             row = MarginRow(fam, N, lo, hi, beyond, tuple(c[2] for c in cases), count[0],
@@ -343,7 +374,7 @@ def margin(
             "level": LEVEL,
             "horizon": horizon,
             "ic_size": list(ic_size),
-            "start": start,
+            "start": start if math.isinf(upper) else [start, upper],
             "options": extra,
         },
         wall_time=time.perf_counter() - began,
