@@ -29,7 +29,7 @@ from numba import njit
 from scipy import integrate, sparse
 
 from ._delayed_rhs import rhs
-from ._history import drop, hermite_slopes, hermite_weights, make_room, push, renew
+from ._history import PIECES, drop, hermite_slopes, hermite_weights, make_room, push, renew
 from ._loop import ATOL, CUR, NFEV, RTOL
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
@@ -91,17 +91,16 @@ class Delayed(
         K = np.zeros((7, N, S))
         g, p = c0.H_c.shape[0], design.agent.C.shape[0]
         G = p + g  # the exchange [C x̃, ξ]
-        # scratch: a stage's states; every agent's state at a delayed time; an agent's
-        # delayed state; two exchanges; one agent's gathered differences; every agent's
-        # input and exchange (or differences); where each link's and each input's delayed
-        # time was found last (see _history.seek); with delays differing by link, the
-        # states of each link's two ends at its delayed time
-        links, inputs = _uniform(delay.communication), _uniform(delay.input)
-        ends = adj.nnz if links < 0 else 0
-        scr = (np.zeros((N, S)), np.zeros((N, S)), np.zeros((1, S)), np.zeros((2, G)),
+        # scratch: a stage's states; every agent's state at a delayed time; two
+        # exchanges; one agent's gathered differences; every agent's input and exchange
+        # (or differences); where each link's and each input's delayed time was found
+        # last (see _history.seek); the history's pieces that a pass's delayed times lie
+        # in (see _history.window)
+        (links, *by_link), (inputs, *by_input) = map(_spread, (delay.communication, delay.input))
+        scr = (np.zeros((N, S)), np.zeros((N, S)), np.zeros((2, G)),
                np.zeros(G), np.zeros((N, m)), np.zeros((N, G)),
                np.full(adj.nnz, -1, dtype=np.int64), np.full(N, -1, dtype=np.int64),
-               np.zeros((ends, S)), np.zeros((ends, S)))  # fmt: skip
+               np.zeros((8, PIECES)))  # fmt: skip
         rk = integrate.RK45
         tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
         base = (csr.indptr, csr.indices, csr.data)
@@ -109,10 +108,10 @@ class Delayed(
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
         # the one delay of every link and the one input delay of every agent (0: none;
         # -1: they differ), whether the history's newest entry is the attempted step's
-        # own end
+        # own end, the smallest and largest delay > 0 of the links and of the inputs
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
-                          delay.largest, 0.0, links, inputs,
-                          0.0])  # fmt: skip
+                          delay.largest, 0.0, links, inputs, 0.0, *by_link,
+                          *by_input])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
@@ -147,12 +146,14 @@ class Delayed(
         return 1 + 6 * (n_steps + n_rejected) + int(st[NFEV])  # NFEV: the iterations'
 
 
-def _uniform(delays: Any) -> float:
+def _spread(delays: Any) -> tuple[float, float, float]:
     """The one delay of every entry when they are all equal (0: none, as when there are no
-    entries), else -1."""
+    entries), else -1; and the smallest and largest of those > 0 (0 when none is)."""
     if not delays.size:
-        return 0.0
-    return float(delays[0]) if np.all(delays == delays[0]) else -1.0
+        return 0.0, 0.0, 0.0
+    some = delays[delays > 0.0]
+    lo, hi = (float(some.min()), float(some.max())) if some.size else (0.0, 0.0)
+    return (float(delays[0]) if np.all(delays == delays[0]) else -1.0), lo, hi
 
 
 # --- kernel ---

@@ -14,17 +14,29 @@ agents, each a small function of its own: Numba compiles such a loop about five 
 faster than the same loop among the branches of a larger function (one evaluation at
 10⁴ agents: 0.25 ms in passes, 1.3 ms as one loop). Where every link has one delay, the
 states at the delayed time are interpolated for every agent at once and each agent's
-exchange computed once; where the links' delays differ, each link's delayed time is
-located from where it was found last. Everything after the ``kernel`` line is kernel
-code (see :mod:`._cache`).
+exchange computed once. Where the links' (or the inputs') delays differ, their delayed
+times lie in a window ``[t - τ_max, t - τ_min]`` that a few of the history's pieces
+cover: a table of them (:func:`._history.window`) places each time without a search,
+and each link reads only the states its ends' exchanges need, straight into its sum
+(``delay_link_at``; 4.3 → 1.5 ms an evaluation at 10⁴ agents, the search from a hint
+and the states through a buffer before). A window over more pieces than the table
+holds is searched per link from where it was found last. Everything after the
+``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from ._history import seek, state_at, states_at
-from ._system import DELAY_EXCHANGE, delay_exchange, delay_input, delay_row
+from ._history import place, seek, states_at, window
+from ._system import (
+    DELAY_EXCHANGE,
+    delay_exchange,
+    delay_input,
+    delay_input_at,
+    delay_link_at,
+    delay_row,
+)
 
 __all__: list[str] = []
 
@@ -39,7 +51,7 @@ def rhs(work, t, Y, D, PR):
     (:mod:`._delayed_rows`)."""
     hist = work[2]
     indptr, indices, data, _, _, iota = work[4]
-    _, Zd, _, _, net, U, G, _, _, _, _ = work[9]  # Zd: every agent's state at a delayed time
+    _, Zd, _, net, U, G, _, _, _ = work[9]  # Zd: every agent's state at a delayed time
     links, inputs = work[8][8], work[8][9]  # the one delay of all (0: none), else -1
     src = Y
     if links > 0.0:
@@ -81,18 +93,22 @@ def inputs_of(Z, U, PR):
 @njit(cache=True)
 def varying_inputs(work, t, Y, U, PR):
     """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the input delays differing (each
-    delayed time located from where it was last)."""
+    delayed time located in the table of the pieces they lie in, or from where it was
+    found last)."""
     hist = work[2]
     _, Hy, Hf, _ = hist
     tau_in = work[4][4]
-    Zs, hint = work[9][2], work[9][8]
+    hint, win = work[9][7], work[9][8]
+    table = window(hist, t - work[8][14], t - work[8][13], win)
     for i in range(Y.shape[0]):
         tin = tau_in[i]
         if tin > 0.0:
-            a, b, w0, w1, w2, w3 = seek(hist, t - tin, hint[i])
-            hint[i] = a
-            state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, Zs, 0)
-            delay_input(Zs, 0, U, i, PR)
+            if table:
+                a, b, w0, w1, w2, w3 = place(win, t - tin)
+            else:
+                a, b, w0, w1, w2, w3 = seek(hist, t - tin, hint[i])
+                hint[i] = a
+            delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)
         else:
             delay_input(Y, i, U, i, PR)
 
@@ -100,35 +116,31 @@ def varying_inputs(work, t, Y, U, PR):
 @njit(cache=True)
 def differences(work, t, Y, out, PR):
     """out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the links' delays
-    differing: both ends' states at each link's delayed time (located from where it was
-    last), then their exchanges, in two passes."""
+    differing: both ends' exchanges at each link's delayed time (located as the inputs'
+    are in :func:`varying_inputs`)."""
     hist = work[2]
     _, Hy, Hf, _ = hist
     indptr, indices, data, tau_e, _, _ = work[4]
-    Xs, hint, ZI, ZJ = work[9][3], work[9][7], work[9][9], work[9][10]
-    S = Y.shape[1]
-    for i in range(Y.shape[0]):
-        for e in range(indptr[i], indptr[i + 1]):
-            j = indices[e]
-            tau = tau_e[e]
-            if tau > 0.0:
-                a, b, w0, w1, w2, w3 = seek(hist, t - tau, hint[e])
-                hint[e] = a
-                state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, ZI, e)
-                state_at(Hy, Hf, a, b, w0, w1, w2, w3, j, ZJ, e)
-            else:
-                for q in range(S):
-                    ZI[e, q] = Y[i, q]
-                    ZJ[e, q] = Y[j, q]
+    Xs, hint, win = work[9][2], work[9][6], work[9][8]
+    table = window(hist, t - work[8][12], t - work[8][11], win)
     for i in range(Y.shape[0]):
         for r in range(DELAY_EXCHANGE):
             out[i, r] = 0.0
         for e in range(indptr[i], indptr[i + 1]):
-            delay_exchange(ZI, e, Xs, 0, PR)
-            delay_exchange(ZJ, e, Xs, 1, PR)
-            w = data[e]
-            for r in range(DELAY_EXCHANGE):
-                out[i, r] += w * (Xs[0, r] - Xs[1, r])
+            j = indices[e]
+            tau = tau_e[e]
+            if tau > 0.0:
+                if table:
+                    a, b, w0, w1, w2, w3 = place(win, t - tau)
+                else:
+                    a, b, w0, w1, w2, w3 = seek(hist, t - tau, hint[e])
+                    hint[e] = a
+                delay_link_at(Hy, Hf, a, b, w0, w1, w2, w3, i, j, data[e], out, PR)
+            else:
+                delay_exchange(Y, i, Xs, 0, PR)
+                delay_exchange(Y, j, Xs, 1, PR)
+                for r in range(DELAY_EXCHANGE):
+                    out[i, r] += data[e] * (Xs[0, r] - Xs[1, r])
 
 
 @njit(cache=True)

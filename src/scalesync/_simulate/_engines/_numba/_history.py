@@ -8,12 +8,15 @@ memory follows what the run needs); ``info[2]`` is set once an entry was dropped
 last of them at ``0⁻`` and the run's start after it at ``0``). A past state is read by
 cubic Hermite interpolation; before ``t = 0``, unless ``info[3]``, it is a constant: the
 initial state (the entry at ``0``), or zero when ``info[5]``. Every read is the same
-branch-free sum of four entries' rows, which keeps the pass over the agents tight.
+branch-free sum of four entries' rows, which keeps the pass over the agents tight; a
+pass whose times differ (a delay per link or per agent) places them through a table of
+the few pieces of the history they lie in (:func:`window`, :func:`place`).
 Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 __all__: list[str] = []
@@ -41,18 +44,12 @@ def hermite_slopes(x):
 WALK = 4
 
 
-@njit(cache=True)
-def seek(hist, s, hint):
-    """Where time s lies in the history, for every agent at once: ``(a, b, w0, w1, w2,
-    w3)``, the state at s being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` (the cubic
-    Hermite interpolant of the entries around s; the newest one past them, the oldest
-    before them: a lost entry, flagged). Before ``t = 0`` a constant history is the entry
-    at ``0`` (the oldest, as every entry is needed until ``t`` passes the largest delay)
-    times 1, or times 0 for a zero history. Of two entries at one time (``0⁻`` and
-    ``0``) a time before it reads the first and a time at or after it the second. The
-    history holds at least the entry at ``0``. ``hint``: an entry found before for an
-    earlier time (a reader's last ``a``; -1: none), from which the entries are walked
-    forward; a stale one (no longer held, or past s) is ignored."""
+@njit(cache=True, inline="always")
+def piece(hist, s, hint):
+    """The piece of the history that time s lies in: ``(a, b, t0, ih, h, cubic, c)``, the
+    state on it being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` with the cubic
+    Hermite weights at ``x = (s - t0) ih`` times ``cubic`` (and ``h``: the entries' time
+    step), plus ``c`` on ``w0`` (see :func:`seek`)."""
     Ht, _, _, info = hist
     count = info[1]
     mask = info[4] - 1  # the ring's size is a power of 2: ``& mask`` is ``% size``
@@ -61,7 +58,7 @@ def seek(hist, s, hint):
     constant = s <= 0.0 and info[3] == 0
     if constant or s >= Ht[head] or s <= Ht[oldest]:  # also the newest point, or a lost
         at = oldest if constant or s < Ht[head] else head  # entry (flagged)
-        return at, at, 0.0 if constant and info[5] != 0 else 1.0, 0.0, 0.0, 0.0
+        return at, at, 0.0, 0.0, 0.0, 0.0, 0.0 if constant and info[5] != 0 else 1.0
     # positions from the oldest: Ht[pos lo] <= s < Ht[pos lo + 1]
     lo = -1
     if hint >= 0:
@@ -83,8 +80,78 @@ def seek(hist, s, hint):
     a = (oldest + lo) & mask
     b = (oldest + lo + 1) & mask
     h = Ht[b] - Ht[a]
-    h00, h10, h01, h11 = hermite_weights((s - Ht[a]) / h)
-    return a, b, h00, h10 * h, h01, h11 * h
+    return a, b, Ht[a], 1.0 / h, h, 1.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def weights(a, b, t0, ih, h, cubic, c, s):
+    """The place ``(a, b, w0, w1, w2, w3)`` of time s on the piece that :func:`piece`
+    found."""
+    h00, h10, h01, h11 = hermite_weights((s - t0) * ih)
+    return a, b, cubic * h00 + c, cubic * h10 * h, cubic * h01, cubic * h11 * h
+
+
+@njit(cache=True)
+def seek(hist, s, hint):
+    """Where time s lies in the history, for every agent at once: ``(a, b, w0, w1, w2,
+    w3)``, the state at s being ``w0 Hy[a] + w1 Hf[a] + w2 Hy[b] + w3 Hf[b]`` (the cubic
+    Hermite interpolant of the entries around s; the newest one past them, the oldest
+    before them: a lost entry, flagged). Before ``t = 0`` a constant history is the entry
+    at ``0`` (the oldest, as every entry is needed until ``t`` passes the largest delay)
+    times 1, or times 0 for a zero history. Of two entries at one time (``0⁻`` and
+    ``0``) a time before it reads the first and a time at or after it the second. The
+    history holds at least the entry at ``0``. ``hint``: an entry found before for an
+    earlier time (a reader's last ``a``; -1: none), from which the entries are walked
+    forward; a stale one (no longer held, or past s) is ignored."""
+    a, b, t0, ih, h, cubic, c = piece(hist, s, hint)
+    return weights(a, b, t0, ih, h, cubic, c, s)
+
+
+#: A pass whose delayed times lie on at most this many pieces of the history reads them
+#: through a table of the pieces (:func:`window`); else each time is sought on its own.
+PIECES = 8
+
+
+@njit(cache=True)
+def window(hist, s_lo, s_hi, win):
+    """Tabulate the pieces of the history that times in ``[s_lo, s_hi]`` lie in:
+    ``win[0, k]`` the time from which piece k holds (every later piece's start ``inf``),
+    ``win[1:, k]`` its ``(a, b, t0, ih, h, cubic, c)`` (see :func:`piece`). False (and
+    the table unusable) when they are more than ``PIECES``. A time's piece is then the
+    number of starts after the first at or below it (:func:`place`), without a branch."""
+    Ht, _, _, info = hist
+    mask = info[4] - 1
+    oldest = (info[0] - info[1] + 1) & mask
+    s = s_lo
+    for k in range(PIECES):
+        a, b, t0, ih, h, cubic, c = piece(hist, s, -1)
+        win[0, k] = -np.inf if k == 0 else s
+        win[1, k], win[2, k], win[3, k], win[4, k] = a, b, t0, ih
+        win[5, k], win[6, k], win[7, k] = h, cubic, c
+        if cubic != 0.0:  # a step between two entries: the next piece starts at the later
+            s = Ht[b]
+        elif s <= 0.0 and info[3] == 0:  # the constant before 0: the next, just past 0
+            s = 5e-324
+        elif s < Ht[info[0]]:  # at or before the oldest entry (lost): the next, past it
+            s = np.nextafter(Ht[oldest], np.inf)
+        else:  # at or past the newest entry: the last piece
+            s = np.inf
+        if s > s_hi:
+            for q in range(k + 1, PIECES):
+                win[0, q] = np.inf
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def place(win, s):
+    """The place ``(a, b, w0, w1, w2, w3)`` of time s (as :func:`seek`'s) from the table
+    of :func:`window`."""
+    k = 0
+    for q in range(1, PIECES):
+        k += win[0, q] <= s
+    return weights(int(win[1, k]), int(win[2, k]), win[3, k], win[4, k], win[5, k],
+                   win[6, k], win[7, k], s)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
