@@ -168,6 +168,28 @@ def test_steps_past_short_delays_match_the_reference(model, coupling):
     np.testing.assert_allclose(got, ref, atol=1e-6 * scale, rtol=0)
 
 
+@pytest.mark.parametrize("scale", [0.001, 0.04])
+def test_undelayed_links_and_agents_among_delayed_ones_match_the_reference(scale):
+    """One link and one agent's input without delay among delayed ones (delays from 3 to
+    6 ``scale``): the undelayed ones read the current state, the others the history,
+    whether their delayed times are placed in a table of the history's few pieces they
+    lie in (short delays, steps past them) or sought one by one (long delays, many
+    steps within them). Example 1 under saturation: the final states equal the
+    method-of-steps reference to 1e-6 of the initial error."""
+    from scipy import sparse
+
+    adj = ss.networks.paper_network(1).adjacency.toarray()
+    tau_in = np.array([3.0, 0.0, 5.0]) * scale
+    tau_edge = np.where(adj > 0, (3.0 + np.arange(3)[:, None] + np.arange(3)) * scale, 0.0)
+    tau_edge[tuple(np.argwhere(adj > 0)[0])] = 0.0  # a link without delay (absent entry)
+    assert np.sum((adj > 0) & (tau_edge > 0)) >= 2  # delayed links beside it
+    delay = ss.Delay(input=tau_in, communication=sparse.csr_array(tau_edge))
+    sim, got, ref, size = _saturated_run("example1", "partial", 0, delay, tau_in, tau_edge,
+                                         seed=4, t_eval=[0.0, 3.0])  # fmt: skip
+    assert sim.success and np.abs(sim.u).max() > 1.0
+    np.testing.assert_allclose(got, ref, atol=1e-6 * size, rtol=0)
+
+
 @pytest.mark.parametrize("history", ["zero", "given"])
 def test_a_given_history_before_the_start_matches_the_reference(history):
     """The past the delayed terms read before 0: zero (nothing applied or sent), or a

@@ -71,9 +71,13 @@ class Delayed(
         mats = (design.agent.A.copy(),)  # its size n; the matrices are in the generated rows
         adj = sparse.csr_array(delay.adjacency)
         iota = np.asarray(setup.iota, dtype=np.float64)
+        tau_e, tau_in = (np.ascontiguousarray(v) for v in (delay.communication, delay.input))
+        rows = np.repeat(np.arange(N), np.diff(adj.indptr))
+        still = np.flatnonzero(tau_e <= 0.0)  # undelayed links and agents
         net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
-               adj.data.astype(np.float64), np.ascontiguousarray(delay.communication),
-               np.ascontiguousarray(delay.input), iota)  # fmt: skip
+               adj.data.astype(np.float64), tau_e, tau_in, iota,
+               np.where(tau_e > 0.0, adj.data, 0.0), rows[still].astype(np.int64), still,
+               np.flatnonzero(tau_in <= 0.0))  # fmt: skip
         past = delay.past
         ahead = 0 if past is None else past[0].size  # a given history's samples
         # the first ring, a power of 2 (see _history.seek); the buffer: it times another

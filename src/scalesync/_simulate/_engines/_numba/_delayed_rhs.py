@@ -16,12 +16,13 @@ faster than the same loop among the branches of a larger function (one evaluatio
 states at the delayed time are interpolated for every agent at once and each agent's
 exchange computed once. Where the links' (or the inputs') delays differ, their delayed
 times lie in a window ``[t - τ_max, t - τ_min]`` that a few of the history's pieces
-cover: a table of them (:func:`._history.window`) places each time without a search,
-and each link reads only the states its ends' exchanges need, straight into its sum
-(``delay_link_at``; 4.3 → 1.5 ms an evaluation at 10⁴ agents, the search from a hint
-and the states through a buffer before). A window over more pieces than the table
-holds is searched per link from where it was found last. Everything after the
-``kernel`` line is kernel code (see :mod:`._cache`).
+cover: a table of them (:func:`._history.window`) places each time without a search
+or a branch, and each link reads only the states its ends' exchanges need, straight
+into its sum (``delay_link_at``); the undelayed links and agents are patched after.
+One evaluation at 10⁴ agents with a delay per link and per agent: 1.6 ms, against 6.1
+ms with a search from a hint and the states through a buffer (beside other work). A
+window over more pieces than the table holds is searched per link from where it was
+found last. Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def rhs(work, t, Y, D, PR):
     delayed time; else each link's difference of them), their inputs, then their rows
     (:mod:`._delayed_rows`)."""
     hist = work[2]
-    indptr, indices, data, _, _, iota = work[4]
+    indptr, indices, data, _, _, iota = work[4][:6]
     _, Zd, _, net, U, G, _, _, _ = work[9]  # Zd: every agent's state at a delayed time
     links, inputs = work[8][8], work[8][9]  # the one delay of all (0: none), else -1
     src = Y
@@ -92,55 +93,88 @@ def inputs_of(Z, U, PR):
 
 @njit(cache=True)
 def varying_inputs(work, t, Y, U, PR):
-    """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the input delays differing (each
-    delayed time located in the table of the pieces they lie in, or from where it was
-    found last)."""
-    hist = work[2]
+    """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the input delays differing: each
+    delayed time placed in the table of the history's pieces they lie in (or, over more
+    pieces, sought from where it was found last), then the undelayed agents' own."""
+    hist, tau_in, win = work[2], work[4][4], work[9][8]
+    pieces = window(hist, t - work[8][14], t - work[8][13], win)
+    if pieces:
+        placed_inputs(hist, win, pieces, t, tau_in, U, PR)
+    else:
+        sought_inputs(hist, work[9][7], t, tau_in, U, PR)
+    for i in work[4][9]:
+        delay_input(Y, i, U, i, PR)
+
+
+@njit(cache=True)
+def placed_inputs(hist, win, pieces, t, tau_in, U, PR):
+    """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, placed in the table ``win``; without
+    a branch, so an undelayed agent's is wrong (:func:`varying_inputs` sets it after)."""
     _, Hy, Hf, _ = hist
-    tau_in = work[4][4]
-    hint, win = work[9][7], work[9][8]
-    table = window(hist, t - work[8][14], t - work[8][13], win)
-    for i in range(Y.shape[0]):
-        tin = tau_in[i]
-        if tin > 0.0:
-            if table:
-                a, b, w0, w1, w2, w3 = place(win, t - tin)
-            else:
-                a, b, w0, w1, w2, w3 = seek(hist, t - tin, hint[i])
-                hint[i] = a
+    for i in range(U.shape[0]):
+        a, b, w0, w1, w2, w3 = place(win, pieces, t - tau_in[i])
+        delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)
+
+
+@njit(cache=True)
+def sought_inputs(hist, hint, t, tau_in, U, PR):
+    """As :func:`placed_inputs`, each time sought from the agent's ``hint``."""
+    _, Hy, Hf, _ = hist
+    for i in range(U.shape[0]):
+        if tau_in[i] > 0.0:
+            a, b, w0, w1, w2, w3 = seek(hist, t - tau_in[i], hint[i])
+            hint[i] = a
             delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)
-        else:
-            delay_input(Y, i, U, i, PR)
 
 
 @njit(cache=True)
 def differences(work, t, Y, out, PR):
     """out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the links' delays
     differing: both ends' exchanges at each link's delayed time (located as the inputs'
-    are in :func:`varying_inputs`)."""
-    hist = work[2]
+    are in :func:`varying_inputs`), then the undelayed links' at t."""
+    hist, net, win = work[2], work[4], work[9][8]
+    pieces = window(hist, t - work[8][12], t - work[8][11], win)
+    if pieces:
+        placed_links(hist, win, pieces, t, net, out, PR)
+    else:
+        sought_links(hist, work[9][6], t, net, out, PR)
+    rows, still, Xs = net[7], net[8], work[9][2]
+    for k in range(still.shape[0]):
+        i, e = rows[k], still[k]
+        delay_exchange(Y, i, Xs, 0, PR)
+        delay_exchange(Y, net[1][e], Xs, 1, PR)
+        for r in range(DELAY_EXCHANGE):
+            out[i, r] += net[2][e] * (Xs[0, r] - Xs[1, r])
+
+
+@njit(cache=True)
+def placed_links(hist, win, pieces, t, net, out, PR):
+    """out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, each time placed in the
+    table ``win``; without a branch, an undelayed link weighted 0 (``net[6]``:
+    :func:`differences` adds its term after)."""
     _, Hy, Hf, _ = hist
-    indptr, indices, data, tau_e, _, _ = work[4]
-    Xs, hint, win = work[9][2], work[9][6], work[9][8]
-    table = window(hist, t - work[8][12], t - work[8][11], win)
-    for i in range(Y.shape[0]):
+    indptr, indices, tau_e, weight = net[0], net[1], net[3], net[6]
+    for i in range(out.shape[0]):
         for r in range(DELAY_EXCHANGE):
             out[i, r] = 0.0
         for e in range(indptr[i], indptr[i + 1]):
-            j = indices[e]
-            tau = tau_e[e]
-            if tau > 0.0:
-                if table:
-                    a, b, w0, w1, w2, w3 = place(win, t - tau)
-                else:
-                    a, b, w0, w1, w2, w3 = seek(hist, t - tau, hint[e])
-                    hint[e] = a
-                delay_link_at(Hy, Hf, a, b, w0, w1, w2, w3, i, j, data[e], out, PR)
-            else:
-                delay_exchange(Y, i, Xs, 0, PR)
-                delay_exchange(Y, j, Xs, 1, PR)
-                for r in range(DELAY_EXCHANGE):
-                    out[i, r] += data[e] * (Xs[0, r] - Xs[1, r])
+            a, b, w0, w1, w2, w3 = place(win, pieces, t - tau_e[e])
+            delay_link_at(Hy, Hf, a, b, w0, w1, w2, w3, i, indices[e], weight[e], out, PR)
+
+
+@njit(cache=True)
+def sought_links(hist, hint, t, net, out, PR):
+    """As :func:`placed_links`, each time sought from the link's ``hint``."""
+    _, Hy, Hf, _ = hist
+    indptr, indices, tau_e, weight = net[0], net[1], net[3], net[6]
+    for i in range(out.shape[0]):
+        for r in range(DELAY_EXCHANGE):
+            out[i, r] = 0.0
+        for e in range(indptr[i], indptr[i + 1]):
+            if tau_e[e] > 0.0:
+                a, b, w0, w1, w2, w3 = seek(hist, t - tau_e[e], hint[e])
+                hint[e] = a
+                delay_link_at(Hy, Hf, a, b, w0, w1, w2, w3, i, indices[e], weight[e], out, PR)
 
 
 @njit(cache=True)

@@ -115,10 +115,10 @@ PIECES = 8
 @njit(cache=True)
 def window(hist, s_lo, s_hi, win):
     """Tabulate the pieces of the history that times in ``[s_lo, s_hi]`` lie in:
-    ``win[0, k]`` the time from which piece k holds (every later piece's start ``inf``),
-    ``win[1:, k]`` its ``(a, b, t0, ih, h, cubic, c)`` (see :func:`piece`). False (and
-    the table unusable) when they are more than ``PIECES``. A time's piece is then the
-    number of starts after the first at or below it (:func:`place`), without a branch."""
+    ``win[0, k]`` the time from which piece k holds, ``win[1:, k]`` its ``(a, b, t0, ih,
+    h, cubic, c)`` (see :func:`piece`). Returns their number, or 0 (the table unusable)
+    when they are more than ``PIECES``. A time's piece is then the number of starts after
+    the first at or below it (:func:`place`), without a branch."""
     Ht, _, _, info = hist
     mask = info[4] - 1
     oldest = (info[0] - info[1] + 1) & mask
@@ -137,18 +137,16 @@ def window(hist, s_lo, s_hi, win):
         else:  # at or past the newest entry: the last piece
             s = np.inf
         if s > s_hi:
-            for q in range(k + 1, PIECES):
-                win[0, q] = np.inf
-            return True
-    return False
+            return k + 1
+    return 0
 
 
 @njit(cache=True, inline="always")
-def place(win, s):
+def place(win, pieces, s):
     """The place ``(a, b, w0, w1, w2, w3)`` of time s (as :func:`seek`'s) from the table
-    of :func:`window`."""
+    of :func:`window` (of ``pieces`` pieces)."""
     k = 0
-    for q in range(1, PIECES):
+    for q in range(1, pieces):
         k += win[0, q] <= s
     return weights(int(win[1, k]), int(win[2, k]), win[3, k], win[4, k], win[5, k],
                    win[6, k], win[7, k], s)  # fmt: skip
