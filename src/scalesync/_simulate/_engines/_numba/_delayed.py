@@ -73,7 +73,10 @@ class Delayed(
         iota = np.asarray(setup.iota, dtype=np.float64)
         tau_e, tau_in = (np.ascontiguousarray(v) for v in (delay.communication, delay.input))
         rows = np.repeat(np.arange(N), np.diff(adj.indptr))
-        still = np.flatnonzero(tau_e <= 0.0)  # undelayed links and agents
+        still = np.flatnonzero(tau_e <= 0.0)
+        # the links (CSR), their delays, the inputs' delays, ι; for delays that differ:
+        # the links' weights (0 where undelayed), the undelayed links' rows and places,
+        # the undelayed agents
         net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
                adj.data.astype(np.float64), tau_e, tau_in, iota,
                np.where(tau_e > 0.0, adj.data, 0.0), rows[still].astype(np.int64), still,
