@@ -74,9 +74,8 @@ class Delayed(
         tau_e, tau_in = (np.ascontiguousarray(v) for v in (delay.communication, delay.input))
         rows = np.repeat(np.arange(N), np.diff(adj.indptr))
         still = np.flatnonzero(tau_e <= 0.0)
-        # the links (CSR), their delays, the inputs' delays, ι; for delays that differ:
-        # the links' weights (0 where undelayed), the undelayed links' rows and places,
-        # the undelayed agents
+        # links (CSR), their and the inputs' delays, ι; the links' weights (0 where
+        # undelayed), the undelayed links' rows and places, the undelayed agents
         net = (adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
                adj.data.astype(np.float64), tau_e, tau_in, iota,
                np.where(tau_e > 0.0, adj.data, 0.0), rows[still].astype(np.int64), still,
@@ -156,11 +155,9 @@ class Delayed(
 def _spread(delays: Any) -> tuple[float, float, float]:
     """The one delay of every entry when they are all equal (0: none, as when there are no
     entries), else -1; and the smallest and largest of those > 0 (0 when none is)."""
-    if not delays.size:
-        return 0.0, 0.0, 0.0
-    some = delays[delays > 0.0]
+    some, common = delays[delays > 0.0], np.unique(delays)
     lo, hi = (float(some.min()), float(some.max())) if some.size else (0.0, 0.0)
-    return (float(delays[0]) if np.all(delays == delays[0]) else -1.0), lo, hi
+    return float(common[0]) if common.size == 1 else (-1.0 if common.size else 0.0), lo, hi
 
 
 # --- kernel ---
