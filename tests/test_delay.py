@@ -175,7 +175,8 @@ def test_undelayed_links_and_agents_among_delayed_ones_match_the_reference(scale
     whether their delayed times are placed in a table of the history's few pieces they
     lie in (short delays, steps past them) or sought one by one (long delays, many
     steps within them). Example 1 under saturation: the final states equal the
-    method-of-steps reference to 1e-6 of the initial error."""
+    method-of-steps reference to 1e-6 of the initial error (measured 2.2e-8 and 4.2e-8;
+    dropping the undelayed links' pass fails both, the agents' the second)."""
     from scipy import sparse
 
     adj = ss.networks.paper_network(1).adjacency.toarray()
