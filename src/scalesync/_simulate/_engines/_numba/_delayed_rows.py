@@ -9,9 +9,9 @@ where ``net = Σ_j a_ij (G_i - G_j)(t - τ_ij)`` gathers the *exchange* ``G = [C
 ``ξ = H_c x_c + E_c σ(F_c x_c)``, of past states (see :mod:`._delayed_rhs`). This module
 writes ``delay_exchange`` (``G`` of one state), ``delay_input`` (``σ(F_c x_c)`` of one
 state) and ``delay_row`` (one agent's derivative from its state, its delayed input and
-its gathered ``net``); ``delay_exchange_at``, ``delay_input_at`` and ``delay_link_at``
-(one link's ``a_ij (G_i - G_j)``) read their states at a place of the history, only
-those they need; all with the matrices of
+its gathered ``net``); ``delay_input_at`` and ``delay_link_at`` (one link's
+``a_ij (G_i - G_j)``) read their states at a place of the history, only those they
+need; all with the matrices of
 :meth:`scalesync.Design.controller` unrolled (root agents' own ``A_c, B_c, C_c, D_c``
 behind a branch) and their numbers written by the caller's constants (see
 :mod:`._codegen`).
@@ -73,11 +73,10 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     names = [f"z{q}" for q in range(n + nc)]
     body, gs = exchanged("")
     exchange = load("Z", "i", names) + body + [f"    G[k, {r}] = {v}" for r, v in enumerate(gs)]
-    exchange_at = at("i", names) + body + [f"    G[k, {r}] = {v}" for r, v in enumerate(gs)]
     ends = []  # one link's weighted difference of its two ends' exchanges
-    for tag, agent in (("i", "i"), ("j", "j")):
-        ends += at(agent, [f"z{q}{tag}" for q in range(n + nc)])
-        ends += exchanged(tag)[0]
+    for end in ("i", "j"):  # each end's states are named by its agent
+        ends += at(end, [f"z{q}{end}" for q in range(n + nc)])
+        ends += exchanged(end)[0]
     ends += [f"    out[i, {r}] += w * (g{r}i - g{r}j)" for r in range(p + g)]
 
     own_s = [f"s{r}" for r in range(m)]
@@ -99,16 +98,12 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
         return [f"        D[i, {n + r}] = " + " + ".join(t[r] for t in parts) for r in range(nc)]
 
     row += ["    if iota_i > 0.0:", *protocol(ctrl[1]), "    else:", *protocol(c0)]
-    exchange_at, ends, held_at = map(_used, (exchange_at, ends, held_at))
+    ends, held_at = map(_used, (ends, held_at))
     place = "Hy, Hf, a, b, w0, w1, w2, w3"
     return (
         f"\n\nDELAY_EXCHANGE = {p + g}\n"
         '\n\n@njit(cache=True, inline="always")\ndef delay_exchange(Z, i, G, k, PR):\n'
         '    """G[k] = [C x̃, ξ] of the state Z[i] = [x̃, x_c]."""\n' + "\n".join(exchange) + "\n"
-        f'\n\n@njit(cache=True, inline="always")\ndef delay_exchange_at({place}, i, G, k, PR):\n'
-        '    """G[k] = [C x̃, ξ] of agent i\'s state at a place of the history."""\n'
-        + "\n".join(exchange_at)
-        + "\n"
         f'\n\n@njit(cache=True, inline="always")\ndef delay_link_at({place}, i, j, w, out, PR):\n'
         '    """out[i] += w (G_i - G_j) of agents i and j at a place of the history."""\n'
         + "\n".join(ends)
