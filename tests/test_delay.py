@@ -27,38 +27,69 @@ def _reference(design, net, z0, t_final, tau_in, tau_edge, before=None):
     """Method of steps: DOP853 at 1e-12 on [k δ, (k + 1) δ], δ the smallest delay, every
     delayed value from the dense output of the intervals before (before 0: ``before(s)``,
     by default the initial state). Natural coordinates (x - x_r, x_c) per agent, wired
-    from Controller objects."""
+    from Controller objects: the root agents' and the others' each applied to the columns
+    of their agents' states, the links' delayed states read for all links at once."""
     A, B, C = design.agent.A, design.agent.B, design.agent.C
     N, n = net.n_agents, design.agent.n
     adj = net.adjacency.toarray()
-    ctrl = [design.controller(root=bool(net.iota[i])) for i in range(N)]
+    iota = np.asarray(net.iota, dtype=np.float64)
+    ctrl = [design.controller(root=r) for r in (False, True)]
+    root = iota > 0
     S = z0.shape[1]
-    pieces = []
+    ts, interpolants = [0.0], []  # the dense output of the intervals so far, ...
+    dense = None  # ... as one OdeSolution
+    dst, src = np.nonzero(adj)  # the link src -> dst, weight adj[dst, src]
+    weight, tau_e = adj[dst, src][:, None], tau_edge[dst, src]
 
-    def past(s):
-        if s <= 0:
-            return z0 if before is None else before(s)
-        for a, b, sol in pieces:
-            if a - 1e-12 <= s <= b + 1e-12:  # rounding at the ends
-                return sol(s).reshape(N, S)
-        raise AssertionError(f"no history at {s}")
+    def past(s, who, t, z):
+        """The states of agents ``who`` at times ``s`` (``z``, the state at t, for s = t)."""
+        out = np.empty((s.size, S))
+        now = s >= t
+        out[now] = z[who[now]]
+        for k in np.flatnonzero(~now & (s <= 0)):
+            out[k] = (z0 if before is None else before(s[k]))[who[k]]
+        later = np.flatnonzero(~now & (s > 0))
+        if dense is None:  # in the first interval, just past 0 by rounding: the start
+            out[later] = z0[who[later]]
+        elif later.size:
+            times, back = np.unique(s[later], return_inverse=True)
+            vals = dense(times).reshape(N, S, times.size)
+            out[later] = vals[who[later], :, back]
+        return out
+
+    def by_controller(who, apply):
+        """``apply(controller, mask)`` for the root agents' and the others' rows."""
+        for r in (False, True):
+            mask = root[who] == r
+            if mask.any():
+                apply(ctrl[int(r)], mask)
 
     def f(t, flat):
         z = flat.reshape(N, S)
+        agents = np.arange(N)
+        s_e = np.where(tau_e > 0, t - tau_e, t)
+        read = past(np.concatenate([np.where(tau_in > 0, t - tau_in, t), s_e, s_e]),
+                    np.concatenate([agents, dst, src]), t, z)  # fmt: skip
+        held, *ends = np.split(read, [N, N + dst.size])
+        zeta_bar = iota[:, None] * (z[:, :n] @ C.T)
+        np.add.at(zeta_bar, dst, weight * ((ends[0][:, :n] - ends[1][:, :n]) @ C.T))
+        sent = [np.empty((dst.size, ctrl[0].H_c.shape[0])) for _ in ends]
+        for end, who, msg in zip(ends, (dst, src), sent, strict=True):
+
+            def send(c, mask, end=end, msg=msg):
+                msg[mask] = c.message(end[mask, n:].T).T
+
+            by_controller(who, send)
+        zeta_hat = np.zeros((N, sent[0].shape[1]))
+        np.add.at(zeta_hat, dst, weight * (sent[0] - sent[1]))
         out = np.empty_like(z)
-        for i in range(N):
-            delayed = past(t - tau_in[i]) if tau_in[i] > 0 else z
-            out[i, :n] = A @ z[i, :n] + B @ ss.saturate(ctrl[i].input(delayed[i, n:]))
-            zeta_bar = net.iota[i] * C @ z[i, :n]
-            zeta_hat = np.zeros(ctrl[i].D_c.shape[1])
-            for j in range(N):
-                if adj[i, j]:
-                    then = past(t - tau_edge[i, j]) if tau_edge[i, j] > 0 else z
-                    zeta_bar = zeta_bar + adj[i, j] * C @ (then[i, :n] - then[j, :n])
-                    zeta_hat = zeta_hat + adj[i, j] * (
-                        ctrl[i].message(then[i, n:]) - ctrl[j].message(then[j, n:])
-                    )
-            out[i, n:] = ctrl[i].derivative(z[i, n:], zeta_bar, zeta_hat)
+
+        def row(c, mask):
+            sat = ss.saturate(c.input(held[mask, n:].T))
+            out[mask, :n] = z[mask, :n] @ A.T + (B @ sat).T
+            out[mask, n:] = c.derivative(z[mask, n:].T, zeta_bar[mask].T, zeta_hat[mask].T).T
+
+        by_controller(agents, row)
         return out.ravel()
 
     delta = min(v for v in [*tau_in, *tau_edge[adj > 0]] if v > 0)
@@ -68,7 +99,9 @@ def _reference(design, net, z0, t_final, tau_in, tau_edge, before=None):
         sol = integrate.solve_ivp(f, (t, end), y, method="DOP853", rtol=1e-12, atol=1e-12,
                                   dense_output=True)  # fmt: skip
         assert sol.success
-        pieces.append((t, end, sol.sol))
+        ts.extend(sol.sol.ts[1:])
+        interpolants.extend(sol.sol.interpolants)
+        dense = integrate.OdeSolution(ts, interpolants)
         t, y = end, sol.y[:, -1]
     return y.reshape(N, S)
 
@@ -189,6 +222,37 @@ def test_undelayed_links_and_agents_among_delayed_ones_match_the_reference(scale
                                          seed=4, t_eval=[0.0, 3.0])  # fmt: skip
     assert sim.success and np.abs(sim.u).max() > 1.0
     np.testing.assert_allclose(got, ref, atol=1e-6 * size, rtol=0)
+
+
+def test_delays_that_hardly_differ_are_landed_on_once_and_match_the_reference():
+    """A delay per link and per agent on a 10-agent path, all within 2e-5 of 0.1 (as when
+    each is measured): the steps land once near each multiple of the delays, not on each
+    of the 95 (a cluster of such points, see ``ResolvedDelay.breaks``), so the run takes
+    about the steps of one uniform delay (measured 410 against 404; landing on each, 489),
+    and under saturation its final states equal the method-of-steps reference to 1e-6 of
+    the initial error (measured 4.1e-8). Compiled."""
+    from scipy import sparse
+
+    design = ss.design(ss.example(1).agent)
+    net = ss.networks.path(10)
+    N, n = net.n_agents, design.agent.n
+    adj = net.adjacency.toarray()
+    rng = np.random.default_rng(7)
+    tau_in = rng.uniform(0.1, 0.10002, N)
+    tau_edge = np.where(adj > 0, rng.uniform(0.1, 0.10002, adj.shape), 0.0)
+    assert np.unique(np.concatenate([tau_in, tau_edge[adj > 0]])).size == 2 * N - 1
+    z0, xr0 = _start(design, net, seed=5)
+    T = 3.0
+    kw = dict(t_final=T, x0=z0[:, :n] + xr0, xr0=xr0, controller0=z0[:, n:], t_eval=[0.0, T],
+              progress=False, error_estimate=False)  # fmt: skip
+    sim = ss.simulate(design, net, delay=ss.Delay(input=tau_in,
+                      communication=sparse.csr_array(tau_edge)), **kw)  # fmt: skip
+    assert sim.success and np.abs(sim.u).max() > 1.0
+    ref = _reference(design, net, z0, T, tau_in, tau_edge)
+    got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
+    np.testing.assert_allclose(got, ref, atol=1e-6 * np.abs(z0[:, :n]).max(), rtol=0)
+    uniform = ss.simulate(design, net, delay=ss.Delay(input=0.1, communication=0.1), **kw)
+    assert sim.stats["n_steps"] <= 1.1 * uniform.stats["n_steps"]
 
 
 @pytest.mark.parametrize("history", ["zero", "given"])

@@ -60,6 +60,11 @@ def _delays(value: Any, name: str) -> Any:
     return data
 
 
+#: Where steps land (:meth:`ResolvedDelay.breaks`), points closer than this many times
+#: the smallest delay form one cluster.
+CLUSTER = 1e-3
+
+
 @dataclass(frozen=True, eq=False)
 class ResolvedDelay:
     """The delays of one run: per agent (input) and per edge of the network's adjacency
@@ -101,11 +106,22 @@ class ResolvedDelay:
 
     def breaks(self, t_final: float, *, order: int = 5, most: int = 4096) -> Array:
         """Where the solution's derivatives jump: multiples ``k d`` (``k <= order``) of
-        each distinct delay ``d`` (the constant history's derivative jumps at 0)."""
+        each distinct delay ``d`` (the constant history's derivative jumps at 0), the first
+        ``most`` of them. Points within :data:`CLUSTER` times the smallest delay of the
+        one before form a cluster (delays, each a link's or an agent's, that hardly
+        differ): only its first and last points are kept (its first, where they are that
+        close), the small jumps between left to the step-size control. A step landing
+        on each would cost a step and gain nothing."""
         both = np.unique(np.concatenate([self.input, self.communication]))
-        both = both[both > 0][:64]
+        both = both[both > 0]
         pts = np.unique((both[:, None] * np.arange(1, order + 1)[None, :]).ravel())
         pts = pts[(pts > 0) & (pts < t_final)]
+        if pts.size > 1:  # each cluster's first point, and its last where they differ
+            gap = CLUSTER * both[0]
+            first = np.flatnonzero(np.diff(pts, prepend=-np.inf) > gap)
+            last = np.append(first[1:] - 1, pts.size - 1)
+            wide = last[pts[last] - pts[first] > gap]
+            pts = pts[np.union1d(first, wide)]
         return np.ascontiguousarray(pts[:most], dtype=np.float64)
 
 
