@@ -41,6 +41,36 @@ def test_a_stored_search_resumes_without_running_again(tmp_path):
     assert [json.loads(line) for line in after[keep + 1 :]] == recs[keep:]  # redone, in order
 
 
+def test_verdicts_another_process_stores_meanwhile_are_read_back(monkeypatch, tmp_path):
+    """Two processes on one store (say, one running a value's other seeds beside the
+    search): verdicts appended after the search began are read back before it would run
+    them. Here the other process appends every verdict but the first while the search's
+    first run goes on; the search runs that one alone and finds the same row."""
+    import scalesync._simulate as simulation
+
+    d = ss.design(ss.example(1).agent)
+    path = tmp_path / "runs.jsonl"
+    (row,) = ss.margin(d, "sampling_period", store=path, **SEARCH).rows
+    lines = path.read_text().splitlines()
+    path.write_text("")
+    runs = []
+    simulate = simulation.simulate
+
+    def beside(*args, **kwargs):
+        if kwargs.get("sampling") is not None:  # a run of the search, not its horizons'
+            if not runs:  # the other process's verdicts land while the first goes on
+                with open(path, "a") as fh:
+                    fh.write("\n".join(lines[1:]) + "\n")
+            runs.append(kwargs["sampling"].period)
+        return simulate(*args, **kwargs)
+
+    monkeypatch.setattr(simulation, "simulate", beside)
+    (again,) = ss.margin(d, "sampling_period", store=path, **SEARCH).rows
+    assert len(runs) == 1 < row.runs
+    assert _fields(again) == _fields(row)
+    assert path.read_text().splitlines()[-1] == lines[0]  # the search's own verdict
+
+
 def test_a_search_with_other_settings_does_not_reuse_verdicts(tmp_path):
     d = ss.design(ss.example(1).agent)
     path = tmp_path / "runs.jsonl"

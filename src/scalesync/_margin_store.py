@@ -7,7 +7,8 @@ network (family, its place in ``families``, size, seed index), the value and wha
 did. Each line is flushed to disk before the search goes on. A rerun of the same search
 reads the verdicts back instead of simulating again, and the bisection, which depends on
 them alone, takes the same path. Lines of other searches are kept and ignored; a line
-cut short by a crash is ignored too.
+cut short by a crash is ignored too. Lines that another process appends while a search
+runs are read before a run the search does not hold.
 """
 
 from __future__ import annotations
@@ -43,24 +44,40 @@ class RunStore:
         self.path.parent.mkdir(parents=True, exist_ok=True)  # the probe leaves none
         self.search = search
         self.known: dict[tuple[int, str, int, int, str], str] = {}
-        if self.path.exists():
-            for line in self.path.read_text().splitlines():
-                try:
-                    rec = json.loads(line)
-                    if rec["search"] == search:
-                        self.known[self._key(rec["index"], rec["family"], rec["n_agents"],
-                                             rec["seed"], float.fromhex(rec["value"]))] = (
-                            rec["outcome"])  # fmt: skip
-                except (ValueError, KeyError, TypeError):
-                    continue  # a line cut short by a crash, or not one of ours
+        self._read = 0  # the bytes of whole lines read so far
+        self._load()
+
+    def _load(self) -> None:
+        """Read the whole lines appended since the last read (by this search or another
+        process's); a line still being written is read once it is whole."""
+        if not self.path.exists():
+            return
+        with open(self.path, "rb") as fh:
+            fh.seek(self._read)
+            data = fh.read()
+        whole = data[: data.rfind(b"\n") + 1]
+        self._read += len(whole)
+        for line in whole.splitlines():
+            try:
+                rec = json.loads(line)
+                if rec["search"] == self.search:
+                    key = self._key(rec["index"], rec["family"], rec["n_agents"], rec["seed"],
+                                    float.fromhex(rec["value"]))  # fmt: skip
+                    self.known[key] = rec["outcome"]
+            except (ValueError, KeyError, TypeError):
+                continue  # a line cut short by a crash, or not one of ours
 
     @staticmethod
     def _key(index: int, family: str, n_agents: int, seed: int, value: float) -> tuple:
         return (int(index), str(family), int(n_agents), int(seed), float(value).hex())
 
     def get(self, index: int, family: str, n_agents: int, seed: int, value: float) -> str | None:
-        """What the run did, when it is stored."""
-        return self.known.get(self._key(index, family, n_agents, seed, value))
+        """What the run did, when it is stored (also by another process since this
+        search began: the file is read again before a run it does not hold)."""
+        key = self._key(index, family, n_agents, seed, value)
+        if key not in self.known:
+            self._load()
+        return self.known.get(key)
 
     def put(
         self, index: int, family: str, n_agents: int, seed: int, value: float, outcome: str
