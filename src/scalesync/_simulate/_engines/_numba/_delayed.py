@@ -10,9 +10,8 @@ step's end is kept in the history as it is computed (first guessed by :func:`pre
 and the step is taken again until its end is within :data:`CONVERGED` of where the
 passes converge in the error norm (two ends that agree, or ends whose differences contract
 fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps
-land on the points where the constant history's derivative jumps propagate (``k d`` for
-each delay ``d``, ``k <= 5``; of a crowd of them, its ends). The sums of a step are
-contiguous passes, one a stage.
+land where the constant history's derivative jumps propagate (``k d`` for each delay
+``d``, ``k <= 5``; of a crowd of them, its ends). A step's sums are passes, one a stage.
 
 The right-hand side is :mod:`._delayed_rhs`'s. States are turned into the engine's
 error-coordinate rows for records. Everything after the ``kernel`` line is kernel code
