@@ -57,39 +57,30 @@ def _reference(design, net, z0, t_final, tau_in, tau_edge, before=None):
             out[later] = vals[who[later], :, back]
         return out
 
-    def by_controller(who, apply):
-        """``apply(controller, mask)`` for the root agents' and the others' rows."""
-        for r in (False, True):
+    def sent(states, who):
+        """What agents ``who`` send from ``states``, each with its own controller."""
+        out = np.empty((who.size, ctrl[0].H_c.shape[0]))
+        for r, c in enumerate(ctrl):
             mask = root[who] == r
-            if mask.any():
-                apply(ctrl[int(r)], mask)
+            out[mask] = c.message(states[mask, n:].T).T
+        return out
 
     def f(t, flat):
         z = flat.reshape(N, S)
-        agents = np.arange(N)
         s_e = np.where(tau_e > 0, t - tau_e, t)
         read = past(np.concatenate([np.where(tau_in > 0, t - tau_in, t), s_e, s_e]),
-                    np.concatenate([agents, dst, src]), t, z)  # fmt: skip
-        held, *ends = np.split(read, [N, N + dst.size])
+                    np.concatenate([np.arange(N), dst, src]), t, z)  # fmt: skip
+        held, zi, zj = np.split(read, [N, N + dst.size])
         zeta_bar = iota[:, None] * (z[:, :n] @ C.T)
-        np.add.at(zeta_bar, dst, weight * ((ends[0][:, :n] - ends[1][:, :n]) @ C.T))
-        sent = [np.empty((dst.size, ctrl[0].H_c.shape[0])) for _ in ends]
-        for end, who, msg in zip(ends, (dst, src), sent, strict=True):
-
-            def send(c, mask, end=end, msg=msg):
-                msg[mask] = c.message(end[mask, n:].T).T
-
-            by_controller(who, send)
-        zeta_hat = np.zeros((N, sent[0].shape[1]))
-        np.add.at(zeta_hat, dst, weight * (sent[0] - sent[1]))
+        np.add.at(zeta_bar, dst, weight * ((zi[:, :n] - zj[:, :n]) @ C.T))
+        zeta_hat = np.zeros((N, ctrl[0].H_c.shape[0]))
+        np.add.at(zeta_hat, dst, weight * (sent(zi, dst) - sent(zj, src)))
         out = np.empty_like(z)
-
-        def row(c, mask):
-            sat = ss.saturate(c.input(held[mask, n:].T))
-            out[mask, :n] = z[mask, :n] @ A.T + (B @ sat).T
+        out[:, :n] = z[:, :n] @ A.T
+        for r, c in enumerate(ctrl):
+            mask = root == r
+            out[mask, :n] += (B @ ss.saturate(c.input(held[mask, n:].T))).T
             out[mask, n:] = c.derivative(z[mask, n:].T, zeta_bar[mask].T, zeta_hat[mask].T).T
-
-        by_controller(agents, row)
         return out.ravel()
 
     delta = min(v for v in [*tau_in, *tau_edge[adj > 0]] if v > 0)
