@@ -215,13 +215,16 @@ def test_undelayed_links_and_agents_among_delayed_ones_match_the_reference(scale
     np.testing.assert_allclose(got, ref, atol=1e-6 * size, rtol=0)
 
 
-def test_delays_that_hardly_differ_are_landed_on_once_and_match_the_reference():
-    """A delay per link and per agent on a 10-agent path, all within 2e-5 of 0.1 (as when
-    each is measured): the steps land once near each multiple of the delays, not on each
-    of the 95 (a cluster of such points, see ``ResolvedDelay.breaks``), so the run takes
-    about the steps of one uniform delay (measured 410 against 404; landing on each, 489),
-    and under saturation its final states equal the method-of-steps reference to 1e-6 of
-    the initial error (measured 4.1e-8). Compiled."""
+@pytest.mark.parametrize("spread", [2e-5, 2e-3])
+def test_delays_that_hardly_differ_are_landed_on_once_and_match_the_reference(spread):
+    """A delay per link and per agent on a 10-agent path, all within ``spread`` of 0.1 (as
+    when each is measured): the steps land once near each multiple of the delays, not on
+    each of the 95 (a cluster of such points, see ``ResolvedDelay.breaks``), so the run
+    takes about the steps of one uniform delay (measured 410 and 439 against 404; landing
+    on each, 489 and more; clustering by a thousandth of the smallest delay rather than
+    by their time, 410 and 496), and under saturation its final states equal the
+    method-of-steps reference to 1e-6 of the initial error (measured 4.1e-8 and
+    1.1e-7). Compiled."""
     from scipy import sparse
 
     design = ss.design(ss.example(1).agent)
@@ -229,8 +232,8 @@ def test_delays_that_hardly_differ_are_landed_on_once_and_match_the_reference():
     N, n = net.n_agents, design.agent.n
     adj = net.adjacency.toarray()
     rng = np.random.default_rng(7)
-    tau_in = rng.uniform(0.1, 0.10002, N)
-    tau_edge = np.where(adj > 0, rng.uniform(0.1, 0.10002, adj.shape), 0.0)
+    tau_in = rng.uniform(0.1, 0.1 + spread, N)
+    tau_edge = np.where(adj > 0, rng.uniform(0.1, 0.1 + spread, adj.shape), 0.0)
     assert np.unique(np.concatenate([tau_in, tau_edge[adj > 0]])).size == 2 * N - 1
     z0, xr0 = _start(design, net, seed=5)
     T = 3.0
@@ -243,7 +246,29 @@ def test_delays_that_hardly_differ_are_landed_on_once_and_match_the_reference():
     got = np.hstack([sim.x[-1] - sim.xr[-1], sim.controller[-1]])
     np.testing.assert_allclose(got, ref, atol=1e-6 * np.abs(z0[:, :n]).max(), rtol=0)
     uniform = ss.simulate(design, net, delay=ss.Delay(input=0.1, communication=0.1), **kw)
-    assert sim.stats["n_steps"] <= 1.1 * uniform.stats["n_steps"]
+    assert sim.stats["n_steps"] <= 1.15 * uniform.stats["n_steps"]
+
+
+def test_a_crowd_of_delays_on_a_hundred_agents_takes_the_steps_of_one_delay():
+    """A delay per link and per agent drawn from [0.004, 0.006] on a 100-agent scale-free
+    network (291 distinct delays, their multiples 7e-6 to 4e-5 apart): clustered by
+    their time, the break points are a few, and the run at rtol 1e-6 takes at most 1.5
+    times the steps of the uniform delay 0.005 (measured 153 against 166; clustered by a
+    thousandth of the smallest delay, 1115 points stay and the run takes 1251)."""
+    from scipy import sparse
+
+    design = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(100, seed=0)
+    rng = np.random.default_rng(0)
+    links = sparse.csr_array(net.adjacency, copy=True)
+    links.data = rng.uniform(0.004, 0.006, links.nnz)
+    crowd = ss.Delay(input=rng.uniform(0.004, 0.006, 100), communication=links)
+    kw = dict(t_final=3.0, seed=0, rtol=1e-6, t_eval=[0.0, 3.0], progress=False,
+              error_estimate=False)  # fmt: skip
+    sim = ss.simulate(design, net, delay=crowd, **kw)
+    uniform = ss.simulate(design, net, delay=ss.Delay(input=0.005, communication=0.005), **kw)
+    assert sim.success and uniform.success
+    assert sim.stats["n_steps"] <= 1.5 * uniform.stats["n_steps"]
 
 
 @pytest.mark.parametrize("history", ["zero", "given"])

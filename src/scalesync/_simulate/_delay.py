@@ -60,9 +60,9 @@ def _delays(value: Any, name: str) -> Any:
     return data
 
 
-#: Where steps land (:meth:`ResolvedDelay.breaks`), points closer than this many times
-#: the smallest delay form one cluster.
-CLUSTER = 1e-3
+#: Where steps land (:meth:`ResolvedDelay.breaks`), a point closer than this fraction of
+#: its time to the one before joins that one's cluster.
+CLUSTER = 1e-2
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,20 +107,22 @@ class ResolvedDelay:
     def breaks(self, t_final: float, *, order: int = 5, most: int = 4096) -> Array:
         """Where the solution's derivatives jump: multiples ``k d`` (``k <= order``) of
         each distinct delay ``d`` (the constant history's derivative jumps at 0), the first
-        ``most`` of them. Points within :data:`CLUSTER` times the smallest delay of the
-        one before form a cluster (delays, each a link's or an agent's, that hardly
-        differ): only its first and last points are kept (its first, where they are that
-        close), the small jumps between left to the step-size control. A step landing
-        on each would cost a step and gain nothing."""
+        ``most`` of them. A point within :data:`CLUSTER` of its time of the one before
+        joins that one's cluster (delays, each a link's or an agent's, that hardly
+        differ; relative to the time, as the multiples ``k d`` of a crowd of delays lie
+        ``k`` times as far apart): only a cluster's first and last points are kept (its
+        first, where they are that close), the jumps between, each a small share of the
+        coupling, left to the step-size control. A step landing on each would cost a
+        step and gain nothing."""
         both = np.unique(np.concatenate([self.input, self.communication]))
         both = both[both > 0]
         pts = np.unique((both[:, None] * np.arange(1, order + 1)[None, :]).ravel())
         pts = pts[(pts > 0) & (pts < t_final)]
         if pts.size > 1:  # each cluster's first point, and its last where they differ
-            gap = CLUSTER * both[0]
+            gap = CLUSTER * pts
             first = np.flatnonzero(np.diff(pts, prepend=-np.inf) > gap)
             last = np.append(first[1:] - 1, pts.size - 1)
-            wide = last[pts[last] - pts[first] > gap]
+            wide = last[pts[last] - pts[first] > gap[last]]
             pts = pts[np.union1d(first, wide)]
         return np.ascontiguousarray(pts[:most], dtype=np.float64)
 
