@@ -444,3 +444,26 @@ def test_simulate_batch_runs_delayed_networks_as_simulate_does():
                                    atol=1e-15)  # fmt: skip
         assert batch.statuses[b] == one.status
         np.testing.assert_allclose(batch.x_final[b], one.x[-1], rtol=1e-10, atol=1e-12)
+
+
+def test_steps_held_short_by_their_errors_are_probed_at_the_shortest_long_one(monkeypatch):
+    """Example 1 on 1000 agents, a delay of 0.005 on every input and link, rtol 1e-6: the
+    short steps' errors keep the step-size control's proposal between the delay and three
+    times it, where each step is cut to the delay, while the accuracy allows far longer
+    steps; the probes (every 8 such steps, a step of three delays) get them past it:
+    at most 0.9 times the steps of the same run without probes (measured 398 against
+    495), the final states the same to 1e-3 of the initial error (measured 2.7e-4, as
+    two runs at rtol 1e-6 under saturation differ)."""
+    from scalesync._simulate._engines._numba import _delayed
+
+    design = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(1000, seed=0)
+    kw = dict(t_final=10.0, seed=0, rtol=1e-6, t_eval=[0.0, 10.0], progress=False,
+              error_estimate=False, delay=ss.Delay(input=0.005, communication=0.005))  # fmt: skip
+    probed = ss.simulate(design, net, **kw)
+    monkeypatch.setattr(_delayed, "PROBE", np.inf)  # the first wait: never
+    held = ss.simulate(design, net, **kw)
+    assert probed.success and held.success
+    assert probed.stats["n_steps"] <= 0.9 * held.stats["n_steps"]
+    size = np.abs(probed.x[0] - probed.xr[0]).max()
+    np.testing.assert_allclose(probed.x[-1], held.x[-1], atol=1e-3 * size, rtol=0)

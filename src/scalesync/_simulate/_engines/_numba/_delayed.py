@@ -9,7 +9,9 @@ which the accuracy allows once the delays are short, reads its own interpolant t
 step's end is kept in the history as it is computed (first guessed by :func:`predict`)
 and the step is taken again until its end is within :data:`CONVERGED` of where the
 passes converge in the error norm (two ends that agree, or ends whose differences contract
-fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Steps
+fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened); a
+step between the two is cut to the smallest delay, now and then probed at the shortest
+long one (:data:`PROBE`). Steps
 land where the constant history's derivative jumps propagate (``k d`` for each delay
 ``d``, ``k <= 5``; of a crowd of them, its ends). A step's sums are passes, one a stage.
 
@@ -21,7 +23,6 @@ error-coordinate rows for records. Everything after the ``kernel`` line is kerne
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -29,33 +30,29 @@ from numba import njit
 from scipy import integrate, sparse
 
 from ._delayed_rhs import rhs
-from ._history import PIECES, drop, hermite_slopes, hermite_weights, make_room, push, renew
+from ._history import (
+    HISTORY_BYTES,
+    PIECES,
+    drop,
+    hermite_slopes,
+    hermite_weights,
+    make_room,
+    push,
+    renew,
+)
 from ._loop import ATOL, CUR, NFEV, RTOL
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
+from ._sums import combine, error_norm, moved, weighted
 
 __all__ = ["Delayed"]
-
-
-def _memory() -> int:
-    """This machine's memory in bytes (0 where the system does not say)."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, ValueError, OSError):
-        return 0
-
-
-#: The history buffer holds at most this many bytes (its entries: the accepted points
-#: within the largest delay, each with its derivative): an eighth of the machine's memory,
-#: and at least 512 MiB. Its pages are touched only as entries are written.
-HISTORY_BYTES = max(512 * 2**20, _memory() // 8)
 
 
 class Delayed(
     CompiledMethod,
     name="DDE",
     generated=("delayed",),
-    kernels=("_natural", "_history", "_delayed_rhs", "_delayed"),
+    kernels=("_natural", "_history", "_sums", "_delayed_rhs", "_delayed"),
 ):
     """Delays by the method of steps: Dormand-Prince on a history buffer."""
 
@@ -114,10 +111,12 @@ class Delayed(
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
         # the one delay of every link and the one input delay of every agent (0: none;
         # -1: they differ), whether the history's newest entry is the attempted step's
-        # own end, the smallest and largest delay > 0 of the links and of the inputs
+        # own end, the smallest and largest delay > 0 of the links and of the inputs; the
+        # steps cut to the smallest delay since the last probe, the wait before the next
+        # and whether the attempted step is one (see PROBE)
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
                           delay.largest, 0.0, links, inputs, 0.0, *by_link,
-                          *by_input])  # fmt: skip
+                          *by_input, 0.0, PROBE, 0.0])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
@@ -177,6 +176,14 @@ UNCONVERGED = 1e3
 #: A step longer than the smallest delay is taken only when it is at least this many
 #: times as long (it costs about three passes); else the smallest delay is.
 LONG = 3.0
+#: ... except that after this many such steps in a row the shortest long step is tried
+#: (a probe): told by the short steps' errors, which fall more slowly with the step than
+#: its order says (at 10⁴ agents about a tenth of those of steps nine times as long), the
+#: step-size control can hold the steps below LONG times the delay where far longer ones
+#: pass. The wait halves after an accepted probe (down to PROBE) and doubles after a
+#: rejected one (up to PROBES).
+PROBE = 8.0
+PROBES = 256.0
 #: The last step's interpolant guesses the next end when the next is at most this many
 #: times as long (else the current derivative's Euler step does).
 REACH = 2.0
@@ -195,11 +202,17 @@ def dde_start(work, PR):
 @njit(cache=True)
 def fit(work, t, h):
     """Landing on the next point where a derivative jump of the history arrives; at most
-    the smallest delay unless :data:`LONG` times it (an iterated step costs about three)."""
+    the smallest delay unless :data:`LONG` times it (an iterated step costs about three),
+    or a probe (:data:`PROBE`)."""
     clock, brk = work[8], work[7]
     clock[0] = t
     if clock[1] < h < LONG * clock[1]:
-        h = clock[1]
+        if clock[15] >= clock[16]:  # a probe (see PROBE)
+            h = LONG * clock[1]
+            clock[15], clock[17] = 0.0, 1.0
+        else:
+            h = clock[1]
+            clock[15] += 1.0
     k = int(clock[2])
     slack = 1e-12 * max(1.0, abs(t))
     while k < brk.size and brk[k] <= t + slack:
@@ -222,56 +235,6 @@ def stages(work, W, t, h, out, PR):
         rhs(work, t + tabC[s] * h, Y, K[s], PR)
     combine(W, K, tabB, 6, h, out)
     rhs(work, t + h, out, K[6], PR)
-
-
-@njit(cache=True)
-def combine(W, K, weights, s, h, out):
-    """out = W + h Σ_{j < s} weights[j] K[j] (a stage's point or the step's end): the sum
-    in contiguous passes, one a stage."""
-    weighted(K, weights, s, out)
-    M = W.size
-    w, o = W.reshape(M), out.reshape(M)
-    for x in range(M):
-        o[x] = w[x] + h * o[x]
-
-
-@njit(cache=True)
-def weighted(K, weights, s, out):
-    """out = Σ_{j < s} weights[j] K[j], in contiguous passes, one a stage."""
-    M = out.size
-    o, k = out.reshape(M), K.reshape(K.shape[0], M)
-    c = weights[0]
-    for x in range(M):
-        o[x] = c * k[0, x]
-    for j in range(1, s):
-        c = weights[j]
-        for x in range(M):
-            o[x] += c * k[j, x]
-
-
-@njit(cache=True, inline="always")
-def scale(w, y, rtol, atol):
-    """The error norm's scale of one entry, from its value at the step's start and end."""
-    return atol + rtol * max(abs(w), abs(y))
-
-
-@njit(cache=True)
-def error_norm(W, new, err, h, rtol, atol):
-    """The RMS of h err scaled by atol + rtol max(|W|, |new|), and max |new| (both inf
-    where new is not finite)."""
-    M = W.size
-    w, y, e = W.reshape(M), new.reshape(M), err.reshape(M)
-    errsq = 0.0
-    big = 0.0
-    for x in range(M):
-        wn = abs(y[x])
-        if not (wn <= big):
-            big = wn
-        r = h * e[x] / scale(w[x], y[x], rtol, atol)
-        errsq += r * r
-    if not (big < 1e300):
-        return np.inf, big
-    return math.sqrt(errsq / M), big
 
 
 @njit(cache=True)
@@ -333,19 +296,6 @@ def iterate(work, st, ctl, h, PR):
 
 
 @njit(cache=True)
-def moved(W, new, P, rtol, atol):
-    """The RMS of new - P scaled by atol + rtol max(|W|, |new|); P becomes new."""
-    M = W.size
-    w, y, p = W.reshape(M), new.reshape(M), P.reshape(M)
-    change = 0.0
-    for x in range(M):
-        r = (y[x] - p[x]) / scale(w[x], y[x], rtol, atol)
-        change += r * r
-        p[x] = y[x]
-    return math.sqrt(change / M)
-
-
-@njit(cache=True)
 def attempt(work, st, ctl, h, PR):
     """One Dormand-Prince step: the stages, the candidate and its error norm."""
     Z, K, hist = work[0], work[1], work[2]
@@ -367,10 +317,23 @@ def attempt(work, st, ctl, h, PR):
             clock[7] = 1.0
             return np.inf, 0.0
         if not iterate(work, st, ctl, h, PR):
+            probed(clock, False)
             return UNCONVERGED, 0.0
     err = work[9][1]  # free once the step's stages are done
     weighted(K, tabE, 7, err)
-    return error_norm(W, Z[d], err, h, ctl[RTOL], ctl[ATOL])
+    norm, big = error_norm(W, Z[d], err, h, ctl[RTOL], ctl[ATOL])
+    if not (norm < 1.0):
+        probed(clock, False)
+    return norm, big
+
+
+@njit(cache=True)
+def probed(clock, accepted):
+    """After a probe (the attempted step is one; see :data:`PROBE`): the wait before the
+    next halved when it was accepted, doubled when not."""
+    if clock[17] != 0.0:
+        clock[16] = max(PROBE, 0.5 * clock[16]) if accepted else min(2.0 * clock[16], PROBES)
+        clock[17] = 0.0
 
 
 @njit(cache=True)
@@ -378,6 +341,7 @@ def accept(work, st, ctl, h, PR):
     """Keep the new point in the history; flag a history too short for the delays."""
     Z, K, hist = work[0], work[1], work[2]
     clock = work[8]
+    probed(clock, True)
     if clock[10] != 0.0:  # the step's own end is the newest entry already
         clock[10] = 0.0
         return 0.0

@@ -16,10 +16,26 @@ Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import njit
 
-__all__: list[str] = []
+__all__ = ["HISTORY_BYTES"]
+
+
+def _memory() -> int:
+    """This machine's memory in bytes (0 where the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+#: The history buffer holds at most this many bytes (its entries: the accepted points
+#: within the largest delay, each with its derivative): an eighth of the machine's memory,
+#: and at least 512 MiB. Its pages are touched only as entries are written.
+HISTORY_BYTES = max(512 * 2**20, _memory() // 8)
 
 # --- kernel ---
 
