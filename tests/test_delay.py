@@ -253,7 +253,7 @@ def test_a_crowd_of_delays_on_a_hundred_agents_takes_the_steps_of_one_delay():
     """A delay per link and per agent drawn from [0.004, 0.006] on a 100-agent scale-free
     network (291 distinct delays, their multiples 7e-6 to 4e-5 apart): clustered by
     their time, the break points are a few, and the run at rtol 1e-6 takes at most 1.5
-    times the steps of the uniform delay 0.005 (measured 153 against 166; clustered by a
+    times the steps of the uniform delay 0.005 (measured 153 against 168; clustered by a
     thousandth of the smallest delay, 1115 points stay and the run takes 1251)."""
     from scipy import sparse
 
