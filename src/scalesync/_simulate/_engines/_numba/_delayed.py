@@ -113,10 +113,10 @@ class Delayed(
         # -1: they differ), whether the history's newest entry is the attempted step's
         # own end, the smallest and largest delay > 0 of the links and of the inputs; the
         # steps cut to the smallest delay since the last probe, the wait before the next
-        # and whether the attempted step is one (see PROBE)
+        # and whether the attempted step is one (see PROBE); the end of the run
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
                           delay.largest, 0.0, links, inputs, 0.0, *by_link,
-                          *by_input, 0.0, PROBE, 0.0])  # fmt: skip
+                          *by_input, 0.0, PROBE, 0.0, setup.t_final])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
@@ -207,7 +207,7 @@ def fit(work, t, h):
     clock, brk = work[8], work[7]
     clock[0] = t
     if clock[1] < h < LONG * clock[1]:
-        if clock[15] >= clock[16]:  # a probe (see PROBE)
+        if clock[15] >= clock[16] and t + LONG * clock[1] <= clock[18]:  # a probe (PROBE)
             h = LONG * clock[1]
             clock[15], clock[17] = 0.0, 1.0
         else:
