@@ -11,9 +11,9 @@ and the step is taken again until its end is within :data:`CONVERGED` of where t
 passes converge in the error norm (two ends that agree, or ends whose differences contract
 fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened); a
 step between the two is cut to the smallest delay, now and then probed at the shortest
-long one (:data:`PROBE`). Steps
-land where the constant history's derivative jumps propagate (``k d`` for each delay
-``d``, ``k <= 5``; of a crowd of them, its ends). A step's sums are passes, one a stage.
+long one (:data:`PROBE`). Steps land where the constant history's derivative jumps
+propagate (``k d`` for each delay ``d``, ``k <= 5``; of a crowd of them, its ends). A
+step's sums are passes, one a stage (:mod:`._sums`).
 
 The right-hand side is :mod:`._delayed_rhs`'s. States are turned into the engine's
 error-coordinate rows for records. Everything after the ``kernel`` line is kernel code
