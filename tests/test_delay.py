@@ -451,8 +451,8 @@ def test_steps_held_short_by_their_errors_are_probed_at_the_shortest_long_one(mo
     short steps' errors keep the step-size control's proposal between the delay and three
     times it, where each step is cut to the delay, while the accuracy allows far longer
     steps; the probes (every 8 such steps, a step of three delays) get them past it:
-    at most 0.9 times the steps of the same run without probes (measured 398 against
-    495), the final states the same to 1e-3 of the initial error (measured 2.7e-4, as
+    at most 0.9 times the steps of the same run without probes (measured 396 against
+    493), the final states the same to 1e-3 of the initial error (measured 3.0e-4, as
     two runs at rtol 1e-6 under saturation differ)."""
     from scalesync._simulate._engines._numba import _delayed
 
@@ -467,3 +467,30 @@ def test_steps_held_short_by_their_errors_are_probed_at_the_shortest_long_one(mo
     assert probed.stats["n_steps"] <= 0.9 * held.stats["n_steps"]
     size = np.abs(probed.x[0] - probed.xr[0]).max()
     np.testing.assert_allclose(probed.x[-1], held.x[-1], atol=1e-3 * size, rtol=0)
+
+
+def test_a_step_its_first_pass_foretells_rejected_is_retried_from_that_pass(monkeypatch):
+    """Example 1 on 1000 agents, a delay of 0.005 on every input and link, rtol 1e-6: the
+    steps longer than the delay whose first pass's error norm is at least 1 are rejected
+    then, and retried from that pass's dense output. That takes at most 0.9 times the
+    evaluations of the same run that takes every such step to convergence before
+    rejecting it (measured 5263 against 6193) in about the same steps (396 against 398;
+    bound 5 %). The final states agree to 2e-3 of the initial error: each run is within
+    6e-4 of one at rtol 1e-11 over t = 0, 1, ..., 10 (measured 4.3e-4 and 5.9e-4), and
+    they differ by 4.2e-4."""
+    from scalesync._simulate._engines._numba import _delayed
+
+    design = ss.design(ss.example(1).agent)
+    net = ss.networks.scale_free(1000, seed=0)
+    kw = dict(t_final=10.0, seed=0, rtol=1e-6, t_eval=[0.0, 10.0], progress=False,
+              error_estimate=False, delay=ss.Delay(input=0.005, communication=0.005))  # fmt: skip
+    foretold = ss.simulate(design, net, **kw)
+    monkeypatch.setattr(_delayed, "FORETOLD", np.inf)  # every step to convergence
+    converged = ss.simulate(design, net, **kw)
+    assert foretold.success and converged.success
+    assert foretold.stats["nfev"] <= 0.9 * converged.stats["nfev"]
+    assert abs(foretold.stats["n_steps"] - converged.stats["n_steps"]) <= 0.05 * (
+        converged.stats["n_steps"]
+    )
+    size = np.abs(foretold.x[0] - foretold.xr[0]).max()
+    np.testing.assert_allclose(foretold.x[-1], converged.x[-1], atol=2e-3 * size, rtol=0)

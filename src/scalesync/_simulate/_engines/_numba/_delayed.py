@@ -9,7 +9,9 @@ which the accuracy allows once the delays are short, reads its own interpolant t
 step's end is kept in the history as it is computed (first guessed by :func:`predict`)
 and the step is taken again until its end is within :data:`CONVERGED` of where the
 passes converge in the error norm (two ends that agree, or ends whose differences contract
-fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened); a
+fast enough), at most :data:`ITERATIONS` times (else it is rejected and shortened). Its
+first pass's error estimate already tells a step that will be rejected: it is rejected
+then, and its retry starts from that pass's dense output (:func:`predict`). A
 step between the two is cut to the smallest delay, now and then probed at the shortest
 long one (:data:`PROBE`). Steps land where the constant history's derivative jumps
 propagate (``k d`` for each delay ``d``, ``k <= 5``; of a crowd of them, its ends). A
@@ -43,7 +45,7 @@ from ._history import (
 from ._loop import ATOL, CUR, NFEV, RTOL
 from ._method import CompiledMethod, Setup
 from ._natural import natural_states, to_rows
-from ._sums import combine, error_norm, moved, weighted
+from ._sums import combine, dense_weights, moved, step_error, weighted
 
 __all__ = ["Delayed"]
 
@@ -105,7 +107,7 @@ class Delayed(
                np.full(adj.nnz, -1, dtype=np.int64), np.full(N, -1, dtype=np.int64),
                np.zeros((8, PIECES)))  # fmt: skip
         rk = integrate.RK45
-        tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E))
+        tab = tuple(np.ascontiguousarray(t) for t in (rk.A, rk.B, rk.C, rk.E, rk.P))
         base = (csr.indptr, csr.indices, csr.data)
         brk = delay.breaks(setup.t_final)
         # clock: t, smallest delay, next break, rtol, atol, partial, largest delay, failed,
@@ -113,10 +115,13 @@ class Delayed(
         # -1: they differ), whether the history's newest entry is the attempted step's
         # own end, the smallest and largest delay > 0 of the links and of the inputs; the
         # steps cut to the smallest delay since the last probe, the wait before the next
-        # and whether the attempted step is one (see PROBE); the end of the run
+        # and whether the attempted step is one (see PROBE); the end of the run; the
+        # length of a step rejected after its first pass, whose stages are kept (0: none),
+        # and the first pass's error norm that rejects (see FORETOLD)
         clock = np.array([0.0, delay.smallest, 0.0, rtol, atol, float(setup.partial),
                           delay.largest, 0.0, links, inputs, 0.0, *by_link,
-                          *by_input, 0.0, PROBE, 0.0, setup.t_final])  # fmt: skip
+                          *by_input, 0.0, PROBE, 0.0, setup.t_final, 0.0,
+                          FORETOLD])  # fmt: skip
         work = (Z, K, hist, mats, net, tab, base, brk, clock, scr, np.zeros((N, S)))
         module.dde_start(work, params)
         f0 = np.sqrt(np.mean(K[0] ** 2))
@@ -158,6 +163,14 @@ def _spread(delays: Any) -> tuple[float, float, float]:
     lo, hi = (float(some.min()), float(some.max())) if some.size else (0.0, 0.0)
     return float(common[0]) if common.size == 1 else (-1.0 if common.size else 0.0), lo, hi
 
+
+#: A step longer than the smallest delay whose first pass's error norm is at least this
+#: is rejected without more passes. That pass's history within the step is only guessed,
+#: yet its error estimate foretells the last pass's: at 10⁴ agents, of 870 such steps, the
+#: 127 rejected ones all had first-pass norms of at least 1, and of the accepted ones one
+#: did. The retry starts from the pass's dense output: mostly 1-10 from where its passes
+#: converge, in the error norm, against 100-1000 for a guess carried on from the past.
+FORETOLD = 1.0
 
 # --- kernel ---
 
@@ -228,7 +241,7 @@ def stages(work, W, t, h, out, PR):
     """The stages of a Dormand-Prince step of h from (t, W) after the first (``K[0]``):
     the candidate in ``out``, its derivative in ``K[6]``."""
     K = work[1]
-    tabA, tabB, tabC, _ = work[5]
+    tabA, tabB, tabC = work[5][:3]
     Y = work[9][0]
     for s in range(1, 6):
         combine(W, K, tabA[s], s, h, Y)
@@ -238,12 +251,22 @@ def stages(work, W, t, h, out, PR):
 
 
 @njit(cache=True)
-def predict(hist, t, h, W, K, P):
-    """The first guess of a step's end (t + h, ``P``, ``K[6]``): the last step's cubic
-    Hermite carried on, when the history holds it and h is at most :data:`REACH` times
-    it; else the Euler step of the current derivative ``K[0]``."""
+def predict(work, t, h, W, retry):
+    """The first guess of a step's end (t + h, ``P``, ``K[6]``): where a longer step from
+    t was rejected after its first pass (``retry``, its length), that pass's dense
+    output; else the last step's cubic Hermite carried on, when the history holds it and
+    h is at most :data:`REACH` times it; else the Euler step of the current derivative
+    ``K[0]``."""
+    K, hist, P = work[1], work[2], work[10]
     Ht, Hy, Hf, info = hist
     N, S = W.shape
+    if h < retry:  # the stages of the rejected step are still in K
+        b, v = dense_weights(work[5][4], h / retry)
+        combine(W, K, b, 7, retry, P)
+        slope = work[9][1]
+        weighted(K, v, 7, slope)
+        K[6, :, :] = slope
+        return
     head = info[0]
     prev = (head - 1 + info[4]) % info[4]
     hp = t - Ht[prev] if info[1] > 1 else 0.0
@@ -264,17 +287,19 @@ def predict(hist, t, h, W, K, P):
 
 
 @njit(cache=True)
-def iterate(work, st, ctl, h, PR):
+def iterate(work, st, ctl, h, retry, PR):
     """A step longer than the smallest delay: its end kept in the history (first as
     :func:`predict` guesses it), the step taken again until the end is within
-    :data:`CONVERGED` of where the passes converge. False when it is not within
-    :data:`ITERATIONS`."""
+    :data:`CONVERGED` of where the passes converge: 0. Else the error norm that rejects
+    it: the first pass's where that is at least 1 (the last pass's is about the same;
+    the stages are kept for the retry, see :func:`predict`), :data:`UNCONVERGED` where
+    the passes do not converge within :data:`ITERATIONS`; see :data:`FORETOLD`."""
     Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[10]
     c = int(st[CUR])
     W, out = Z[c], Z[1 - c]
     t = clock[0]
     rtol, atol = ctl[RTOL], ctl[ATOL]
-    predict(hist, t, h, W, K, P)
+    predict(work, t, h, W, retry)
     push(hist, t + h, P, K[6])
     clock[10] = 1.0
     before = 0.0
@@ -282,25 +307,31 @@ def iterate(work, st, ctl, h, PR):
         if it > 0:
             st[NFEV] += 6
         stages(work, W, t, h, out, PR)
+        if it == 0:
+            norm, _ = step_error(W, out, K, work[5][3], h, rtol, atol, work[9][1])
+            if not (norm < clock[20]):
+                clock[19] = h
+                return norm
         change = moved(W, out, P, rtol, atol)
         renew(hist, out, K[6])
         if change <= CONVERGED or not (change < 1e300):  # not finite: the error norm says so
-            return True
+            return 0.0
         # the passes contract by q (the ratio of the last two changes): the end is within
         # change q / (1 - q) of where they converge
         q = change / before if it > 0 else 1.0
         if q <= CONTRACTS and change * q / (1.0 - q) <= CONVERGED:
-            return True
+            return 0.0
         before = change
-    return False
+    return UNCONVERGED
 
 
 @njit(cache=True)
 def attempt(work, st, ctl, h, PR):
     """One Dormand-Prince step: the stages, the candidate and its error norm."""
-    Z, K, hist = work[0], work[1], work[2]
-    tabE = work[5][3]
+    Z, hist = work[0], work[2]
     clock = work[8]
+    retry = clock[19]  # a rejected step's stages are kept for this attempt only
+    clock[19] = 0.0
     if clock[7] != 0.0:  # the history lost an entry it needs: stop (see Delayed.failure)
         return np.inf, 0.0
     if clock[10] != 0.0:  # a rejected step's own end
@@ -316,12 +347,11 @@ def attempt(work, st, ctl, h, PR):
         if not make_room(hist, t + h, clock[6]):
             clock[7] = 1.0
             return np.inf, 0.0
-        if not iterate(work, st, ctl, h, PR):
+        rejected = iterate(work, st, ctl, h, retry, PR)
+        if rejected != 0.0:
             probed(clock, False)
-            return UNCONVERGED, 0.0
-    err = work[9][1]  # free once the step's stages are done
-    weighted(K, tabE, 7, err)
-    norm, big = error_norm(W, Z[d], err, h, ctl[RTOL], ctl[ATOL])
+            return rejected, 0.0
+    norm, big = step_error(W, Z[d], work[1], work[5][3], h, ctl[RTOL], ctl[ATOL], work[9][1])
     if not (norm < 1.0):
         probed(clock, False)
     return norm, big

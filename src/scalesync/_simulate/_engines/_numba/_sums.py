@@ -42,6 +42,20 @@ def weighted(K, weights, s, out):
             o[x] += c * k[j, x]
 
 
+@njit(cache=True)
+def dense_weights(P, x):
+    """The weights of the stages in Dormand-Prince's dense output at fraction x of the
+    step (``P``, SciPy's ``RK45.P``): y(t + x h) = y + h Σ_j b_j K_j, y' = Σ_j v_j K_j."""
+    b, v = np.zeros(P.shape[0]), np.zeros(P.shape[0])
+    for j in range(P.shape[0]):
+        power = 1.0  # x^k
+        for k in range(P.shape[1]):
+            v[j] += (k + 1) * P[j, k] * power
+            power *= x
+            b[j] += P[j, k] * power
+    return b, v
+
+
 @njit(cache=True, inline="always")
 def scale(w, y, rtol, atol):
     """The error norm's scale of one entry, from its value at the step's start and end."""
@@ -65,6 +79,14 @@ def error_norm(W, new, err, h, rtol, atol):
     if not (big < 1e300):
         return np.inf, big
     return math.sqrt(errsq / M), big
+
+
+@njit(cache=True)
+def step_error(W, new, K, E, h, rtol, atol, err):
+    """The error norm of a step of h from W to ``new`` with the stages ``K`` and the
+    error weights ``E`` (``err``: scratch), and max |new| (:func:`error_norm`)."""
+    weighted(K, E, K.shape[0], err)
+    return error_norm(W, new, err, h, rtol, atol)
 
 
 @njit(cache=True)
