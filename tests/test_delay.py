@@ -489,8 +489,7 @@ def test_a_step_its_first_pass_foretells_rejected_is_retried_from_that_pass(monk
     converged = ss.simulate(design, net, **kw)
     assert foretold.success and converged.success
     assert foretold.stats["nfev"] <= 0.9 * converged.stats["nfev"]
-    assert abs(foretold.stats["n_steps"] - converged.stats["n_steps"]) <= 0.05 * (
-        converged.stats["n_steps"]
-    )
+    steps = converged.stats["n_steps"]
+    assert abs(foretold.stats["n_steps"] - steps) <= 0.05 * steps
     size = np.abs(foretold.x[0] - foretold.xr[0]).max()
     np.testing.assert_allclose(foretold.x[-1], converged.x[-1], atol=2e-3 * size, rtol=0)
