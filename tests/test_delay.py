@@ -476,8 +476,8 @@ def test_a_step_its_first_pass_foretells_rejected_is_retried_from_that_pass(monk
     evaluations of the same run that takes every such step to convergence before
     rejecting it (measured 5263 against 6193) in about the same steps (396 against 398;
     bound 5 %). The final states agree to 2e-3 of the initial error: each run is within
-    6e-4 of one at rtol 1e-11 over t = 0, 1, ..., 10 (measured 4.3e-4 and 5.9e-4), and
-    they differ by 4.2e-4."""
+    6e-4 of one at rtol 1e-11 over t = 0, 1, ..., 10 (measured 4.3e-4 and 5.9e-4 of the
+    largest initial state), and they differ by 4.2e-4."""
     from scalesync._simulate._engines._numba import _delayed
 
     design = ss.design(ss.example(1).agent)

@@ -291,9 +291,9 @@ def iterate(work, st, ctl, h, retry, PR):
     """A step longer than the smallest delay: its end kept in the history (first as
     :func:`predict` guesses it), the step taken again until the end is within
     :data:`CONVERGED` of where the passes converge: 0. Else the error norm that rejects
-    it: the first pass's where that is at least 1 (the last pass's is about the same;
-    the stages are kept for the retry, see :func:`predict`), :data:`UNCONVERGED` where
-    the passes do not converge within :data:`ITERATIONS`; see :data:`FORETOLD`."""
+    it: the first pass's where that is at least :data:`FORETOLD` (the stages are kept
+    for the retry, see :func:`predict`), :data:`UNCONVERGED` where the passes do not
+    converge within :data:`ITERATIONS`."""
     Z, K, hist, clock, P = work[0], work[1], work[2], work[8], work[10]
     c = int(st[CUR])
     W, out = Z[c], Z[1 - c]
