@@ -21,8 +21,9 @@ time it took, and ``margins{k}.png`` (margin against N per family).
 
 ``delaycost``: the same loop at N = 10⁴ and 10⁵ with input and communication delays
 ``τ = 0.05`` and ``0.005`` (method DDE) at rtol 1e-6, and compiled RK45 at that rtol,
-against the continuous run (default method and rtol) in the same session; at N = 10⁴
-also with each link's and each agent's input delay drawn from [0.004, 0.006].
+against the continuous run (default method and rtol) in the same session, each DDE run
+against a continuous run timed just before it; at N = 10⁴ also with each link's and
+each agent's input delay drawn from [0.004, 0.006].
 
 ``delays1``, ``delays2``: the input-delay and communication-delay margins of Example 1
 (or 2), the same families as the sampling margins at N = 3, 10 and 100 (Example 2: and
@@ -179,17 +180,22 @@ def delay_cost() -> dict:
                     input=rng.uniform(lo, hi, n_agents), communication=links
                 )
             for name, delay in delays.items():
+                # the continuous run again just before: the machine's load drifts
+                began = time.perf_counter()
+                ss.simulate(d, net, **kw)
+                wall_c = time.perf_counter() - began
                 began = time.perf_counter()
                 sim = ss.simulate(d, net, **kw, delay=delay, rtol=rtol, max_wall_time=600)
                 wall_d = time.perf_counter() - began
                 key = f"DDE/{name}/rtol={rtol:g}"
                 res[key] = {"wall": wall_d, "steps": sim.stats["n_steps"],
-                            "nfev": sim.stats["nfev"], "ratio": wall_d / wall,
-                            "status": sim.status, "t_end": float(sim.t[-1])}  # fmt: skip
+                            "nfev": sim.stats["nfev"], "continuous": wall_c,
+                            "ratio": wall_d / wall_c, "status": sim.status,
+                            "t_end": float(sim.t[-1])}  # fmt: skip
                 print(
                     f"N = {n_agents}, {key}: {wall_d:.1f} s ({sim.status} at t = "
                     f"{sim.t[-1]:.3g}, {sim.stats['n_steps']} steps, {sim.stats['nfev']} "
-                    f"evaluations) against {wall:.1f} s"
+                    f"evaluations) against {wall_c:.1f} s just before"
                 )
         out[str(n_agents)] = res
     return out
@@ -431,23 +437,27 @@ def _summary(res: dict) -> str:
             "",
             "Example 1, scale-free network, t in [0, 30]: the continuous run (default method "
             "and rtol), compiled RK45 on the whole state and DDE with input and "
-            "communication delays τ, in one session:",
+            "communication delays τ, in one session; each DDE run against a continuous "
+            "run timed just before it:",
             "",
-            "| N | case | time | steps | evaluations | status | DDE time / continuous |",
-            "|---|---|---|---|---|---|---|",
+            "| N | case | time | steps | evaluations | status | continuous just before | "
+            "DDE time / continuous |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for size, runs in c.items():
             if size == "date":
                 continue
             cont = runs["continuous"]
             lines.append(f"| {size} | continuous ({cont['method']}) | {cont['wall']:.1f} s | "
-                         f"{cont['steps']} | | | |")  # fmt: skip
+                         f"{cont['steps']} | | | | |")  # fmt: skip
             for key, v in runs.items():
                 if key.startswith(("RK45/", "DDE/")):
                     ratio = f"**{v['ratio']:.1f}**" if "ratio" in v else ""
                     case = f"{key} (beside {v['beside']})" if "beside" in v else key
+                    before = f"{v['continuous']:.1f} s" if "continuous" in v else ""
                     lines.append(f"| {size} | {case} | {v['wall']:.1f} s | {v['steps']} | "
-                                 f"{v.get('nfev', '')} | {v['status']} | {ratio} |")  # fmt: skip
+                                 f"{v.get('nfev', '')} | {v['status']} | {before} | "
+                                 f"{ratio} |")  # fmt: skip
         lines.append("")
     for key, number in (("delays1", 1), ("delays2", 2), ("sampleddelays1", 1)):
         if key in res:
