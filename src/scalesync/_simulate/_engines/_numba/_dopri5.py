@@ -20,6 +20,7 @@ from scipy import integrate
 
 from ._loop import ATOL, CUR, RTOL, put, row_error
 from ._method import Setup
+from ._sums import dense_weights
 from ._system import (
     PARALLEL,
     exchange_row,
@@ -76,15 +77,8 @@ def first(W, K, slot, a10, h, Y, G, PR):
 @njit(cache=True)
 def dense(W, K, slot, P, x, h, out):
     """Dormand-Prince dense output at fraction x of the last step."""
-    ns, order = P.shape
-    wts = np.zeros(ns)
-    for j in range(ns):
-        acc = 0.0
-        xp = 1.0
-        for r in range(order):
-            xp *= x
-            acc += P[j, r] * xp
-        wts[j] = acc
+    ns = P.shape[0]
+    wts = dense_weights(P, x)[0]
     N, S = W.shape
     for i in range(N):
         for q in range(S):

@@ -56,7 +56,7 @@ class ExpMultirate(
     name="EMR",
     part="network",
     generated=("chi_f",),
-    kernels=("_dopri5", "_agents", "_expmr"),
+    kernels=("_sums", "_dopri5", "_agents", "_expmr"),
 ):
     """Exponential multirate: the network rows exactly, each agent's ``χ`` on its own steps."""
 

@@ -29,7 +29,7 @@ class Multirate(
     name="MR",
     part="network",
     generated=("stages", "chi_f"),
-    kernels=("_dopri5", "_agents", "_multirate"),
+    kernels=("_sums", "_dopri5", "_agents", "_multirate"),
 ):
     """Multirate Dormand-Prince: network rows and each agent's ``χ`` on their own steps."""
 

@@ -50,7 +50,9 @@ from ._system import EXCHANGE, SYNCHRONIZED, derivative
 __all__ = ["RK45"]
 
 
-class RK45(CompiledMethod, name="RK45", generated=("stages",), kernels=("_dopri5", "_rk45")):
+class RK45(
+    CompiledMethod, name="RK45", generated=("stages",), kernels=("_sums", "_dopri5", "_rk45")
+):
     """Dormand-Prince 5(4) on the whole state."""
 
     def work(self, setup: Setup, module: Any, params: Any, rtol: float, atol: float) -> Any:

@@ -1,4 +1,5 @@
-"""The sums of a Dormand-Prince step on a whole state (method ``"DDE"``, :mod:`._delayed`).
+"""The sums of a Dormand-Prince step on a whole state (method ``"DDE"``, :mod:`._delayed`;
+the dense output's weights also for :mod:`._dopri5`).
 
 Each sum is contiguous passes over the state, one a stage: Numba vectorizes such a pass,
 where a loop over the stages within each entry is several times slower. Everything after
