@@ -96,14 +96,13 @@ class Delayed(
         K = np.zeros((7, N, S))
         g, p = c0.H_c.shape[0], design.agent.C.shape[0]
         G = p + g  # the exchange [C x̃, ξ]
-        # scratch: a stage's states; every agent's state at a delayed time; two
-        # exchanges; one agent's gathered differences; every agent's input and exchange
-        # (or differences); where each link's and each input's delayed time was found
-        # last (see _history.seek); the history's pieces that a pass's delayed times lie
-        # in (see _history.window)
+        # scratch: a stage's states; states (a step's error, a slope); two exchanges;
+        # every agent's input and exchange (or differences); where each link's and each
+        # input's delayed time was found last (see _history.seek); the history's pieces
+        # that a pass's delayed times lie in (see _history.window)
         (links, *by_link), (inputs, *by_input) = map(_spread, (delay.communication, delay.input))
         scr = (np.zeros((N, S)), np.zeros((N, S)), np.zeros((2, G)),
-               np.zeros(G), np.zeros((N, m)), np.zeros((N, G)),
+               np.zeros((N, m)), np.zeros((N, G)),
                np.full(adj.nnz, -1, dtype=np.int64), np.full(N, -1, dtype=np.int64),
                np.zeros((8, PIECES)))  # fmt: skip
         rk = integrate.RK45

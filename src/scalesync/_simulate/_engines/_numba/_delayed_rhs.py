@@ -12,13 +12,15 @@ states come from the history (:mod:`._history`); the exchange, input and row of 
 are generated per system (:mod:`._delayed_rows`). The work is a few passes over the
 agents, each a small function of its own: Numba compiles such a loop about five times
 faster than the same loop among the branches of a larger function (one evaluation at
-10⁴ agents: 0.25 ms in passes, 1.3 ms as one loop). Where every link has one delay, the
-states at the delayed time are interpolated for every agent at once and each agent's
-exchange computed once. Where the links' (or the inputs') delays differ, their delayed
-times lie in a window ``[t - τ_max, t - τ_min]`` that a few of the history's pieces
-cover: a table of them (:func:`._history.window`) places each time without a search
-or a branch, and each link reads only the states its ends' exchanges need, straight
-into its sum (``delay_link_at``); the undelayed links and agents are patched after.
+10⁴ agents: 0.25 ms in passes, 1.3 ms as one loop). Where every link has one delay, each
+agent's exchange is computed once, from the entries of its state at the delayed time that
+it needs, read straight from the history (and its input with it where the inputs are
+delayed alike): at 10⁵ agents 0.6 ms, against 1.05 ms through a buffer of the states.
+Where the links' (or the inputs') delays differ, their delayed times lie in a window
+``[t - τ_max, t - τ_min]`` that a few of the history's pieces cover: a table of them
+(:func:`._history.window`) places each time without a search or a branch, and each link
+reads only the states its ends' exchanges need, straight into its sum
+(``delay_link_at``); the undelayed links and agents are patched after.
 One evaluation at 10⁴ agents with a delay per link and per agent: 1.6 ms, against 6.1
 ms with a search from a hint and the states through a buffer (beside other work). A
 window over more pieces than the table holds is searched per link from where it was
@@ -29,14 +31,16 @@ from __future__ import annotations
 
 from numba import njit
 
-from ._history import place, seek, states_at, window
+from ._history import place, seek, window
 from ._system import (
     DELAY_EXCHANGE,
     delay_exchange,
+    delay_exchange_at,
+    delay_gathered,
     delay_input,
     delay_input_at,
     delay_link_at,
-    delay_row,
+    delay_summed,
 )
 
 __all__: list[str] = []
@@ -47,34 +51,29 @@ __all__: list[str] = []
 @njit(cache=True)
 def rhs(work, t, Y, D, PR):
     """D = f(t, Y) for every agent, in tight passes over the agents: their exchanges
-    (where every link has one delay, or none, each agent's once, from the states at the
+    (where every link has one delay, or none, each agent's once, from its state at the
     delayed time; else each link's difference of them), their inputs, then their rows
     (:mod:`._delayed_rows`)."""
     hist = work[2]
     indptr, indices, data, _, _, iota = work[4][:6]
-    _, Zd, _, net, U, G, _, _, _ = work[9]  # Zd: every agent's state at a delayed time
+    U, G = work[9][3:5]
     links, inputs = work[8][8], work[8][9]  # the one delay of all (0: none), else -1
-    src = Y
-    if links > 0.0:
-        states_at(hist, t - links, Zd)
-        src = Zd
-    if links >= 0.0:
-        exchanges(src, G, PR)
+    if links > 0.0:  # the inputs too where they are delayed alike
+        exchanges_at(hist, t - links, G, U, inputs == links, PR)
+    elif links == 0.0:
+        exchanges(Y, G, PR)
     else:  # G[i]: agent i's gathered differences
         differences(work, t, Y, G, PR)
     if inputs < 0.0:
         varying_inputs(work, t, Y, U, PR)
-    else:
-        if inputs == 0.0:
-            src = Y
-        elif inputs != links:
-            states_at(hist, t - inputs, Zd)
-            src = Zd
-        inputs_of(src, U, PR)
+    elif inputs == 0.0:
+        inputs_of(Y, U, PR)
+    elif inputs != links:
+        inputs_at(hist, t - inputs, U, PR)
     if links >= 0.0:
-        gathered(Y, G, U, indptr, indices, data, iota, net, D, PR)
+        delay_gathered(Y, G, U, indptr, indices, data, iota, D, PR)
     else:
-        summed(Y, G, U, iota, net, D, PR)
+        delay_summed(Y, G, U, iota, D, PR)
 
 
 @njit(cache=True)
@@ -82,6 +81,28 @@ def exchanges(Z, G, PR):
     """G[i] = agent i's exchange of its state Z[i], for every agent."""
     for i in range(Z.shape[0]):
         delay_exchange(Z, i, G, i, PR)
+
+
+@njit(cache=True)
+def exchanges_at(hist, s, G, U, both, PR):
+    """G[i] = agent i's exchange of its state at time s, for every agent (one place in
+    the history for all, each state read only where the exchange needs it); U[i] its
+    input at s too where ``both``."""
+    _, Hy, Hf, _ = hist
+    a, b, w0, w1, w2, w3 = seek(hist, s, -1)
+    for i in range(G.shape[0]):
+        delay_exchange_at(Hy, Hf, a, b, w0, w1, w2, w3, i, G, i, PR)
+        if both:
+            delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)
+
+
+@njit(cache=True)
+def inputs_at(hist, s, U, PR):
+    """U[i] = agent i's input of its state at time s, for every agent."""
+    _, Hy, Hf, _ = hist
+    a, b, w0, w1, w2, w3 = seek(hist, s, -1)
+    for i in range(U.shape[0]):
+        delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)
 
 
 @njit(cache=True)
@@ -96,12 +117,12 @@ def varying_inputs(work, t, Y, U, PR):
     """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the input delays differing: each
     delayed time placed in the table of the history's pieces they lie in (or, over more
     pieces, sought from where it was found last), then the undelayed agents' own."""
-    hist, tau_in, win = work[2], work[4][4], work[9][8]
+    hist, tau_in, win = work[2], work[4][4], work[9][7]
     pieces = window(hist, t - work[8][14], t - work[8][13], win)
     if pieces:
         placed_inputs(hist, win, pieces, t, tau_in, U, PR)
     else:
-        sought_inputs(hist, work[9][7], t, tau_in, U, PR)
+        sought_inputs(hist, work[9][6], t, tau_in, U, PR)
     for i in work[4][9]:
         delay_input(Y, i, U, i, PR)
 
@@ -132,12 +153,12 @@ def differences(work, t, Y, out, PR):
     """out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the links' delays
     differing: both ends' exchanges at each link's delayed time (located as the inputs'
     are in :func:`varying_inputs`), then the undelayed links' at t."""
-    hist, net, win = work[2], work[4], work[9][8]
+    hist, net, win = work[2], work[4], work[9][7]
     pieces = window(hist, t - work[8][12], t - work[8][11], win)
     if pieces:
         placed_links(hist, win, pieces, t, net, out, PR)
     else:
-        sought_links(hist, work[9][6], t, net, out, PR)
+        sought_links(hist, work[9][5], t, net, out, PR)
     rows, still, Xs = net[7], net[8], work[9][2]
     for k in range(still.shape[0]):
         i, e = rows[k], still[k]
@@ -175,27 +196,3 @@ def sought_links(hist, hint, t, net, out, PR):
                 a, b, w0, w1, w2, w3 = seek(hist, t - tau_e[e], hint[e])
                 hint[e] = a
                 delay_link_at(Hy, Hf, a, b, w0, w1, w2, w3, i, indices[e], weight[e], out, PR)
-
-
-@njit(cache=True)
-def gathered(Y, G, U, indptr, indices, data, iota, net, D, PR):
-    """D = f(Y) for every agent from each agent's exchange ``G`` and input ``U``, when
-    every link has one delay (or none)."""
-    for i in range(Y.shape[0]):
-        for r in range(DELAY_EXCHANGE):  # a constant: the loops unrolled
-            net[r] = 0.0
-        for e in range(indptr[i], indptr[i + 1]):
-            j = indices[e]
-            w = data[e]
-            for r in range(DELAY_EXCHANGE):
-                net[r] += w * (G[i, r] - G[j, r])
-        delay_row(Y, i, U, i, net, iota[i], D, PR)
-
-
-@njit(cache=True)
-def summed(Y, G, U, iota, net, D, PR):
-    """D = f(Y) for every agent from its gathered differences ``G`` and its input ``U``."""
-    for i in range(Y.shape[0]):
-        for r in range(DELAY_EXCHANGE):
-            net[r] = G[i, r]
-        delay_row(Y, i, U, i, net, iota[i], D, PR)

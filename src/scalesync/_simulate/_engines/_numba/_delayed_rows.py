@@ -8,10 +8,11 @@ In natural coordinates ``z = [x̃, x_c]`` (``x̃ = x - x_r``) an agent of a dela
 where ``net = Σ_j a_ij (G_i - G_j)(t - τ_ij)`` gathers the *exchange* ``G = [C x̃, ξ]``,
 ``ξ = H_c x_c + E_c σ(F_c x_c)``, of past states (see :mod:`._delayed_rhs`). This module
 writes ``delay_exchange`` (``G`` of one state), ``delay_input`` (``σ(F_c x_c)`` of one
-state) and ``delay_row`` (one agent's derivative from its state, its delayed input and
-its gathered ``net``); ``delay_input_at`` and ``delay_link_at`` (one link's
-``a_ij (G_i - G_j)``) read their states at a place of the history, only those they
-need; all with the matrices of
+state), the passes ``delay_gathered`` and ``delay_summed`` (every agent's derivative
+from its state, its delayed input and the exchanges, or its gathered ``net`` of them);
+``delay_exchange_at``, ``delay_input_at`` and ``delay_link_at``
+(one link's ``a_ij (G_i - G_j)``) read their states at a place of the history, only
+those they need; all with the matrices of
 :meth:`scalesync.Design.controller` unrolled (root agents' own ``A_c, B_c, C_c, D_c``
 behind a branch) and their numbers written by the caller's constants (see
 :mod:`._codegen`).
@@ -72,41 +73,56 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
 
     names = [f"z{q}" for q in range(n + nc)]
     body, gs = exchanged("")
-    exchange = load("Z", "i", names) + body + [f"    G[k, {r}] = {v}" for r, v in enumerate(gs)]
+    stores = [f"    G[k, {r}] = {v}" for r, v in enumerate(gs)]
+    exchange, exchange_at = load("Z", "i", names) + body + stores, at("i", names) + body + stores
     ends = []  # one link's weighted difference of its two ends' exchanges
     for end in ("i", "j"):  # each end's states are named by its agent
         ends += at(end, [f"z{q}{end}" for q in range(n + nc)])
         ends += exchanged(end)[0]
-    ends += [f"    out[i, {r}] += w * (g{r}i - g{r}j)" for r in range(p + g)]
+    link = ends + [f"    out[i, {r}] += w * (g{r}i - g{r}j)" for r in range(p + g)]
 
     own_s = [f"s{r}" for r in range(m)]
     tail = saturated(xc, "") + [f"    U[k, {r}] = s{r}" for r in range(m)]
     held, held_at = load("Z", "i", xc, n) + tail, at("i", xc, n) + tail
 
+    # one agent's row: its gathered differences in n{r}, its derivative in d{r}
     row = load("Y", "i", x + xc)
-    row += [f"    ds{r} = U[iu, {r}]" for r in range(m)]
+    row += [f"    ds{r} = U[i, {r}]" for r in range(m)]
     Ax, Bu = const.lin(A, x), const.lin(B, [f"ds{r}" for r in range(m)])
-    row += [f"    D[i, {r}] = {a} + {b}" for r, (a, b) in enumerate(zip(Ax, Bu, strict=True))]
+    row += [f"    d{r} = {a} + {b}" for r, (a, b) in enumerate(zip(Ax, Bu, strict=True))]
     row += saturated(xc, "")
-    row += [f"    zb{r} = iota_i * ({e}) + net[{r}]" for r, e in enumerate(const.lin(C, x))]
-    row += [f"    zh{r} = net[{p + r}]" for r in range(g)]
+    row += [f"    zb{r} = iota_i * ({e}) + n{r}" for r, e in enumerate(const.lin(C, x))]
+    row += [f"    zh{r} = n{p + r}" for r in range(g)]
     zb, zh = [f"zb{r}" for r in range(p)], [f"zh{r}" for r in range(g)]
 
     def protocol(c: Any) -> list[str]:
         parts = [const.lin(c.A_c, xc), const.lin(c.B_c, own_s), const.lin(c.C_c, zb),
                  const.lin(c.D_c, zh)]  # fmt: skip
-        return [f"        D[i, {n + r}] = " + " + ".join(t[r] for t in parts) for r in range(nc)]
+        return [f"        d{n + r} = " + " + ".join(t[r] for t in parts) for r in range(nc)]
 
     row += ["    if iota_i > 0.0:", *protocol(ctrl[1]), "    else:", *protocol(c0)]
-    ends, held_at = map(_used, (ends, held_at))
+    row += [f"    D[i, {r}] = d{r}" for r in range(n + nc)]
+    width = range(p + g)
+    gather = [f"    gi{r} = G[i, {r}]" for r in width] + [f"    n{r} = 0.0" for r in width]
+    gather += ["    for e in range(indptr[i], indptr[i + 1]):", "        j = indices[e]",
+               "        w = data[e]"]  # fmt: skip
+    gather += [f"        n{r} += w * (gi{r} - G[j, {r}])" for r in width]
+    own = [f"    n{r} = G[i, {r}]" for r in width]
+    iota_i = ["    iota_i = iota[i]"]
+    link, held_at, exchange_at = map(_used, (link, held_at, exchange_at))
+    passes = [_pass("gathered", iota_i + gather + row), _pass("summed", iota_i + own + row)]
     place = "Hy, Hf, a, b, w0, w1, w2, w3"
     return (
         f"\n\nDELAY_EXCHANGE = {p + g}\n"
         '\n\n@njit(cache=True, inline="always")\ndef delay_exchange(Z, i, G, k, PR):\n'
         '    """G[k] = [C x̃, ξ] of the state Z[i] = [x̃, x_c]."""\n' + "\n".join(exchange) + "\n"
+        f'\n\n@njit(cache=True, inline="always")\ndef delay_exchange_at({place}, i, G, k, PR):\n'
+        '    """G[k] = [C x̃, ξ] of agent i\'s state at a place of the history."""\n'
+        + "\n".join(exchange_at)
+        + "\n"
         f'\n\n@njit(cache=True, inline="always")\ndef delay_link_at({place}, i, j, w, out, PR):\n'
         '    """out[i] += w (G_i - G_j) of agents i and j at a place of the history."""\n'
-        + "\n".join(ends)
+        + "\n".join(link)
         + "\n"
         '\n\n@njit(cache=True, inline="always")\ndef delay_input(Z, i, U, k, PR):\n'
         '    """U[k] = σ(F_c x_c) of the state Z[i] = [x̃, x_c] (an input, once delayed)."""\n'
@@ -116,10 +132,36 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
         '    """U[k] = σ(F_c x_c) of agent i\'s state at a place of the history."""\n'
         + "\n".join(held_at)
         + "\n"
-        '\n\n@njit(cache=True, inline="always")\n'
-        "def delay_row(Y, i, U, iu, net, iota_i, D, PR):\n"
-        '    """D[i] = f for agent i: its input U[iu], net its gathered differences of\n'
-        '    exchanges, iota_i its link to the reference."""\n' + "\n".join(row) + "\n"
+        + "".join(passes)
+    )
+
+
+#: The generated passes over the agents' rows: their arguments, and what they compute.
+_PASSES = {
+    "gathered": ("Y, G, U, indptr, indices, data, iota, D, PR",
+                 "D = f(Y) for every agent from each agent's exchange G, its input U and its\n"
+                 "    link to the reference iota."),
+    "summed": ("Y, G, U, iota, D, PR",
+               "D = f(Y) for every agent from its gathered differences of exchanges G, its\n"
+               "    input U and its link to the reference iota."),
+}  # fmt: skip
+
+
+def _pass(kind: str, lines: list[str]) -> str:
+    """The source of ``delay_{kind}`` (see :data:`_PASSES`): ``lines`` for each agent
+    ``i``, their run-time constants ``PR[k]`` read once into locals before the loop (as
+    the sums and the row are locals): the rows' pass at 10⁵ agents takes 1.03 ms,
+    against 1.15 ms reading them in the loop (a store to ``D`` may change ``PR`` as far
+    as the compiler knows) and 1.21 ms with the sums in an array too."""
+    args, doc = _PASSES[kind]
+    body = "\n".join("    " + line for line in lines)
+    used = sorted({int(k) for k in re.findall(r"\bPR\[(\d+)\]", body)})
+    head = "".join(f"    c{k} = PR[{k}]\n" for k in used)
+    return (
+        f'\n\n@njit(cache=True)\ndef delay_{kind}({args}):\n    """{doc}"""\n{head}'
+        f"    for i in range({args.split(',')[0]}.shape[0]):\n"
+        + re.sub(r"\bPR\[(\d+)\]", r"c\1", body)
+        + "\n"
     )
 
 

@@ -168,23 +168,6 @@ def place(win, pieces, s):
                    win[6, k], win[7, k], s)  # fmt: skip
 
 
-@njit(cache=True, inline="always")
-def state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, out, k):
-    """``out[k]`` = agent i's state at the place ``(a, b, w0, w1, w2, w3)`` that
-    :func:`seek` found (``Hy``, ``Hf``: the history's states and derivatives)."""
-    for q in range(out.shape[1]):
-        out[k, q] = w0 * Hy[a, i, q] + w1 * Hf[a, i, q] + w2 * Hy[b, i, q] + w3 * Hf[b, i, q]
-
-
-@njit(cache=True)
-def states_at(hist, s, out):
-    """``out[i]`` = every agent's state at time s (one place in the history for all)."""
-    _, Hy, Hf, _ = hist
-    a, b, w0, w1, w2, w3 = seek(hist, s, -1)
-    for i in range(out.shape[0]):
-        state_at(Hy, Hf, a, b, w0, w1, w2, w3, i, out, i)
-
-
 @njit(cache=True)
 def push(hist, t, Y, F):
     """Keep the point (t, Y, F) as the history's newest entry; flag a lost needed one."""

@@ -34,10 +34,12 @@ __all__ = [
     "chi_v",
     "commit",
     "delay_exchange",
+    "delay_exchange_at",
+    "delay_gathered",
     "delay_input",
     "delay_input_at",
     "delay_link_at",
-    "delay_row",
+    "delay_summed",
     "derivative",
     "exchange_row",
     "fit",
@@ -90,14 +92,16 @@ chi_f = _generated
 chi_hold = _generated
 #: ``chi_v(xs, out, PR)``: one agent's saturation arguments over their levels (linear).
 chi_v = _generated
-#: ``delay_exchange(Z, i, G, k, PR)``, ``delay_input(Z, i, U, k, PR)`` and
-#: ``delay_row(Y, i, U, iu, net, iota_i, D, PR)``: the delayed method's exchange
-#: ``[C x̃, ξ]`` and input ``σ(F_c x_c)`` of a natural state, and one agent's derivative
-#: (see :mod:`._delayed_rows`); ``delay_input_at`` (``(Hy, Hf, a, b, w0, w1, w2, w3, i,
-#: U, k, PR)``) and ``delay_link_at`` (``(..., i, j, w, out, PR)``: ``out[i] += w (G_i -
-#: G_j)``) read the states at a place of the history.
-delay_exchange = delay_input = delay_row = _generated
-delay_input_at = delay_link_at = _generated
+#: ``delay_exchange(Z, i, G, k, PR)`` and ``delay_input(Z, i, U, k, PR)``: the delayed
+#: method's exchange ``[C x̃, ξ]`` and input ``σ(F_c x_c)`` of a natural state (see
+#: :mod:`._delayed_rows`); ``delay_exchange_at`` (``(Hy, Hf, a, b, w0, w1, w2, w3, i, G,
+#: k, PR)``), ``delay_input_at`` (``(..., i, U, k, PR)``) and ``delay_link_at`` (``(...,
+#: i, j, w, out, PR)``: ``out[i] += w (G_i - G_j)``) read the states at a place of the
+#: history; ``delay_gathered(Y, G, U, indptr, indices, data, iota, D, PR)`` and
+#: ``delay_summed(Y, G, U, iota, D, PR)``: every agent's derivative from the exchanges G,
+#: or from each agent's gathered differences of them.
+delay_exchange = delay_input = delay_gathered = delay_summed = _generated
+delay_exchange_at = delay_input_at = delay_link_at = _generated
 
 #: The method's hooks (see :mod:`._method`).
 attempt = accept = fit = rows_at = new_error = commit = grow = shrink = _generated
