@@ -40,6 +40,7 @@ from ._system import (
     delay_input,
     delay_input_at,
     delay_link_at,
+    delay_links,
     delay_summed,
 )
 
@@ -175,6 +176,10 @@ def placed_links(hist, win, pieces, t, net, out, PR):
     :func:`differences` adds its term after)."""
     _, Hy, Hf, _ = hist
     indptr, indices, tau_e, weight = net[0], net[1], net[3], net[6]
+    a, b, t0, ih, h, cubic, c = win[1:, 0]
+    if pieces == 1 and cubic == 1.0 and c == 0.0:  # the usual case: one cubic piece
+        delay_links(out, Hy, Hf, int(a), int(b), t0, ih, h, t, indptr, indices, tau_e, weight, PR)
+        return
     for i in range(out.shape[0]):
         for r in range(DELAY_EXCHANGE):
             out[i, r] = 0.0

@@ -67,7 +67,7 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
         lines = saturated(z[n:], tag)
         own = [f"{tag}s{r}" for r in range(m)]
         hs, es = const.lin(c0.H_c, z[n:]), const.lin(c0.E_c, own)
-        values = const.lin(C, z[:n]) + [f"{h} + {e}" for h, e in zip(hs, es, strict=True)]
+        values = const.lin(C, z[:n]) + [_plus(h, e) for h, e in zip(hs, es, strict=True)]
         lines += [f"    g{r}{tag} = {v}" for r, v in enumerate(values)]
         return lines, [f"g{r}{tag}" for r in range(p + g)]
 
@@ -75,10 +75,13 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     body, gs = exchanged("")
     stores = [f"    G[k, {r}] = {v}" for r, v in enumerate(gs)]
     exchange, exchange_at = load("Z", "i", names) + body + stores, at("i", names) + body + stores
-    ends = []  # one link's weighted difference of its two ends' exchanges
-    for end in ("i", "j"):  # each end's states are named by its agent
-        ends += at(end, [f"z{q}{end}" for q in range(n + nc)])
-        ends += exchanged(end)[0]
+    # one link's weighted difference of its two ends' exchanges, each end's states named
+    # by its agent; the far end's exchange is the near end's renamed (its constants too)
+    near = exchanged("i")[0]
+    far = [re.sub(r"\b(z\d+|g\d+)i\b", r"\1j", re.sub(r"\bi([us]\d+)\b", r"j\1", line))
+           for line in near]  # fmt: skip
+    ends = at("i", [f"z{q}i" for q in range(n + nc)]) + near
+    ends += at("j", [f"z{q}j" for q in range(n + nc)]) + far
     link = ends + [f"    out[i, {r}] += w * (g{r}i - g{r}j)" for r in range(p + g)]
 
     own_s = [f"s{r}" for r in range(m)]
@@ -89,7 +92,7 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     row = load("Y", "i", x + xc)
     row += [f"    ds{r} = U[i, {r}]" for r in range(m)]
     Ax, Bu = const.lin(A, x), const.lin(B, [f"ds{r}" for r in range(m)])
-    row += [f"    d{r} = {a} + {b}" for r, (a, b) in enumerate(zip(Ax, Bu, strict=True))]
+    row += [f"    d{r} = {_plus(a, b)}" for r, (a, b) in enumerate(zip(Ax, Bu, strict=True))]
     row += saturated(xc, "")
     row += [f"    zb{r} = iota_i * ({e}) + n{r}" for r, e in enumerate(const.lin(C, x))]
     row += [f"    zh{r} = n{p + r}" for r in range(g)]
@@ -98,7 +101,7 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     def protocol(c: Any) -> list[str]:
         parts = [const.lin(c.A_c, xc), const.lin(c.B_c, own_s), const.lin(c.C_c, zb),
                  const.lin(c.D_c, zh)]  # fmt: skip
-        return [f"        d{n + r} = " + " + ".join(t[r] for t in parts) for r in range(nc)]
+        return [f"        d{n + r} = " + _plus(*(t[r] for t in parts)) for r in range(nc)]
 
     row += ["    if iota_i > 0.0:", *protocol(ctrl[1]), "    else:", *protocol(c0)]
     row += [f"    D[i, {r}] = d{r}" for r in range(n + nc)]
@@ -110,7 +113,16 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     own = [f"    n{r} = G[i, {r}]" for r in width]
     iota_i = ["    iota_i = iota[i]"]
     link, held_at, exchange_at = map(_used, (link, held_at, exchange_at))
-    passes = [_pass("gathered", iota_i + gather + row), _pass("summed", iota_i + own + row)]
+    # every link's term at its own delayed time, where all lie on one piece of the history
+    on_piece = [f"    n{r} = 0.0" for r in width]
+    on_piece += ["    for e in range(indptr[i], indptr[i + 1]):",
+                 "        w0, h10, w2, h11 = hermite_weights((t - tau_e[e] - t0) * ih)",
+                 "        w1, w3 = h10 * h, h11 * h",
+                 "        j = indices[e]", "        w = weight[e]"]  # fmt: skip
+    summed = _used(ends + [f"    n{r} += w * (g{r}i - g{r}j)" for r in width])
+    on_piece += ["    " + line for line in summed] + [f"    out[i, {r}] = n{r}" for r in width]
+    passes = [_pass("gathered", iota_i + gather + row), _pass("summed", iota_i + own + row),
+              _pass("links", on_piece)]  # fmt: skip
     place = "Hy, Hf, a, b, w0, w1, w2, w3"
     return (
         f"\n\nDELAY_EXCHANGE = {p + g}\n"
@@ -144,6 +156,10 @@ _PASSES = {
     "summed": ("Y, G, U, iota, D, PR",
                "D = f(Y) for every agent from its gathered differences of exchanges G, its\n"
                "    input U and its link to the reference iota."),
+    "links": ("out, Hy, Hf, a, b, t0, ih, h, t, indptr, indices, tau_e, weight, PR",
+              "out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the delayed times all\n"
+              "    on the cubic piece ``(a, b, t0, ih, h)`` of the history (see\n"
+              "    ``_history.piece``); an undelayed link must be weighted 0."),
 }  # fmt: skip
 
 
@@ -156,13 +172,19 @@ def _pass(kind: str, lines: list[str]) -> str:
     args, doc = _PASSES[kind]
     body = "\n".join("    " + line for line in lines)
     used = sorted({int(k) for k in re.findall(r"\bPR\[(\d+)\]", body)})
-    head = "".join(f"    c{k} = PR[{k}]\n" for k in used)
+    head = "".join(f"    pr{k} = PR[{k}]\n" for k in used)
     return (
         f'\n\n@njit(cache=True)\ndef delay_{kind}({args}):\n    """{doc}"""\n{head}'
         f"    for i in range({args.split(',')[0]}.shape[0]):\n"
-        + re.sub(r"\bPR\[(\d+)\]", r"c\1", body)
+        + re.sub(r"\bPR\[(\d+)\]", r"pr\1", body)
         + "\n"
     )
+
+
+def _plus(*terms: str) -> str:
+    """The sum of ``terms`` without those that are ``0.0`` (a row of zeros)."""
+    kept = [t for t in terms if t != "0.0"]
+    return " + ".join(kept) if kept else "0.0"
 
 
 def _used(lines: list[str]) -> list[str]:

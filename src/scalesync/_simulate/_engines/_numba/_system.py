@@ -39,6 +39,7 @@ __all__ = [
     "delay_input",
     "delay_input_at",
     "delay_link_at",
+    "delay_links",
     "delay_summed",
     "derivative",
     "exchange_row",
@@ -99,8 +100,10 @@ chi_v = _generated
 #: i, j, w, out, PR)``: ``out[i] += w (G_i - G_j)``) read the states at a place of the
 #: history; ``delay_gathered(Y, G, U, indptr, indices, data, iota, D, PR)`` and
 #: ``delay_summed(Y, G, U, iota, D, PR)``: every agent's derivative from the exchanges G,
-#: or from each agent's gathered differences of them.
-delay_exchange = delay_input = delay_gathered = delay_summed = _generated
+#: or from each agent's gathered differences of them; ``delay_links(out, Hy, Hf, a, b,
+#: t0, ih, h, t, indptr, indices, tau_e, weight, PR)``: those differences, each link's at
+#: its own delayed time, all on one cubic piece of the history.
+delay_exchange = delay_input = delay_gathered = delay_summed = delay_links = _generated
 delay_exchange_at = delay_input_at = delay_link_at = _generated
 
 #: The method's hooks (see :mod:`._method`).
