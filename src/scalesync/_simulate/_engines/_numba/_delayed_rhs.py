@@ -39,6 +39,7 @@ from ._system import (
     delay_gathered,
     delay_input,
     delay_input_at,
+    delay_inputs,
     delay_link_at,
     delay_links,
     delay_summed,
@@ -133,6 +134,10 @@ def placed_inputs(hist, win, pieces, t, tau_in, U, PR):
     """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, placed in the table ``win``; without
     a branch, so an undelayed agent's is wrong (:func:`varying_inputs` sets it after)."""
     _, Hy, Hf, _ = hist
+    a, b, t0, ih, h, cubic, c = win[1:, 0]
+    if pieces == 1 and cubic == 1.0 and c == 0.0:  # the usual case: one cubic piece
+        delay_inputs(U, Hy, Hf, int(a), int(b), t0, ih, h, t, tau_in, PR)
+        return
     for i in range(U.shape[0]):
         a, b, w0, w1, w2, w3 = place(win, pieces, t - tau_in[i])
         delay_input_at(Hy, Hf, a, b, w0, w1, w2, w3, i, U, i, PR)

@@ -87,6 +87,7 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     own_s = [f"s{r}" for r in range(m)]
     tail = saturated(xc, "") + [f"    U[k, {r}] = s{r}" for r in range(m)]
     held, held_at = load("Z", "i", xc, n) + tail, at("i", xc, n) + tail
+    inputs_at = _used([line.replace("U[k,", "U[i,") for line in held_at])
 
     # one agent's row: its gathered differences in n{r}, its derivative in d{r}
     row = load("Y", "i", x + xc)
@@ -113,16 +114,22 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     own = [f"    n{r} = G[i, {r}]" for r in width]
     iota_i = ["    iota_i = iota[i]"]
     link, held_at, exchange_at = map(_used, (link, held_at, exchange_at))
-    # every link's term at its own delayed time, where all lie on one piece of the history
+
+    # every link's term (every agent's input) at its own delayed time, where all lie on
+    # one piece of the history
+    def hermite(delay: str) -> list[str]:
+        return [f"    w0, h10, w2, h11 = hermite_weights((t - {delay} - t0) * ih)",
+                "    w1, w3 = h10 * h, h11 * h"]  # fmt: skip
+
     on_piece = [f"    n{r} = 0.0" for r in width]
     on_piece += ["    for e in range(indptr[i], indptr[i + 1]):",
-                 "        w0, h10, w2, h11 = hermite_weights((t - tau_e[e] - t0) * ih)",
-                 "        w1, w3 = h10 * h, h11 * h",
+                 *("    " + line for line in hermite("tau_e[e]")),
                  "        j = indices[e]", "        w = weight[e]"]  # fmt: skip
     summed = _used(ends + [f"    n{r} += w * (g{r}i - g{r}j)" for r in width])
     on_piece += ["    " + line for line in summed] + [f"    out[i, {r}] = n{r}" for r in width]
+    inputs_on = hermite("tau_in[i]") + inputs_at
     passes = [_pass("gathered", iota_i + gather + row), _pass("summed", iota_i + own + row),
-              _pass("links", on_piece)]  # fmt: skip
+              _pass("links", on_piece), _pass("inputs", inputs_on)]  # fmt: skip
     place = "Hy, Hf, a, b, w0, w1, w2, w3"
     return (
         f"\n\nDELAY_EXCHANGE = {p + g}\n"
@@ -160,6 +167,10 @@ _PASSES = {
               "out[i] = Σ_j a_ij (G_i - G_j)(t - τ_ij) for every agent, the delayed times all\n"
               "    on the cubic piece ``(a, b, t0, ih, h)`` of the history (see\n"
               "    ``_history.piece``); an undelayed link must be weighted 0."),
+    "inputs": ("U, Hy, Hf, a, b, t0, ih, h, t, tau_in, PR",
+               "U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, the delayed times all on the\n"
+               "    cubic piece ``(a, b, t0, ih, h)`` of the history; an undelayed agent's is\n"
+               "    wrong."),
 }  # fmt: skip
 
 

@@ -38,6 +38,7 @@ __all__ = [
     "delay_gathered",
     "delay_input",
     "delay_input_at",
+    "delay_inputs",
     "delay_link_at",
     "delay_links",
     "delay_summed",
@@ -102,8 +103,10 @@ chi_v = _generated
 #: ``delay_summed(Y, G, U, iota, D, PR)``: every agent's derivative from the exchanges G,
 #: or from each agent's gathered differences of them; ``delay_links(out, Hy, Hf, a, b,
 #: t0, ih, h, t, indptr, indices, tau_e, weight, PR)``: those differences, each link's at
-#: its own delayed time, all on one cubic piece of the history.
-delay_exchange = delay_input = delay_gathered = delay_summed = delay_links = _generated
+#: its own delayed time, all on one cubic piece of the history; ``delay_inputs(U, Hy,
+#: Hf, a, b, t0, ih, h, t, tau_in, PR)``: every agent's input at its own delayed time, so.
+delay_exchange = delay_input = delay_gathered = delay_summed = _generated
+delay_links = delay_inputs = _generated
 delay_exchange_at = delay_input_at = delay_link_at = _generated
 
 #: The method's hooks (see :mod:`._method`).
