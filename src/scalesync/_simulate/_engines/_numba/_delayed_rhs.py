@@ -20,11 +20,14 @@ Where the links' (or the inputs') delays differ, their delayed times lie in a wi
 ``[t - τ_max, t - τ_min]`` that a few of the history's pieces cover: a table of them
 (:func:`._history.window`) places each time without a search or a branch, and each link
 reads only the states its ends' exchanges need, straight into its sum
-(``delay_link_at``); the undelayed links and agents are patched after.
-One evaluation at 10⁴ agents with a delay per link and per agent: 1.6 ms, against 6.1
-ms with a search from a hint and the states through a buffer (beside other work). A
-window over more pieces than the table holds is searched per link from where it was
-found last. Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
+(``delay_link_at``); the undelayed links and agents are patched after. One evaluation at
+10⁴ agents with a delay per link and per agent took 1.6 ms so, against 6.1 ms with a
+search from a hint and the states through a buffer (beside other work). Where the window
+lies on one cubic piece, as it mostly does, generated passes (``delay_links``,
+``delay_inputs``) read each time on it with the piece and the constants in locals: the
+links' pass at 10⁴ agents takes 0.36 ms, against 0.47 ms through the table. A window
+over more pieces than the table holds is searched per link from where it was found
+last. Everything after the ``kernel`` line is kernel code (see :mod:`._cache`).
 """
 
 from __future__ import annotations

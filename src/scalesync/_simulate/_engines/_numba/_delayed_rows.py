@@ -10,9 +10,11 @@ where ``net = Σ_j a_ij (G_i - G_j)(t - τ_ij)`` gathers the *exchange* ``G = [C
 writes ``delay_exchange`` (``G`` of one state), ``delay_input`` (``σ(F_c x_c)`` of one
 state), the passes ``delay_gathered`` and ``delay_summed`` (every agent's derivative
 from its state, its delayed input and the exchanges, or its gathered ``net`` of them);
-``delay_exchange_at``, ``delay_input_at`` and ``delay_link_at``
-(one link's ``a_ij (G_i - G_j)``) read their states at a place of the history, only
-those they need; all with the matrices of
+``delay_exchange_at``, ``delay_input_at`` and ``delay_link_at`` (one link's
+``a_ij (G_i - G_j)``) read their states at a place of the history, only those they
+need, and the passes ``delay_links`` and ``delay_inputs`` every link's term and every
+agent's input at its own delayed time, where all lie on one cubic piece of it; all with
+the matrices of
 :meth:`scalesync.Design.controller` unrolled (root agents' own ``A_c, B_c, C_c, D_c``
 behind a branch) and their numbers written by the caller's constants (see
 :mod:`._codegen`).
@@ -125,8 +127,8 @@ def delayed_source(design: Design, levels: NDArray[np.float64], const: Any) -> s
     on_piece += ["    for e in range(indptr[i], indptr[i + 1]):",
                  *("    " + line for line in hermite("tau_e[e]")),
                  "        j = indices[e]", "        w = weight[e]"]  # fmt: skip
-    summed = _used(ends + [f"    n{r} += w * (g{r}i - g{r}j)" for r in width])
-    on_piece += ["    " + line for line in summed] + [f"    out[i, {r}] = n{r}" for r in width]
+    terms = _used(ends + [f"    n{r} += w * (g{r}i - g{r}j)" for r in width])
+    on_piece += ["    " + line for line in terms] + [f"    out[i, {r}] = n{r}" for r in width]
     inputs_on = hermite("tau_in[i]") + inputs_at
     passes = [_pass("gathered", iota_i + gather + row), _pass("summed", iota_i + own + row),
               _pass("links", on_piece), _pass("inputs", inputs_on)]  # fmt: skip
