@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ._history import place, seek, window
+from ._history import cubic_piece, place, seek, window
 from ._system import (
     DELAY_EXCHANGE,
     delay_exchange,
@@ -137,9 +137,9 @@ def placed_inputs(hist, win, pieces, t, tau_in, U, PR):
     """U[i] = σ(F_c x_c,i(t - τ_i)) for every agent, placed in the table ``win``; without
     a branch, so an undelayed agent's is wrong (:func:`varying_inputs` sets it after)."""
     _, Hy, Hf, _ = hist
-    a, b, t0, ih, h, cubic, c = win[1:, 0]
-    if pieces == 1 and cubic == 1.0 and c == 0.0:  # the usual case: one cubic piece
-        delay_inputs(U, Hy, Hf, int(a), int(b), t0, ih, h, t, tau_in, PR)
+    a, b, t0, ih, h = cubic_piece(win, pieces)
+    if a >= 0:  # the usual case: one cubic piece
+        delay_inputs(U, Hy, Hf, a, b, t0, ih, h, t, tau_in, PR)
         return
     for i in range(U.shape[0]):
         a, b, w0, w1, w2, w3 = place(win, pieces, t - tau_in[i])
@@ -184,9 +184,9 @@ def placed_links(hist, win, pieces, t, net, out, PR):
     :func:`differences` adds its term after)."""
     _, Hy, Hf, _ = hist
     indptr, indices, tau_e, weight = net[0], net[1], net[3], net[6]
-    a, b, t0, ih, h, cubic, c = win[1:, 0]
-    if pieces == 1 and cubic == 1.0 and c == 0.0:  # the usual case: one cubic piece
-        delay_links(out, Hy, Hf, int(a), int(b), t0, ih, h, t, indptr, indices, tau_e, weight, PR)
+    a, b, t0, ih, h = cubic_piece(win, pieces)
+    if a >= 0:  # the usual case: one cubic piece
+        delay_links(out, Hy, Hf, a, b, t0, ih, h, t, indptr, indices, tau_e, weight, PR)
         return
     for i in range(out.shape[0]):
         for r in range(DELAY_EXCHANGE):

@@ -158,6 +158,18 @@ def window(hist, s_lo, s_hi, win):
 
 
 @njit(cache=True, inline="always")
+def cubic_piece(win, pieces):
+    """``(a, b, t0, ih, h)`` of the one cubic piece that the table of :func:`window`
+    holds (its state at s: the cubic Hermite interpolant of entries a and b at
+    ``x = (s - t0) ih``, their time step h); ``a = -1`` when the table holds more
+    pieces, or a constant one."""
+    a, b, t0, ih, h, cubic, c = win[1:, 0]
+    if pieces == 1 and cubic == 1.0 and c == 0.0:
+        return int(a), int(b), t0, ih, h
+    return -1, -1, t0, ih, h
+
+
+@njit(cache=True, inline="always")
 def place(win, pieces, s):
     """The place ``(a, b, w0, w1, w2, w3)`` of time s (as :func:`seek`'s) from the table
     of :func:`window` (of ``pieces`` pieces)."""
